@@ -1,0 +1,70 @@
+"""Atomic file output: write to a temporary file beside the target, then rename.
+
+A crash, a kill or a full disk never leaves a half-written output under the final name.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import OutputError
+
+
+def ensure_writable(path) -> Path:
+    """Create the parent folder if needed and check a file can be created there.
+
+    Call it before expensive work so an unwritable output fails fast. Raises OutputError.
+    """
+    p = Path(path)
+    if p.exists() and p.is_dir():
+        raise OutputError(path, "is a folder, not a file")
+    parent = p.parent if str(p.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except (OSError, FileExistsError) as exc:
+        raise OutputError(path, f"can't create its folder ({exc.strerror or exc})") from None
+    if not os.access(parent, os.W_OK):
+        raise OutputError(path, "its folder is not writable")
+    return p
+
+
+@contextmanager
+def atomic_open(path, mode: str = "w"):
+    """Open a temp file next to ``path``; on success rename it over ``path``, else delete it."""
+    p = ensure_writable(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.parent))
+    except OSError as exc:
+        raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except OSError as exc:
+        _unlink(tmp)
+        raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+    except BaseException:
+        _unlink(tmp)
+        raise
+
+
+def _unlink(tmp):
+    try:
+        os.unlink(tmp)
+    except OSError:
+        pass
+
+
+def atomic_write_text(path, text: str) -> None:
+    with atomic_open(path, "w") as fh:
+        fh.write(text)
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    with atomic_open(path, "wb") as fh:
+        fh.write(data)

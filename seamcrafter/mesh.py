@@ -1,0 +1,295 @@
+"""Meshes with per-corner UVs: one in-memory form, loaded from and written to common formats.
+
+The form every stage uses (:class:`Mesh`):
+
+- ``V``  (n, 3) float64 -- positions, welded by value (one vertex per distinct 3D position);
+- ``F``  (m, 3) int64   -- triangles indexing ``V``;
+- ``uv`` (m, 3, 2) float64 or None -- the UV of each face corner, NaN where a face has none.
+
+Keeping UVs per corner (not per vertex) is what makes seams exact: a seam is an edge whose two
+faces disagree about the UV of one of its endpoints (see :mod:`seamcrafter.topology`).
+
+Loading goes through trimesh with ``process=False`` (its ``maintain_order`` mode drops OBJ UV
+seams); scene graphs are flattened with their node transforms; polygons arrive triangulated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MeshError
+from .io_util import atomic_write_bytes, atomic_write_text
+
+MESH_EXTENSIONS = (".obj", ".glb", ".gltf", ".ply", ".off", ".stl")
+
+
+@dataclass
+class Mesh:
+    V: np.ndarray
+    F: np.ndarray
+    uv: np.ndarray | None = None
+    source: str | None = None
+    # faces dropped at load because two of their corners welded to the same vertex
+    dropped_faces: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(len(self.V))
+
+    @property
+    def n_faces(self) -> int:
+        return int(len(self.F))
+
+    def has_uv(self) -> bool:
+        return self.uv is not None and bool(np.isfinite(self.uv).any())
+
+    def fingerprint(self) -> str:
+        """A short hash of the welded mesh (float32 positions + faces).
+
+        Seams files record it, so a seams file can't silently be applied to another mesh.
+        float32 so that the same mesh written to GLB (float32) and read back still matches.
+        """
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self.V, dtype="<f4").tobytes())
+        h.update(np.ascontiguousarray(self.F, dtype="<i8").tobytes())
+        return h.hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------------------------
+# loading
+# ----------------------------------------------------------------------------------------------
+
+
+def weld(positions: np.ndarray, faces: np.ndarray):
+    """Weld vertices with identical positions.
+
+    positions (k, 3), faces (m, 3) indexing positions.
+    Returns V (n, 3) in order of first occurrence and F (m, 3) indexing V.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    if len(positions) == 0:
+        return positions.reshape(0, 3), np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    # +0.0 turns -0.0 into 0.0 so the two weld together
+    uniq, first, inverse = np.unique(positions + 0.0, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # keep the file's vertex order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    V = uniq[order]
+    F = rank[inverse.reshape(-1)][np.asarray(faces, dtype=np.int64)]
+    return V, F.astype(np.int64)
+
+
+def _flatten_trimesh_object(obj, path):
+    """trimesh Trimesh or Scene -> list of (positions, faces, per-vertex uv or None)."""
+    import trimesh
+
+    parts = []
+    if isinstance(obj, trimesh.Scene):
+        for node in obj.graph.nodes_geometry:
+            transform, geom_name = obj.graph[node]
+            geom = obj.geometry.get(geom_name)
+            if not isinstance(geom, trimesh.Trimesh):
+                continue
+            pos = np.asarray(geom.vertices, dtype=np.float64)
+            pos = pos @ transform[:3, :3].T + transform[:3, 3]
+            parts.append((pos, np.asarray(geom.faces), _vertex_uv(geom), np.linalg.det(transform[:3, :3]) < 0))
+    elif isinstance(obj, trimesh.Trimesh):
+        parts.append((np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces), _vertex_uv(obj), False))
+    return parts
+
+
+def _vertex_uv(geom):
+    uv = getattr(geom.visual, "uv", None)
+    if uv is None:
+        return None
+    uv = np.asarray(uv, dtype=np.float64)
+    if uv.ndim != 2 or uv.shape[1] < 2 or len(uv) != len(geom.vertices):
+        return None
+    return uv[:, :2]
+
+
+def _obj_has_vt(path: Path) -> bool:
+    with open(path, "rb") as fh:
+        for line in fh:
+            if line.startswith(b"vt "):
+                return True
+    return False
+
+
+def load_mesh(path) -> Mesh:
+    """Load a mesh file (OBJ, GLB/glTF, PLY, OFF, STL) into the welded per-corner-UV form.
+
+    Raises :class:`MeshError` naming the file and the problem.
+    """
+    import trimesh
+
+    p = Path(path)
+    if not p.exists():
+        raise MeshError(path, "no such file")
+    if p.is_dir():
+        raise MeshError(path, "is a folder, not a mesh file")
+    ext = p.suffix.lower()
+    if ext not in MESH_EXTENSIONS:
+        raise MeshError(path, f"unsupported mesh format '{ext or p.name}' (supported: {', '.join(MESH_EXTENSIONS)})")
+    if p.stat().st_size == 0:
+        raise MeshError(path, "empty file")
+    try:
+        obj = trimesh.load(str(p), process=False)
+    except Exception as exc:  # trimesh raises many types on garbage input
+        raise MeshError(path, f"not a readable {ext[1:].upper()} mesh ({_short(exc)})") from None
+    parts = _flatten_trimesh_object(obj, p)
+    parts = [x for x in parts if len(x[1])]
+    if not parts:
+        raise MeshError(path, "no faces (not a triangle mesh, or an empty one)")
+
+    if ext == ".obj" and all(uv is None for _, _, uv, _ in parts) and _obj_has_vt(p):
+        # trimesh can drop `vt` when an .mtl names missing images; libigl reads corners exactly.
+        parts = _load_obj_with_igl(p) or parts
+
+    positions, faces, corner_uv = [], [], []
+    offset = 0
+    any_uv = any(uv is not None for _, _, uv, _ in parts)
+    for pos, fc, uv, mirrored in parts:
+        fc = np.asarray(fc, dtype=np.int64)
+        if mirrored:  # a mirroring node transform turns faces inside out; keep them outward
+            fc = fc[:, ::-1]
+        positions.append(pos)
+        faces.append(fc + offset)
+        if any_uv:
+            corner_uv.append(uv[fc] if uv is not None else np.full((len(fc), 3, 2), np.nan))
+        offset += len(pos)
+    positions = np.concatenate(positions)
+    faces = np.concatenate(faces)
+    if not np.isfinite(positions).all():
+        raise MeshError(path, "NaN or infinite vertex coordinates")
+    if faces.min() < 0 or faces.max() >= len(positions):
+        raise MeshError(path, "faces index vertices that don't exist")
+    V, F = weld(positions, faces)
+    uv = np.concatenate(corner_uv) if any_uv else None
+    if uv is not None:
+        bad = ~np.isfinite(uv).all(axis=(1, 2))
+        uv[bad] = np.nan  # a face has a UV on all three corners or on none
+    # a triangle whose corners weld together has no edges of its own: drop it
+    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
+    dropped = int((~keep).sum())
+    if dropped:
+        F = F[keep]
+        uv = None if uv is None else uv[keep]
+    if len(F) == 0:
+        raise MeshError(path, "no faces left after welding (every face is collapsed)")
+    return Mesh(V=V, F=F, uv=uv, source=str(p), dropped_faces=dropped)
+
+
+def _load_obj_with_igl(p: Path):
+    import igl
+
+    try:
+        V, TC, _N, F, FTC, _FN = igl.readOBJ(str(p))
+    except Exception:
+        return None
+    F = np.asarray(F)
+    FTC = np.asarray(FTC)
+    if F.ndim != 2 or F.shape[1] != 3 or FTC.shape != F.shape or len(TC) == 0:
+        return None
+    # one "vertex" per corner so per-vertex UV is per-corner UV; welding restores topology
+    corner_pos = np.asarray(V, dtype=np.float64)[F].reshape(-1, 3)
+    corner_uv = np.asarray(TC, dtype=np.float64)[FTC].reshape(-1, 2)[:, :2]
+    return [(corner_pos, np.arange(3 * len(F)).reshape(-1, 3), corner_uv, False)]
+
+
+def _short(exc: Exception) -> str:
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return msg[:120]
+
+
+# ----------------------------------------------------------------------------------------------
+# writing
+# ----------------------------------------------------------------------------------------------
+
+
+def corner_wedges(F: np.ndarray, uv: np.ndarray | None):
+    """Group face corners into wedges: distinct (vertex, UV) pairs.
+
+    Returns wedge_of_corner (m, 3) int64, wedge_vertex (w,) vertex of each wedge, wedge_uv (w, 2)
+    (NaN for faces without UV). Corners of one vertex with equal UV values share a wedge.
+    """
+    m = len(F)
+    if uv is None:
+        uv = np.full((m, 3, 2), np.nan)
+    key = np.empty((m * 3, 3), dtype=np.int64)
+    key[:, 0] = F.reshape(-1)
+    flat_uv = np.ascontiguousarray(uv.reshape(-1, 2) + 0.0)
+    key[:, 1:] = flat_uv.view(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    wedge_of_corner = rank[inverse.reshape(-1)].reshape(m, 3)
+    firsts = first[order]
+    return wedge_of_corner, F.reshape(-1)[firsts], flat_uv[firsts]
+
+
+def _fmt_rows(prefix: str, rows: np.ndarray) -> str:
+    # %r is Python's shortest round-trip repr: written positions read back bit-identical
+    fmt = prefix + " " + " ".join(["%r"] * rows.shape[1])
+    return "\n".join(fmt % tuple(r) for r in rows.tolist())
+
+
+def obj_text(mesh: Mesh, header: str | None = None) -> str:
+    """The mesh as OBJ text: ``v``, one ``vt`` per distinct (vertex, UV) corner, ``f v/vt``."""
+    lines = []
+    if header:
+        lines.extend("# " + h for h in header.splitlines())
+    if len(mesh.V):
+        lines.append(_fmt_rows("v", mesh.V))
+    F1 = mesh.F + 1
+    if mesh.uv is not None and np.isfinite(mesh.uv).any():
+        wedge_of_corner, _, wedge_uv = corner_wedges(mesh.F, mesh.uv)
+        has = np.isfinite(wedge_uv).all(axis=1)
+        vt_index = np.cumsum(has) * has  # 1-based, 0 where the wedge has no UV
+        lines.append(_fmt_rows("vt", wedge_uv[has]))
+        T = vt_index[wedge_of_corner]
+        face_has = (T > 0).all(axis=1)
+        out = []
+        for f, t, ok in zip(F1.tolist(), T.tolist(), face_has.tolist()):
+            if ok:
+                out.append(f"f {f[0]}/{t[0]} {f[1]}/{t[1]} {f[2]}/{t[2]}")
+            else:
+                out.append(f"f {f[0]} {f[1]} {f[2]}")
+        lines.append("\n".join(out))
+    else:
+        lines.append(_fmt_rows("f", F1))
+    return "\n".join(lines) + "\n"
+
+
+def glb_bytes(mesh: Mesh) -> bytes:
+    """The mesh as binary glTF with TEXCOORD_0: one glTF vertex per (vertex, UV) corner."""
+    import trimesh
+    from trimesh.visual import TextureVisuals
+
+    wedge_of_corner, wedge_vertex, wedge_uv = corner_wedges(mesh.F, mesh.uv)
+    positions = mesh.V[wedge_vertex]
+    kwargs = {}
+    if mesh.uv is not None and np.isfinite(wedge_uv).all():
+        kwargs["visual"] = TextureVisuals(uv=wedge_uv)
+    tm = trimesh.Trimesh(vertices=positions, faces=wedge_of_corner, process=False, **kwargs)
+    return tm.export(file_type="glb")
+
+
+def write_mesh(mesh: Mesh, path, header: str | None = None) -> None:
+    """Write OBJ (with vt) or GLB (TEXCOORD_0) atomically; the format follows the extension."""
+    ext = Path(path).suffix.lower()
+    if ext == ".obj":
+        atomic_write_text(path, obj_text(mesh, header))
+    elif ext == ".glb":
+        atomic_write_bytes(path, glb_bytes(mesh))
+    else:
+        from .errors import OutputError
+
+        raise OutputError(path, f"can't write '{ext or os.path.basename(str(path))}' meshes (use .obj or .glb)")

@@ -1,0 +1,226 @@
+"""The seam evaluation system: how good is a UV map? (``docs/metrics.md`` has the formulas.)
+
+The paper judges seams by the UV map they produce:
+
+- **distortion** -- area-weighted mean over faces of |sigma1^2 - sigma2^2|, sigma the singular values
+  of the face's 3D->UV Jacobian, after scaling each island's UV area to its 3D area;
+- **islands** -- connected components of faces sharing an edge whose UV corners agree (fragmentation).
+
+Beyond the paper: symmetric Dirichlet energy, flipped faces, UV overlap, seam length.
+All of it is numpy in / numbers out; nothing here reads or writes files.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .raster import coverage_counts, layout_transform
+from .tolerances import TOL
+from .topology import edge_topology, uv_islands, uv_seam_mask
+
+
+@dataclass
+class FaceGeometry:
+    """Per-face 3D quantities. area (m,), degenerate (m,) bool, q1x, q2x, q2y (m,) local frame."""
+
+    area: np.ndarray
+    degenerate: np.ndarray
+    q1x: np.ndarray
+    q2x: np.ndarray
+    q2y: np.ndarray
+
+
+def face_geometry(V: np.ndarray, F: np.ndarray) -> FaceGeometry:
+    """Each face's corners in an orthonormal frame of its own plane.
+
+    q0 = (0, 0), q1 = (|e1|, 0), q2 = (e2.x, e2.y) with e1 = p1 - p0, e2 = p2 - p0,
+    x = e1 / |e1| and y completing a right-handed frame in the plane.
+    """
+    p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    e1, e2 = p1 - p0, p2 - p0
+    n = np.cross(e1, e2)
+    dbl = np.linalg.norm(n, axis=1)
+    l1 = np.linalg.norm(e1, axis=1)
+    longest2 = np.maximum.reduce([l1**2, (e2**2).sum(1), ((p2 - p1) ** 2).sum(1)])
+    degenerate = ~(dbl > TOL.face_degenerate_rel * longest2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q1x = l1
+        q2x = (e1 * e2).sum(1) / l1
+        q2y = dbl / l1
+    return FaceGeometry(area=0.5 * dbl, degenerate=degenerate, q1x=q1x, q2x=q2x, q2y=q2y)
+
+
+def jacobians(geo: FaceGeometry, uv: np.ndarray) -> np.ndarray:
+    """3D->UV Jacobian of each face, (m, 2, 2): J = [u1-u0, u2-u0] . [q1-q0, q2-q0]^-1."""
+    W = np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]], axis=2)  # columns are UV edges
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv = np.zeros((len(uv), 2, 2))
+        inv[:, 0, 0] = 1.0 / geo.q1x
+        inv[:, 0, 1] = -geo.q2x / (geo.q1x * geo.q2y)
+        inv[:, 1, 1] = 1.0 / geo.q2y
+    return W @ inv
+
+
+def singular_values(J: np.ndarray):
+    """Closed-form singular values of 2x2 matrices J (m, 2, 2): (sigma1 >= sigma2 >= 0, det)."""
+    a, b, c, d = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
+    Q = 0.5 * np.sqrt((a + d) ** 2 + (c - b) ** 2)
+    R = 0.5 * np.sqrt((a - d) ** 2 + (c + b) ** 2)
+    return Q + R, np.abs(Q - R), a * d - b * c
+
+
+@dataclass
+class Scores:
+    """What ``seamcraft score`` reports for one UV map (see docs/metrics.md)."""
+
+    faces: int
+    uv_coverage: float
+    islands: int
+    distortion: float
+    symmetric_dirichlet: float
+    flipped_fraction: float
+    overlap_fraction: float
+    seam_length: float
+    seam_edges: int
+    degenerate_faces: int
+    degenerate_islands: int
+    zero_area_uv_faces: int
+    seconds: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Evaluation:
+    """Scores plus the per-face arrays the preview draws."""
+
+    scores: Scores
+    face_distortion: np.ndarray  # (m,) |s1^2 - s2^2|, NaN where not measured
+    island_of_face: np.ndarray  # (m,) island label, -1 without UV
+    measured: np.ndarray  # (m,) bool, faces that count in the means
+    flipped: np.ndarray  # (m,) bool
+    uv_normalised: np.ndarray  # (m, 3, 2) UVs after per-island orientation fix (not rescaled)
+
+
+def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: int = 1024) -> Evaluation:
+    """Score a UV map.
+
+    V (n, 3) float, F (m, 3) int, uv (m, 3, 2) float per-corner UVs (NaN rows: no UV).
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    uv = np.asarray(uv, dtype=np.float64)
+    m = len(F)
+    seconds = {}
+
+    t = time.perf_counter()
+    topo = edge_topology(F)
+    n_islands, island = uv_islands(F, uv, topo)
+    seam = uv_seam_mask(F, uv, topo)
+    seconds["islands"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    geo = face_geometry(V, F)
+    has_uv = island >= 0
+    uva = uv[:, 1] - uv[:, 0]
+    uvb = uv[:, 2] - uv[:, 0]
+    uv_area_signed = 0.5 * (uva[:, 0] * uvb[:, 1] - uva[:, 1] * uvb[:, 0])
+    use = has_uv & ~geo.degenerate
+    lab = np.where(use, island, n_islands)  # bucket n_islands collects the unused faces
+    k = n_islands + 1
+    area3 = np.bincount(lab, weights=np.where(use, geo.area, 0), minlength=k)[:n_islands]
+    area_uv_signed = np.bincount(lab, weights=np.where(use, uv_area_signed, 0), minlength=k)[:n_islands]
+    area_uv_abs = np.bincount(lab, weights=np.where(use, np.abs(uv_area_signed), 0), minlength=k)[:n_islands]
+    # each island's UV extent (its bounding-box side) decides what "zero UV area" means for it
+    lo = np.full((k, 2), np.inf)
+    hi = np.full((k, 2), -np.inf)
+    corner_lab = np.repeat(lab, 3)
+    flat = uv.reshape(-1, 2)
+    for d in range(2):
+        np.minimum.at(lo[:, d], corner_lab, np.where(np.isfinite(flat[:, d]), flat[:, d], np.inf))
+        np.maximum.at(hi[:, d], corner_lab, np.where(np.isfinite(flat[:, d]), flat[:, d], -np.inf))
+    extent = np.max(hi - lo, axis=1)[:n_islands]
+    collapsed = ~(area_uv_abs > TOL.island_collapsed_rel * np.maximum(extent, 0) ** 2) | ~(area3 > 0)
+    # uniform texel density: UV area := 3D area, island by island; mirrored islands are flipped
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(collapsed, 0.0, np.sqrt(area3 / np.maximum(area_uv_abs, 1e-300)))
+    mirror = area_uv_signed < 0
+    face_scale = np.where(use, np.append(scale, 0.0)[lab], 0.0)
+    face_mirror = np.where(use, np.append(mirror, False)[lab], False)
+    uv_n = uv.copy()
+    uv_n[face_mirror, :, 0] *= -1.0
+    J = jacobians(geo, uv_n) * face_scale[:, None, None]
+    s1, s2, det = singular_values(J)
+    measured = use & ~np.append(collapsed, True)[lab]
+    w = np.where(measured, geo.area, 0.0)
+    wsum = float(w.sum())
+    face_dist = np.where(measured, np.abs(s1**2 - s2**2), np.nan)
+    distortion = float(np.nansum(face_dist * w) / wsum) if wsum > 0 else float("nan")
+    nonzero = measured & (s2 > TOL.sigma_zero)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sd = s1**2 + s2**2 + 1.0 / s1**2 + 1.0 / s2**2
+    wsd = np.where(nonzero, geo.area, 0.0)
+    sym_dir = float((np.where(nonzero, sd, 0.0) * wsd).sum() / wsd.sum()) if wsd.sum() > 0 else float("nan")
+    flipped = measured & (det < -TOL.flip_det)
+    n_measured = int(measured.sum())
+    flipped_fraction = float(flipped.sum() / n_measured) if n_measured else 0.0
+    seconds["distortion"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    overlap = overlap_fraction(uv[has_uv], overlap_resolution)
+    seconds["overlap"] = time.perf_counter() - t
+
+    e_len = np.linalg.norm(V[topo.E[:, 0]] - V[topo.E[:, 1]], axis=1)
+    total_area = float(geo.area.sum())
+    seam_len = float(e_len[seam].sum() / np.sqrt(total_area)) if total_area > 0 else 0.0
+
+    scores = Scores(
+        faces=m,
+        uv_coverage=float(has_uv.mean()) if m else 0.0,
+        islands=int(n_islands),
+        distortion=distortion,
+        symmetric_dirichlet=sym_dir,
+        flipped_fraction=flipped_fraction,
+        overlap_fraction=overlap,
+        seam_length=seam_len,
+        seam_edges=int(seam.sum()),
+        degenerate_faces=int((geo.degenerate & has_uv).sum()),
+        degenerate_islands=int(collapsed.sum()),
+        zero_area_uv_faces=int((measured & ~(s2 > TOL.sigma_zero)).sum()),
+        seconds=seconds,
+    )
+    return Evaluation(scores, face_dist, island, measured, flipped, uv_n)
+
+
+_OVERLAP_SPANS = 6e6
+
+
+def overlap_fraction(uv: np.ndarray, resolution: int = 1024) -> float:
+    """Share of the covered UV area that is covered twice or more (pixel-centre sampling).
+
+    uv (t, 3, 2). The layout is sampled on a resolution x resolution grid over its bounding
+    square (coarser when triangles are stacked many deep, to bound the work); a pixel centre covered by >= 2 triangles counts as overlapped. 0 for a flat,
+    non-overlapping layout; 1 when every covered point is covered at least twice.
+    """
+    if len(uv) == 0:
+        return 0.0
+    uv = uv[np.isfinite(uv).all(axis=(1, 2))]
+    # The rasteriser's work is one span per (triangle, pixel row). Stacked layouts (hair cards,
+    # tiles) make every triangle span many rows; lower the resolution to bound the work.
+    origin, scale = layout_transform(uv, resolution)
+    rows = float(((uv[:, :, 1].max(axis=1) - uv[:, :, 1].min(axis=1)) * scale + 1).sum())
+    if rows > _OVERLAP_SPANS:
+        resolution = max(128, int(resolution * _OVERLAP_SPANS / rows))
+        origin, scale = layout_transform(uv, resolution)
+    counts = coverage_counts((uv - origin) * scale, resolution)
+    covered = int((counts >= 1).sum())
+    return float((counts >= 2).sum() / covered) if covered else 0.0
+
+
+def dominates(a: Scores, b: Scores) -> bool:
+    """The paper's preference: a beats b iff strictly lower distortion AND strictly fewer islands."""
+    return a.distortion < b.distortion and a.islands < b.islands

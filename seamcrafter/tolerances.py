@@ -1,0 +1,28 @@
+"""One table of numeric tolerances, used everywhere (trimesh-style).
+
+Every comparison against "zero" in the geometry code goes through one of these, so that the
+unwrapper and the scorer agree on what is degenerate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    # A face is degenerate in 3D when its double area is below this fraction of its longest edge
+    # squared (i.e. its smallest altitude is ~1e-8 of its longest edge: a needle or a point).
+    face_degenerate_rel: float = 1e-8
+    # A UV island is collapsed when its UV area is below this fraction of its 3D area, measured
+    # after both are expressed relative to their own bounding boxes (see metrics.island_scales).
+    island_collapsed_rel: float = 1e-10
+    # A UV triangle counts as zero-area (and has no finite symmetric Dirichlet energy) when its
+    # smaller singular value, after island rescaling, is below this.
+    sigma_zero: float = 1e-6
+    # A face counts as flipped only when det J < -flip_det (rescaled), so round-off on
+    # near-degenerate UV triangles is not reported as a flip.
+    flip_det: float = 1e-12
+
+
+TOL = Tolerances()

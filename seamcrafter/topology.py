@@ -1,0 +1,239 @@
+"""Mesh connectivity: edges, UV seams, UV islands, and cutting a mesh along seams.
+
+Conventions (libigl's): face corner ``k`` of face ``f`` owns the half-edge
+``F[f, k] -> F[f, (k + 1) % 3]``. Undirected edges are stored as sorted vertex pairs ``E (k, 2)``
+and ``EMAP (m, 3)`` gives the edge of every face corner.
+
+All functions are numpy in, numpy out, and vectorised: no Python loop over faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+
+@dataclass
+class EdgeTopology:
+    """Undirected edges of a triangle mesh and their incident face corners.
+
+    E           (k, 2) int64  sorted vertex pairs
+    EMAP        (m, 3) int64  edge of each face corner
+    face_count  (k,)   int64  faces on each edge (1 = open boundary, > 2 = non-manifold)
+    order       (3m,)  int64  face-corner ids (f * 3 + c) sorted by edge
+    start       (k + 1,)      edge e's corners are order[start[e]:start[e + 1]]
+    """
+
+    E: np.ndarray
+    EMAP: np.ndarray
+    face_count: np.ndarray
+    order: np.ndarray
+    start: np.ndarray
+
+    @property
+    def n_edges(self) -> int:
+        return int(len(self.E))
+
+    def manifold_pairs(self):
+        """For edges with exactly two faces: (edge ids, corner id a, corner id b)."""
+        two = np.flatnonzero(self.face_count == 2)
+        first = self.order[self.start[two]]
+        second = self.order[self.start[two] + 1]
+        return two, first, second
+
+
+def edge_topology(F: np.ndarray) -> EdgeTopology:
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    a = F.reshape(-1)
+    b = F[:, [1, 2, 0]].reshape(-1)
+    und = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    E, inverse = np.unique(und, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    EMAP = inverse.reshape(m, 3)
+    order = np.argsort(inverse, kind="stable")
+    face_count = np.bincount(inverse, minlength=len(E))
+    start = np.concatenate([[0], np.cumsum(face_count)])
+    return EdgeTopology(E=E.astype(np.int64), EMAP=EMAP, face_count=face_count, order=order, start=start)
+
+
+def edge_lookup(E: np.ndarray, n_vertices: int):
+    """A function mapping vertex pairs (p, 2) to edge ids (p,), -1 where no such edge exists."""
+    keys = E[:, 0] * n_vertices + E[:, 1]
+    sorter = np.argsort(keys)
+    sorted_keys = keys[sorter]
+
+    def find(pairs) -> np.ndarray:
+        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        lo = np.minimum(pairs[:, 0], pairs[:, 1])
+        hi = np.maximum(pairs[:, 0], pairs[:, 1])
+        q = lo * n_vertices + hi
+        pos = np.searchsorted(sorted_keys, q)
+        pos = np.clip(pos, 0, max(len(sorted_keys) - 1, 0))
+        found = (len(sorted_keys) > 0) & (sorted_keys[pos] == q) & (lo >= 0) & (hi < n_vertices) & (lo != hi)
+        return np.where(found, sorter[pos], -1)
+
+    return find
+
+
+def _components(n: int, i: np.ndarray, j: np.ndarray):
+    """Connected components of an n-node graph given as edge lists i, j."""
+    g = sp.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n, n)).tocsr()
+    return connected_components(g, directed=False)
+
+
+# ----------------------------------------------------------------------------------------------
+# UV islands and artist seams (the scorer's definitions)
+# ----------------------------------------------------------------------------------------------
+
+
+def _float_bits(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64) + 0.0).view(np.int64)
+
+
+def uv_islands(F: np.ndarray, uv: np.ndarray, topo: EdgeTopology | None = None):
+    """UV islands: faces joined through edges whose UV corners agree on both faces.
+
+    F (m, 3), uv (m, 3, 2) per-corner UVs (NaN rows = face without UV).
+    Returns (n_islands, labels (m,) int64) with label -1 for faces without UV. Adjacency is by
+    edge only (two faces touching at a vertex are not joined); on a non-manifold edge every pair
+    of faces whose corners agree is joined.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    topo = topo or edge_topology(F)
+    has_uv = np.isfinite(uv).all(axis=(1, 2))
+    # For face corner (f, c): its edge, and the UVs it gives the edge's lower and higher vertex.
+    uv_next = uv[:, [1, 2, 0]]
+    a = F.reshape(-1)
+    b = F[:, [1, 2, 0]].reshape(-1)
+    ua = uv.reshape(-1, 2)
+    ub = uv_next.reshape(-1, 2)
+    swap = a > b
+    u_lo = np.where(swap[:, None], ub, ua)
+    u_hi = np.where(swap[:, None], ua, ub)
+    key = np.concatenate([topo.EMAP.reshape(-1, 1), _float_bits(u_lo), _float_bits(u_hi)], axis=1)
+    corner_has = np.repeat(has_uv, 3)
+    key = key[corner_has]
+    face_of = np.repeat(np.arange(m), 3)[corner_has]
+    if len(key) == 0:
+        return 0, np.full(m, -1, dtype=np.int64)
+    _, group = np.unique(key, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    n_groups = int(group.max()) + 1
+    # bipartite graph: faces 0..m-1, edge-groups m..m+n_groups-1
+    _, labels = _components(m + n_groups, face_of, m + group)
+    labels = labels[:m]
+    # renumber islands over faces with UV only, in order of first face
+    out = np.full(m, -1, dtype=np.int64)
+    if has_uv.any():
+        _, first, inv = np.unique(labels[has_uv], return_index=True, return_inverse=True)
+        order = np.argsort(first)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        out[has_uv] = rank[inv.reshape(-1)]
+        return int(len(first)), out
+    return 0, out
+
+
+def uv_seam_edges(F: np.ndarray, uv: np.ndarray, topo: EdgeTopology | None = None) -> np.ndarray:
+    """Artist seams: edges (k, 2) where the UV is discontinuous, plus open boundary edges.
+
+    An edge is a seam when its faces don't all agree about the UVs of its two endpoints, or when
+    it has a single face. Faces without UV take no part (an edge with no UV faces is no seam).
+    """
+    topo = topo or edge_topology(F)
+    return topo.E[uv_seam_mask(F, uv, topo)]
+
+
+def uv_seam_mask(F, uv, topo: EdgeTopology) -> np.ndarray:
+    F = np.asarray(F, dtype=np.int64)
+    has_uv = np.isfinite(uv).all(axis=(1, 2))
+    a = F.reshape(-1)
+    b = F[:, [1, 2, 0]].reshape(-1)
+    ua = uv.reshape(-1, 2)
+    ub = uv[:, [1, 2, 0]].reshape(-1, 2)
+    swap = a > b
+    u_lo = np.where(swap[:, None], ub, ua)
+    u_hi = np.where(swap[:, None], ua, ub)
+    corner_key = np.concatenate([_float_bits(u_lo), _float_bits(u_hi)], axis=1)
+    corner_has = np.repeat(has_uv, 3)
+    e_of = topo.EMAP.reshape(-1)
+    # an edge is continuous iff all its UV corners carry the same key and it has >= 2 of them
+    sel = np.flatnonzero(corner_has)
+    e_sel = e_of[sel]
+    order = np.lexsort((*corner_key[sel].T[::-1], e_sel))
+    e_sorted = e_sel[order]
+    k_sorted = corner_key[sel][order]
+    same_as_prev = np.zeros(len(order), dtype=bool)
+    same_as_prev[1:] = (e_sorted[1:] == e_sorted[:-1]) & (k_sorted[1:] == k_sorted[:-1]).all(axis=1)
+    new_key = ~same_as_prev  # start of a distinct (edge, key) run
+    n_keys = np.bincount(e_sorted, weights=new_key, minlength=topo.n_edges)
+    n_uv_corners = np.bincount(e_sel, minlength=topo.n_edges)
+    return (n_uv_corners >= 1) & ((n_keys > 1) | (n_uv_corners == 1))
+
+
+# ----------------------------------------------------------------------------------------------
+# cutting (the unwrapper's side)
+# ----------------------------------------------------------------------------------------------
+
+
+def orientation_consistent(F: np.ndarray, topo: EdgeTopology) -> np.ndarray:
+    """(k,) bool: True for two-face edges that the two faces traverse in opposite directions."""
+    two, c1, c2 = topo.manifold_pairs()
+    Ff = F.reshape(-1)
+    out = np.zeros(topo.n_edges, dtype=bool)
+    # corner c owns half-edge F[c] -> F[next(c)]; consistent iff the tails differ
+    out[two] = Ff[c1] != Ff[c2]
+    return out
+
+
+def _next_corner(c: np.ndarray) -> np.ndarray:
+    return c - c % 3 + (c % 3 + 1) % 3
+
+
+def cut_wedges(F: np.ndarray, topo: EdgeTopology, joined: np.ndarray):
+    """Split vertices along every edge that is not ``joined``.
+
+    joined (k,) bool: edges across which the surface stays connected; only two-face,
+    consistently oriented edges may be joined (others are ignored, i.e. always cut).
+    Returns (n_wedges, wedge_of_corner (m, 3)): corners of one vertex that stay connected
+    through joined edges around it share a wedge -- the vertices of the cut mesh.
+    """
+    m = len(F)
+    two, c1, c2 = topo.manifold_pairs()
+    Ff = F.reshape(-1)
+    ok = joined[two] & (Ff[c1] != Ff[c2])
+    c1, c2 = c1[ok], c2[ok]
+    # c1 owns a->b, c2 owns b->a: a's corner in face 1 is c1, in face 2 it's next(c2)
+    i = np.concatenate([c1, _next_corner(c1)])
+    j = np.concatenate([_next_corner(c2), c2])
+    n, labels = _components(3 * m, i, j)
+    return n, labels.reshape(m, 3)
+
+
+def face_components(m: int, topo: EdgeTopology, joined: np.ndarray):
+    """Components of faces connected through ``joined`` two-face edges. Returns (n, labels (m,))."""
+    two, c1, c2 = topo.manifold_pairs()
+    ok = joined[two]
+    return _components(m, c1[ok] // 3, c2[ok] // 3)
+
+
+def boundary_loops(Fw: np.ndarray) -> int:
+    """Number of boundary loops of a manifold, consistently oriented triangle mesh Fw (m, 3)."""
+    topo = edge_topology(Fw)
+    bnd = topo.E[topo.face_count == 1]
+    if len(bnd) == 0:
+        return 0
+    verts = np.unique(bnd)
+    remap = np.searchsorted(verts, bnd)
+    n, _ = _components(len(verts), remap[:, 0], remap[:, 1])
+    return int(n)
+
+
+def euler_characteristic(Fw: np.ndarray) -> int:
+    topo = edge_topology(Fw)
+    return int(len(np.unique(Fw)) - topo.n_edges + len(Fw))
