@@ -1,0 +1,49 @@
+"""What every command shares: turning library errors into one-line messages and exit codes.
+
+Exit codes (stable, for pipelines):
+  0  success
+  1  an input or output problem (bad mesh, bad seams file, unwritable output, ...)
+  2  the command line itself is wrong (click's usage errors)
+  3  an internal error (a bug: please report it; SEAMCRAFT_DEBUG=1 shows the traceback)
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+
+import click
+
+from seamcrafter.errors import SeamcraftError
+
+EXIT_OK = 0
+EXIT_INPUT = 1
+EXIT_USAGE = 2
+EXIT_INTERNAL = 3
+
+
+def fail(message: str, code: int = EXIT_INPUT):
+    click.echo(f"error: {message}", err=True)
+    sys.exit(code)
+
+
+def handle_errors(fn):
+    """Run a command body; SeamcraftError -> 'error: <path>: <problem>' and exit 1."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except SeamcraftError as err:
+            fail(str(err), EXIT_INPUT)
+        except (click.exceptions.Exit, click.ClickException, SystemExit, KeyboardInterrupt):
+            raise
+        except MemoryError:
+            fail("out of memory", EXIT_INPUT)
+        except Exception as err:  # a bug: one line, not a traceback, unless asked
+            if os.environ.get("SEAMCRAFT_DEBUG"):
+                raise
+            fail(f"internal error ({type(err).__name__}: {err}); set SEAMCRAFT_DEBUG=1 for details", EXIT_INTERNAL)
+
+    return wrapper

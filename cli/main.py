@@ -1,0 +1,26 @@
+"""Entry point: ``seamcraft [--version] COMMAND ...``.
+
+Each subcommand lives in its own module and is registered here once it works.
+"""
+
+import click
+
+from seamcrafter import __version__
+
+from .score import score_cmd
+from .unwrap import unwrap_cmd
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="seamcraft")
+def main():
+    """seamcraft: artist-quality UV seams, automatically.
+
+    \b
+    unwrap  cut a mesh along seams, flatten and pack its UV islands
+    score   the seam evaluation system: distortion, islands, overlap, ...
+    """
+
+
+main.add_command(unwrap_cmd)
+main.add_command(score_cmd)

@@ -1,0 +1,148 @@
+"""``seamcraft score``: the seam evaluation system over one mesh, many, or a folder."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import click
+
+from seamcrafter.errors import SeamcraftError
+from seamcrafter.io_util import atomic_write_text, ensure_writable
+from seamcrafter.jobs import failed_record, find_meshes, score_file
+
+from .common import EXIT_INPUT, fail, handle_errors
+
+COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet", "flipped_fraction",
+           "overlap_fraction", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
+           "zero_area_uv_faces", "seconds_total", "error"]
+
+
+@click.command("score")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=str))
+@click.option("--seams", "seams_path", type=click.Path(dir_okay=False), help="Score the UV map unwrap makes from this seams file (one MESH).")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON list of records instead of a table.")
+@click.option("--csv", "as_csv", is_flag=True, help="Print CSV instead of a table.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the JSON/CSV there instead of stdout (format from --json/--csv or the extension).")
+@click.option("--preview", type=click.Path(), help="PNG of the UV layout coloured by distortion; a folder when scoring several meshes.")
+@click.option("--overlap-resolution", default=1024, show_default=True, type=click.IntRange(64, 8192), help="Grid used to measure UV overlap.")
+@handle_errors
+def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_resolution):
+    """Score UV maps: distortion, islands, and more (docs/metrics.md defines each number).
+
+    INPUTS are meshes with UVs, or folders of them (searched recursively). With --seams FILE,
+    the single MESH is unwrapped along those seams first and the result is scored.
+    A mesh that can't be scored is reported and the others go on; the exit code is 1 if any failed.
+
+    \b
+    Examples:
+      seamcraft score chair.obj
+      seamcraft score corpus/ --json -o scores.json
+      seamcraft score chair.obj --seams chair.seams.json --preview chair.png
+    """
+    if as_json and as_csv:
+        fail("give at most one of --json and --csv", 2)
+    fmt = "json" if as_json else "csv" if as_csv else None
+    if output and fmt is None:
+        fmt = "csv" if output.lower().endswith(".csv") else "json"
+    if output:
+        ensure_writable(output)
+    paths = find_meshes(inputs)
+    if seams_path and len(paths) != 1:
+        fail("--seams scores exactly one MESH", 2)
+    many = len(paths) > 1
+    if preview and many:
+        Path(preview).mkdir(parents=True, exist_ok=True)
+
+    def preview_for(p: Path):
+        if not preview:
+            return None
+        return str(Path(preview) / (p.stem + ".png")) if many else preview
+
+    records = []
+    if many:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("scoring"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                      TextColumn("{task.description}"), transient=True, console=_stderr_console()) as prog:
+            task = prog.add_task("", total=len(paths))
+            for p in paths:
+                prog.update(task, description=p.name)
+                records.append(_score_one(p, seams_path, preview_for(p), overlap_resolution))
+                prog.advance(task)
+    else:
+        records.append(_score_one(paths[0], seams_path, preview_for(paths[0]), overlap_resolution))
+
+    failed = [r for r in records if not r["ok"]]
+    if not many and failed:
+        fail(f"{failed[0]['mesh']}: {failed[0]['error']}")
+    for r in failed:
+        click.echo(f"error: {r['mesh']}: {r['error']}", err=True)
+    if fmt == "json":
+        text = json.dumps(records, indent=2) + "\n"
+    elif fmt == "csv":
+        text = _csv(records)
+    else:
+        text = None
+    if text is not None:
+        if output:
+            atomic_write_text(output, text)
+        else:
+            click.echo(text, nl=False)
+    else:
+        _table(records)
+    if failed:
+        raise SystemExit(EXIT_INPUT)
+
+
+def _score_one(p, seams_path, preview_path, res):
+    try:
+        return score_file(p, seams_path=seams_path, preview_path=preview_path, overlap_resolution=res)
+    except SeamcraftError as err:
+        return failed_record(p, err)
+
+
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _csv(records) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
+    w.writeheader()
+    for r in records:
+        row = dict(r)
+        row["seconds_total"] = r.get("seconds", {}).get("total")
+        w.writerow(row)
+    return buf.getvalue()
+
+
+def _fmt(v, spec):
+    return "n/a" if v is None else format(v, spec)
+
+
+def _table(records):
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(show_edge=False, header_style="bold", pad_edge=False)
+    t.add_column("mesh", justify="left", no_wrap=True)
+    for col, just in [ ("faces", "right"), ("islands", "right"), ("distortion", "right"),
+                      ("sym. Dirichlet", "right"), ("flipped", "right"), ("overlap", "right"),
+                      ("seam len", "right"), ("s", "right")]:
+        t.add_column(col, justify=just, no_wrap=True)
+    for r in records:
+        if not r["ok"]:
+            t.add_row(Path(r["mesh"]).name, "", "", f"[red]{r['error']}[/red]", "", "", "", "", "")
+            continue
+        t.add_row(Path(r["mesh"]).name, str(r["faces"]), str(r["islands"]), _fmt(r["distortion"], ".4f"),
+                  _fmt(r["symmetric_dirichlet"], ".3f"), _fmt(r["flipped_fraction"], ".2%"),
+                  _fmt(r["overlap_fraction"], ".2%"), _fmt(r["seam_length"], ".2f"), f"{r['seconds']['total']:.2f}")
+    console = Console()
+    if not console.is_terminal:  # piped or captured: don't squeeze the table into 80 columns
+        console = Console(width=max(120, console.width))
+    console.print(t)

@@ -1,0 +1,140 @@
+"""File-level jobs: what one subcommand does to one input, with files in and files out.
+
+The CLI calls these and only formats their results; benchmarks and tests call them directly.
+Every output is checked for writability before the work starts and written atomically.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MeshError, SeamcraftError
+from .io_util import ensure_writable
+from .mesh import MESH_EXTENSIONS, Mesh, load_mesh, write_mesh
+from .metrics import evaluate
+from .seams import SeamSet, read_seams, seam_edges_for_mesh, write_seams
+from .topology import uv_seam_edges
+from .unwrap import UnwrapOptions, unwrap
+
+
+def find_meshes(inputs) -> list[Path]:
+    """Mesh files named by ``inputs``: files as given, folders searched recursively (sorted)."""
+    out = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in MESH_EXTENSIONS)
+            if not found:
+                raise MeshError(p, f"folder holds no mesh files ({', '.join(MESH_EXTENSIONS)})")
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
+
+
+def seams_of(mesh: Mesh, seams_path=None, from_uv: bool = False) -> np.ndarray:
+    """Seam edges (k, 2) for a mesh: from a seams file, or the mesh's own UV seams."""
+    if from_uv:
+        if not mesh.has_uv():
+            raise MeshError(mesh.source, "has no UVs, so it has no seams of its own to use")
+        return uv_seam_edges(mesh.F, mesh.uv)
+    return seam_edges_for_mesh(read_seams(seams_path), mesh, seams_path)
+
+
+def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_path=None, seams_out=None,
+                options: UnwrapOptions | None = None) -> dict:
+    """Cut ``mesh_path`` along its seams, flatten, pack, and write ``out_path`` (.obj or .glb).
+
+    Returns a summary dict (islands, cuts made, seconds, scores of the result).
+    """
+    for p in (out_path, preview_path, seams_out):
+        if p is not None:
+            ensure_writable(p)
+    if Path(out_path).suffix.lower() not in (".obj", ".glb"):
+        from .errors import OutputError
+
+        raise OutputError(out_path, "output must be .obj or .glb")
+    t0 = time.perf_counter()
+    mesh = load_mesh(mesh_path)
+    t_load = time.perf_counter() - t0
+    edges = seams_of(mesh, seams_path, from_uv)
+    uv, rep, extra = unwrap(mesh.V, mesh.F, edges, options)
+    out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(out_path))
+    header = f"written by seamcraft unwrap from {Path(mesh_path).name}: {rep.islands} UV islands"
+    write_mesh(out, out_path, header=header)
+    ev = evaluate(mesh.V, mesh.F, uv)
+    if preview_path is not None:
+        from .preview import write_uv_preview
+
+        write_uv_preview(preview_path, uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))
+    if seams_out is not None:
+        all_edges = np.concatenate([edges, extra]) if len(extra) else edges
+        write_seams(seams_out, SeamSet.for_mesh(mesh, edges=all_edges, source="unwrap"))
+    summary = {
+        "mesh": str(mesh_path),
+        "output": str(out_path),
+        "faces": mesh.n_faces,
+        "vertices": mesh.n_vertices,
+        "seam_edges_in": int(len(edges)),
+        **{k: v for k, v in rep.as_dict().items() if k not in ("seconds", "notes")},
+        "notes": rep.notes,
+        "scores": _clean(ev.scores.as_dict()),
+        "seconds": {"load": t_load, **rep.seconds},
+    }
+    if mesh.dropped_faces:
+        summary["notes"] = summary["notes"] + [f"dropped {mesh.dropped_faces} faces whose corners weld to one vertex"]
+    return summary
+
+
+def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution: int = 1024,
+               options: UnwrapOptions | None = None) -> dict:
+    """Score one mesh's UV map (or, with ``seams_path``, the UV map ``unwrap`` makes from it).
+
+    Returns a flat record: mesh, the scores of :class:`seamcrafter.metrics.Scores`, seconds.
+    """
+    if preview_path is not None:
+        ensure_writable(preview_path)
+    seconds = {}
+    t = time.perf_counter()
+    mesh = load_mesh(mesh_path)
+    seconds["load"] = time.perf_counter() - t
+    if seams_path is not None:
+        t = time.perf_counter()
+        edges = seams_of(mesh, seams_path)
+        uv, rep, _ = unwrap(mesh.V, mesh.F, edges, options)
+        seconds["unwrap"] = time.perf_counter() - t
+    else:
+        if not mesh.has_uv():
+            raise MeshError(mesh_path, "has no UVs to score (give --seams FILE to unwrap it first)")
+        uv = mesh.uv
+    ev = evaluate(mesh.V, mesh.F, uv, overlap_resolution=overlap_resolution)
+    seconds.update(ev.scores.seconds)
+    if preview_path is not None:
+        from .preview import write_uv_preview
+
+        t = time.perf_counter()
+        write_uv_preview(preview_path, uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))
+        seconds["preview"] = time.perf_counter() - t
+    rec = {"mesh": str(mesh_path), "ok": True}
+    rec.update(_clean({k: v for k, v in ev.scores.as_dict().items() if k != "seconds"}))
+    seconds["total"] = sum(seconds.values())
+    rec["seconds"] = {k: round(v, 6) for k, v in seconds.items()}
+    return rec
+
+
+def failed_record(mesh_path, err: SeamcraftError) -> dict:
+    return {"mesh": str(mesh_path), "ok": False, "error": err.problem}
+
+
+def _clean(d: dict) -> dict:
+    """NaN -> None so JSON output stays valid JSON."""
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+
+
+def _caption(name: str, s) -> str:
+    d = "n/a" if s.distortion != s.distortion else f"{s.distortion:.3f}"
+    return f"{name}: {s.islands} islands, distortion {d}"

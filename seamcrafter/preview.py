@@ -1,0 +1,107 @@
+"""PNG pictures of UV layouts, faces coloured by distortion (as in the paper's figures).
+
+Dark purple = no distortion, bright yellow = |sigma1^2 - sigma2^2| >= ``vmax``; faces that are not
+measured (degenerate in 3D, collapsed islands) are grey; island outlines are drawn in white.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from .io_util import atomic_write_bytes
+from .raster import face_id_image, layout_transform
+
+# viridis, sampled at 11 points
+_VIRIDIS = np.array([
+    [0.267, 0.005, 0.329], [0.283, 0.141, 0.458], [0.254, 0.265, 0.530], [0.207, 0.372, 0.553],
+    [0.164, 0.471, 0.558], [0.128, 0.567, 0.551], [0.135, 0.659, 0.518], [0.267, 0.749, 0.441],
+    [0.478, 0.821, 0.318], [0.741, 0.873, 0.150], [0.993, 0.906, 0.144],
+])
+_BACKGROUND = (24, 24, 28)
+_UNMEASURED = (120, 120, 120)
+
+
+def colormap(t: np.ndarray) -> np.ndarray:
+    """Values t in [0, 1] (n,) -> RGB uint8 (n, 3), viridis."""
+    t = np.clip(np.nan_to_num(t, nan=0.0), 0.0, 1.0) * (len(_VIRIDIS) - 1)
+    i = np.minimum(t.astype(int), len(_VIRIDIS) - 2)
+    f = (t - i)[:, None]
+    rgb = _VIRIDIS[i] * (1 - f) + _VIRIDIS[i + 1] * f
+    return (rgb * 255 + 0.5).astype(np.uint8)
+
+
+def _uv_boundary_segments(uv: np.ndarray) -> np.ndarray:
+    """UV-space edges (k, 2, 2) used by one face only: the outlines of the islands."""
+    a = uv.reshape(-1, 2)
+    b = uv[:, [1, 2, 0]].reshape(-1, 2)
+    ka = np.ascontiguousarray(a + 0.0).view(np.int64)
+    kb = np.ascontiguousarray(b + 0.0).view(np.int64)
+    swap = (ka[:, 0] > kb[:, 0]) | ((ka[:, 0] == kb[:, 0]) & (ka[:, 1] > kb[:, 1]))
+    lo = np.where(swap[:, None], kb, ka)
+    hi = np.where(swap[:, None], ka, kb)
+    keys = np.concatenate([lo, hi], axis=1)
+    ok = np.isfinite(a).all(1) & np.isfinite(b).all(1)
+    keys, a, b = keys[ok], a[ok], b[ok]
+    _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    once = counts[inv.reshape(-1)] == 1
+    return np.stack([a[once], b[once]], axis=1)
+
+
+def render_uv_preview(uv: np.ndarray, face_values: np.ndarray, resolution: int = 1024, vmax: float = 1.0,
+                      caption: str | None = None) -> bytes:
+    """PNG bytes of a UV layout.
+
+    uv (m, 3, 2) per-corner UVs; face_values (m,) per-face distortion (NaN = not measured).
+    """
+    from PIL import Image, ImageDraw
+
+    R = int(resolution)
+    origin, scale = layout_transform(uv, R, margin=0.02)
+    px = (uv - origin) * scale
+    ids = face_id_image(px, R)[::-1]  # image rows go down, UV v goes up
+    rgb = np.empty((R, R, 3), dtype=np.uint8)
+    rgb[:] = _BACKGROUND
+    covered = ids >= 0
+    vals = face_values[ids[covered]] / vmax
+    colours = colormap(vals)
+    colours[np.isnan(vals)] = _UNMEASURED
+    rgb[covered] = colours
+    legend_h = max(40, R // 16)
+    img = Image.new("RGB", (R, R + legend_h), _BACKGROUND)
+    img.paste(Image.fromarray(rgb), (0, 0))
+    draw = ImageDraw.Draw(img)
+    seg = _uv_boundary_segments(uv)
+    if len(seg):
+        p = (seg - origin) * scale
+        p[..., 1] = R - p[..., 1]
+        for (x0, y0), (x1, y1) in p.tolist():
+            draw.line([(x0, y0), (x1, y1)], fill=(235, 235, 235), width=1)
+    # legend: colour bar 0 .. vmax and a caption
+    bar_w = R // 3
+    bar = colormap(np.linspace(0, 1, bar_w))
+    bar_img = Image.fromarray(np.repeat(bar[None], legend_h // 3, axis=0))
+    y0 = R + legend_h // 6
+    img.paste(bar_img, (8, y0))
+    font = _font(max(10, legend_h // 4))
+    draw.text((8, y0 + legend_h // 3 + 1), "0", fill=(220, 220, 220), font=font)
+    draw.text((8 + bar_w - 40, y0 + legend_h // 3 + 1), f">={vmax:g}", fill=(220, 220, 220), font=font)
+    text = "distortion |s1^2 - s2^2| per face" + (f"   {caption}" if caption else "")
+    draw.text((bar_w + 24, y0), text, fill=(230, 230, 230), font=font)
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", optimize=False)
+    return buf.getvalue()
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1
+        return ImageFont.load_default()
+
+
+def write_uv_preview(path, uv, face_values, **kwargs) -> None:
+    atomic_write_bytes(path, render_uv_preview(uv, face_values, **kwargs))

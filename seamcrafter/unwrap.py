@@ -1,0 +1,666 @@
+"""From seams to a UV map: cut, make every island a disk, flatten, pack.
+
+``unwrap(V, F, seam_edges)`` is the whole stage:
+
+1. **cut** the mesh along the seam edges; non-manifold edges and edges whose two faces disagree
+   about orientation are cut too (no flattening can keep them), and faces degenerate in 3D are
+   attached to one neighbouring island so they never glue two flat pieces together;
+2. **make disks**: an island that is closed (no boundary) or has handles (genus > 0) can't be
+   flattened; it gets a minimal cut graph (dual spanning tree, pruned), or for a closed sphere
+   the shortest path between two far-apart vertices. Islands with holes are left as they are;
+3. **flatten** each island: LSCM (two pinned boundary vertices far apart), then ARAP from that
+   start; if faces flip, fall back to LSCM alone, then to Tutte + SLIM (flip-free by
+   construction on a disk). Mirrored results are mirrored back;
+4. **pack**: each island scaled so its UV area equals its 3D area (uniform texel density),
+   rotated to its smallest bounding rectangle, shelf-packed, and the whole layout fitted to
+   the unit square with a gap between islands.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
+from .metrics import face_geometry
+from .pack import pack_islands
+from .topology import (
+    _components,
+    cut_wedges,
+    edge_lookup,
+    edge_topology,
+    face_components,
+    orientation_consistent,
+)
+
+
+@dataclass
+class UnwrapOptions:
+    arap_iterations: int = 20
+    slim_iterations: int = 20
+    gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
+    max_split_rounds: int = 6  # rounds of splitting islands that flip or overlap themselves
+    overlap_resolution: int = 4096  # grid on which self-overlap is looked for
+
+
+@dataclass
+class UnwrapReport:
+    islands: int = 0
+    seam_edges: int = 0
+    extra_cut_edges: int = 0  # edges cut beyond the given seams to make islands disks
+    closed_islands_cut: int = 0
+    handle_islands_cut: int = 0
+    nonmanifold_edges_cut: int = 0
+    orientation_edges_cut: int = 0
+    flip_fallbacks: int = 0  # islands where ARAP flipped faces and a fallback was used
+    split_islands: int = 0  # islands split because every flattening flipped or overlapped
+    notes: list[str] = field(default_factory=list)
+    seconds: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        from dataclasses import asdict
+
+        return asdict(self)
+
+
+def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None):
+    """Cut a mesh along seams and compute a packed, flip-free UV map.
+
+    V (n, 3) float64, F (m, 3) int64, seam_edges (s, 2) vertex pairs that are edges of F.
+    Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, UnwrapReport, extra_cuts (c, 2)).
+    Raises ValueError if a seam edge is not an edge of the mesh.
+    """
+    opt = options or UnwrapOptions()
+    rep = UnwrapReport()
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    t0 = time.perf_counter()
+
+    topo = edge_topology(F)
+    seam_edges = np.asarray(seam_edges, dtype=np.int64).reshape(-1, 2)
+    ids = edge_lookup(topo.E, len(V))(seam_edges)
+    if (ids < 0).any():
+        raise ValueError(f"{int((ids < 0).sum())} seam edges are not edges of the mesh")
+    joined = np.ones(topo.n_edges, dtype=bool)
+    joined[ids] = False
+    rep.seam_edges = int(len(np.unique(ids)))
+    nonmanifold = topo.face_count > 2
+    inconsistent = (topo.face_count == 2) & ~orientation_consistent(F, topo)
+    rep.nonmanifold_edges_cut = int((nonmanifold & joined).sum())
+    rep.orientation_edges_cut = int((inconsistent & joined).sum())
+    joined &= topo.face_count == 2
+    joined &= ~inconsistent
+
+    geo = face_geometry(V, F)
+    joined = _attach_degenerate_faces(m, topo, joined, geo.degenerate)
+    n_isl, island = face_components(m, topo, joined)
+    rep.seconds["cut"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    extra = _make_disks(V, F, topo, joined, island, n_isl, rep)
+    rep.extra_cut_edges = int(len(extra))
+    n_wedges, wedge_of_corner = cut_wedges(F, topo, joined)
+    wedge_vertex = np.empty(n_wedges, dtype=np.int64)
+    wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
+    rep.seconds["disks"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    order = np.argsort(island, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(np.bincount(island, minlength=n_isl))])
+    pieces = [order[bounds[i] : bounds[i + 1]] for i in range(n_isl)]
+    flat = [_flatten_piece(V, faces, wedge_of_corner, wedge_vertex, geo.degenerate, opt) for faces in pieces]
+    rep.flip_fallbacks = sum(int(x[3]) for x in flat)
+    rep.seconds["flatten"] = time.perf_counter() - t
+
+    # Islands that still flip or overlap themselves are split between the offending faces and
+    # flattened again. Self-overlap is a property of an island alone, so each round checks only
+    # the pieces made in the round before, packed on their own.
+    t = time.perf_counter()
+    unchecked = list(range(len(flat)))
+    for _round in range(opt.max_split_rounds + 1):
+        if not unchecked:
+            break
+        group = [flat[i] for i in unchecked]
+        bad = _bad_pieces(group, geo.area, m, opt)
+        bad = {unchecked[i]: seeds for i, seeds in bad.items() if len(flat[unchecked[i]][0]) > 1}
+        if not bad:
+            break
+        if _round == opt.max_split_rounds:
+            rep.notes.append(f"{len(bad)} islands still flip or overlap after {opt.max_split_rounds} rounds of splitting")
+            break
+        new_parts = []
+        for i, seeds in bad.items():
+            new_parts.extend(_split_faces(V, F, flat[i][0], topo, joined, seeds))
+        rep.split_islands += len(bad)
+        _, wedge_of_corner = cut_wedges(F, topo, joined)
+        wedge_vertex = np.empty(wedge_of_corner.max() + 1, dtype=np.int64)
+        wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
+        flat = [x for i, x in enumerate(flat) if i not in bad]
+        unchecked = list(range(len(flat), len(flat) + len(new_parts)))
+        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, geo.degenerate, opt) for f in new_parts]
+    rep.seconds["repair"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    placed = pack_islands([(uv_l, Fl, geo.area[faces]) for faces, Fl, uv_l, _, _ in flat], gap=opt.gap)
+    corner_uv = np.empty((m, 3, 2))
+    for (faces, Fl, _, _, _), uv_p in zip(flat, placed):
+        corner_uv[faces] = uv_p[Fl]
+    rep.seconds["pack"] = time.perf_counter() - t
+    n_isl = len(flat)
+    rep.islands = int(n_isl)
+    rep.seconds["total"] = time.perf_counter() - t0
+    return corner_uv, rep, extra
+
+
+# ----------------------------------------------------------------------------------------------
+# cutting helpers
+# ----------------------------------------------------------------------------------------------
+
+
+def _attach_degenerate_faces(m, topo, joined, degenerate):
+    """Give each face degenerate in 3D to exactly one neighbouring flat piece.
+
+    Islands are grown from the non-degenerate faces; a degenerate face joins the island that
+    reaches it first. Edges between different islands are then cut, so no chain of zero-area
+    faces can glue two pieces that have to be flattened separately.
+    """
+    if not degenerate.any():
+        return joined
+    two, c1, c2 = topo.manifold_pairs()
+    f1, f2 = c1 // 3, c2 // 3
+    ok = joined[two]
+    f1, f2, e_ids = f1[ok], f2[ok], two[ok]
+    good = ~degenerate[f1] & ~degenerate[f2]
+    n, lab = _components(m, f1[good], f2[good])
+    label = np.where(degenerate, -1, lab)
+    while True:  # multi-source BFS, one ring per round
+        a_set, b_set = label[f1] >= 0, label[f2] >= 0
+        grow_b = a_set & ~b_set
+        grow_a = b_set & ~a_set
+        if not (grow_a.any() or grow_b.any()):
+            break
+        label[f2[grow_b]] = label[f1[grow_b]]
+        label[f1[grow_a]] = label[f2[grow_a]]
+    lone = label < 0  # degenerate faces with no flat neighbour: islands of their own
+    if lone.any():
+        sel = lone[f1] & lone[f2]
+        _, lab2 = _components(m, f1[sel], f2[sel])
+        label[lone] = n + lab2[lone]
+    joined = joined.copy()
+    joined[e_ids[label[f1] != label[f2]]] = False
+    return joined
+
+
+def _make_disks(V, F, topo, joined, island, n_isl, rep):
+    """Cut islands that are closed or have handles until each is a disk (holes allowed).
+
+    Updates ``joined`` in place; returns the extra cut edges (c, 2) as vertex pairs.
+    """
+    m = len(F)
+    _, wedge_of_corner = cut_wedges(F, topo, joined)
+    Fw = wedge_of_corner
+    wt = edge_topology(Fw)
+    e_island = island[wt.order[wt.start[:-1]] // 3]
+    n_faces = np.bincount(island, minlength=n_isl)
+    n_edges = np.bincount(e_island, minlength=n_isl)
+    w_island = np.empty(Fw.max() + 1, dtype=np.int64)
+    w_island[Fw.reshape(-1)] = np.repeat(island, 3)
+    n_verts = np.bincount(w_island, minlength=n_isl)
+    bnd = wt.E[wt.face_count == 1]
+    loops = np.zeros(n_isl, dtype=np.int64)
+    if len(bnd):
+        bv = np.unique(bnd)
+        r = np.searchsorted(bv, bnd)
+        _, loop_lab = _components(len(bv), r[:, 0], r[:, 1])
+        first_v = np.zeros(loop_lab.max() + 1, dtype=np.int64)
+        first_v[loop_lab] = bv
+        loops = np.bincount(w_island[first_v], minlength=n_isl)
+    chi = n_verts - n_edges + n_faces
+    genus = (2 - chi - loops) // 2
+    need = np.flatnonzero((loops == 0) | (genus > 0))
+    if len(need) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    find = edge_lookup(topo.E, len(V))
+    extra = []
+    faces_of = np.argsort(island, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(n_faces)])
+    for i in need:
+        faces = faces_of[bounds[i] : bounds[i + 1]]
+        w_local, Fl = np.unique(Fw[faces], return_inverse=True)
+        Fl = Fl.reshape(-1, 3)
+        if loops[i] == 0 and genus[i] == 0:
+            cut = _sphere_cut(V[_wedge_vertices(F, Fw, w_local)], Fl)
+            rep.closed_islands_cut += 1
+        else:
+            cut = _cut_graph(Fl)
+            rep.handle_islands_cut += int(genus[i] > 0)
+            rep.closed_islands_cut += int(loops[i] == 0 and genus[i] > 0)
+        if len(cut):
+            vert = _wedge_vertices(F, Fw, w_local)
+            pairs = vert[cut]
+            extra.append(pairs)
+    if not extra:
+        return np.zeros((0, 2), dtype=np.int64)
+    extra = np.concatenate(extra)
+    joined[find(extra)] = False
+    return extra
+
+
+def _wedge_vertices(F, Fw, w_local):
+    wv = np.empty(Fw.max() + 1, dtype=np.int64)
+    wv[Fw.reshape(-1)] = F.reshape(-1)
+    return wv[w_local]
+
+
+def _sphere_cut(Vl, Fl):
+    """A closed genus-0 island: cut the shortest path between two far-apart vertices."""
+    t = edge_topology(Fl)
+    E = t.E
+    w = np.linalg.norm(Vl[E[:, 0]] - Vl[E[:, 1]], axis=1) + 1e-12
+    n = len(Vl)
+    G = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))), shape=(n, n)).tocsr()
+    d0 = dijkstra(G, indices=0)
+    a = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
+    da, pred = dijkstra(G, indices=a, return_predecessors=True)
+    b = int(np.argmax(np.where(np.isfinite(da), da, -1)))
+    path = [b]
+    while path[-1] != a and pred[path[-1]] >= 0:
+        path.append(int(pred[path[-1]]))
+    p = np.array(path)
+    return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def _cut_graph(Fl):
+    """Minimal cut graph of a manifold island: edges (c, 2) (local vertex pairs) not already on
+    the boundary whose removal leaves a topological disk.
+
+    Dual spanning tree by BFS over faces; the primal edges it does not cross, pruned of
+    dangling branches, form the cut graph (boundary loops, plus one loop per handle generator,
+    plus paths joining the boundary loops).
+    """
+    t = edge_topology(Fl)
+    m = len(Fl)
+    two, c1, c2 = t.manifold_pairs()
+    f1, f2 = c1 // 3, c2 // 3
+    adj = sp.coo_matrix((np.arange(1, len(two) + 1), (f1, f2)), shape=(m, m))
+    adj = (adj + adj.T).tocsr()
+    from scipy.sparse.csgraph import breadth_first_order
+
+    _, pred = breadth_first_order(adj, 0, directed=False, return_predecessors=True)
+    # an edge is crossed by the dual tree when it joins a face to its BFS parent (a face pair
+    # shares at most one edge in a manifold mesh, so each tree link crosses exactly one edge)
+    crossed = np.zeros(t.n_edges, dtype=bool)
+    link = (pred[f1] == f2) | (pred[f2] == f1)
+    _, first = np.unique(np.stack([np.minimum(f1, f2), np.maximum(f1, f2)], 1)[link], axis=0, return_index=True)
+    crossed[two[link][first]] = True
+    keep = ~crossed
+    E = t.E
+    deg = np.bincount(E[keep].reshape(-1), minlength=Fl.max() + 1)
+    inc = [[] for _ in range(len(deg))]
+    for e in np.flatnonzero(keep).tolist():
+        inc[E[e, 0]].append(e)
+        inc[E[e, 1]].append(e)
+    stack = [v for v in range(len(deg)) if deg[v] == 1]
+    while stack:
+        v = stack.pop()
+        if deg[v] != 1:
+            continue
+        for e in inc[v]:
+            if keep[e]:
+                keep[e] = False
+                u = E[e, 0] if E[e, 1] == v else E[e, 1]
+                deg[v] -= 1
+                deg[u] -= 1
+                if deg[u] == 1:
+                    stack.append(u)
+                break
+    boundary = t.face_count == 1
+    return E[keep & ~boundary]
+
+
+# ----------------------------------------------------------------------------------------------
+# flattening
+# ----------------------------------------------------------------------------------------------
+
+
+def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt):
+    """Flatten the island made of ``faces``: returns (faces, Fl, uv_l, used_fallback, n_flipped)."""
+    w_local, Fl = np.unique(wedge_of_corner[faces], return_inverse=True)
+    Fl = Fl.reshape(-1, 3)
+    Vl = V[wedge_vertex[w_local]]
+    uv_l, fell_back = _flatten_island(Vl, Fl, degenerate[faces], opt)
+    solid = Fl[~degenerate[faces]]
+    flipped = _n_flipped(uv_l, solid) if len(solid) else 0
+    return faces, Fl, uv_l, fell_back, flipped
+
+
+def _bad_pieces(group, area, m, opt):
+    """{index in group: (face, other face or None)} for pieces that flip or overlap themselves."""
+    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _, _ in group], gap=opt.gap, rotate=False)
+    faces_all = np.concatenate([x[0] for x in group])
+    corner_uv = np.concatenate([uv_p[x[1]] for x, uv_p in zip(group, placed)])
+    sub = [(np.arange(len(x[0])) + off,) for x, off in zip(group, np.cumsum([0] + [len(x[0]) for x in group])[:-1])]
+    found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution)
+    bad = {i: (int(faces_all[fa]), None if fb is None else int(faces_all[fb])) for i, (fa, fb) in found.items()}
+    for i, (faces, Fl, uv_l, _, n_flipped) in enumerate(group):
+        if n_flipped and i not in bad:
+            s = _signed_areas(uv_l, Fl)
+            s = s if s.sum() >= 0 else -s
+            bad[i] = (int(faces[int(np.argmin(s))]), None)
+    return bad
+
+
+def _overlapping_pieces(corner_uv, flat, resolution):
+    """Pieces with a triangle that shares a pixel centre with another triangle.
+
+    Returns {piece index: (face, other face or None)}: two faces of the piece that overlap.
+
+    Works on the rasteriser's row spans: sorted by (row, first column), a span overlaps an
+    earlier one of its row iff it starts before the furthest end seen so far in that row.
+    """
+    from .raster import layout_transform, spans
+
+    piece_of_face = np.empty(len(corner_uv), dtype=np.int64)
+    for i, x in enumerate(flat):
+        piece_of_face[x[0]] = i
+    origin, scale = layout_transform(corner_uv, resolution)
+    chunks = list(spans((corner_uv - origin) * scale, resolution))
+    if not chunks:
+        return {}
+    tri, row, c0, c1 = (np.concatenate(x) for x in zip(*chunks))
+    order = np.lexsort((c0, row))
+    tri, row, c0, c1 = tri[order], row[order], c0[order], c1[order]
+    n = len(tri)
+    stride = resolution + 1
+    # running max of (row, end) with the index of the span that reached it
+    key = (row * stride + c1) * n + np.arange(n)
+    run = np.maximum.accumulate(key)
+    prev = np.empty(n, dtype=np.int64)
+    prev[0] = -1
+    prev[1:] = run[:-1]
+    hit = (prev >= 0) & (prev // n > row * stride + c0)
+    a, b = tri[hit], tri[prev[hit] % n]
+    out = {}
+    for fa, fb in zip(a.tolist(), b.tolist()):
+        pa, pb = int(piece_of_face[fa]), int(piece_of_face[fb])
+        if pa == pb:  # one island over itself: split between the two faces
+            out.setdefault(pa, (fa, fb))
+        else:  # (packing keeps islands apart, so this is only a safety net)
+            out.setdefault(pa, (fa, None))
+            out.setdefault(pb, (fb, None))
+    return out
+
+
+def _split_faces(V, F, faces, topo, joined, seeds=(None, None)):
+    """Split an island in two by growing regions from two seed faces (graph distance over face
+    centroids); cuts the edges between the parts in ``joined``. Returns the parts' face sets.
+
+    seeds: global face ids; a missing second seed is the face farthest from the first, a
+    missing first seed the face farthest from an arbitrary one."""
+    from scipy.sparse.csgraph import dijkstra as _dijkstra
+
+    m = len(F)
+    local = np.full(m, -1, dtype=np.int64)
+    local[faces] = np.arange(len(faces))
+    two, c1, c2 = topo.manifold_pairs()
+    f1, f2 = c1 // 3, c2 // 3
+    sel = joined[two] & (local[f1] >= 0) & (local[f2] >= 0)
+    a, b, e_ids = local[f1[sel]], local[f2[sel]], two[sel]
+    cen = V[F[faces]].mean(axis=1)
+    w = np.linalg.norm(cen[a] - cen[b], axis=1) + 1e-12
+    n = len(faces)
+    G = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n, n)).tocsr()
+    if seeds[0] is None:
+        d0 = _dijkstra(G, indices=0)
+        s0 = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
+    else:
+        s0 = int(local[seeds[0]])
+    d1 = _dijkstra(G, indices=s0)
+    if seeds[1] is None or local[seeds[1]] == s0:
+        s1 = int(np.argmax(np.where(np.isfinite(d1), d1, -1)))
+    else:
+        s1 = int(local[seeds[1]])
+    if s1 == s0:
+        s1 = (s0 + 1) % n
+    d2 = _dijkstra(G, indices=s1)
+    d1 = np.where(np.isfinite(d1), d1, np.inf)
+    side = d2 < d1  # True: closer to s1
+    side[s0], side[s1] = False, True
+    joined[e_ids[side[a] != side[b]]] = False
+    # ties in distance can leave a half in several pieces: return connected parts
+    same = side[a] == side[b]
+    k, lab = _components(n, a[same], b[same])
+    order = np.argsort(lab, kind="stable")
+    cuts = np.cumsum(np.bincount(lab, minlength=k))[:-1]
+    return [faces[p] for p in np.split(order, cuts)]
+
+
+def _signed_areas(uv, F):
+    a = uv[F[:, 1]] - uv[F[:, 0]]
+    b = uv[F[:, 2]] - uv[F[:, 0]]
+    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def _n_flipped(uv, F):
+    s = _signed_areas(uv, F)
+    if not np.isfinite(s).all():
+        return len(F)
+    sign = 1.0 if s.sum() >= 0 else -1.0
+    return int((s * sign <= 0).sum())
+
+
+def _isometric_triangle(Vl, tri):
+    p0, p1, p2 = Vl[tri]
+    e1, e2 = p1 - p0, p2 - p0
+    l1 = np.linalg.norm(e1)
+    x = e2 @ e1 / l1 if l1 > 0 else 0.0
+    y = np.linalg.norm(np.cross(e1, e2)) / l1 if l1 > 0 else 0.0
+    return np.array([[0.0, 0.0], [l1, 0.0], [x, y]])
+
+
+def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions):
+    """UVs (w, 2) for one island's local vertices, oriented counter-clockwise.
+
+    Vl (w, 3), Fl (f, 3) local indices, degenerate (f,) faces degenerate in 3D (they are left
+    out of the solve; their vertices are placed afterwards). Returns (uv, used_fallback).
+    """
+    uv = np.full((len(Vl), 2), np.nan)
+    solid = Fl[~degenerate]
+    if len(solid) == 0:
+        # an island made only of degenerate faces: lay its points along its longest direction
+        c = Vl - Vl.mean(axis=0)
+        d = np.linalg.svd(c, full_matrices=False)[2][0] if len(Vl) > 1 else np.zeros(3)
+        uv[:, 0] = c @ d
+        uv[:, 1] = 0.0
+        return uv, False
+    used, Fs = np.unique(solid, return_inverse=True)
+    Fs = Fs.reshape(-1, 3)
+    Vs = Vl[used]
+    fell_back = False
+    if len(Fs) == 1:
+        uvs = _isometric_triangle(Vs, Fs[0])
+    else:
+        uvs, fell_back = _flatten_solid(Vs, Fs, opt)
+    uv[used] = uvs
+    if len(used) < len(Vl):
+        _place_leftovers(Vl, Fl, uv)
+    return uv, fell_back
+
+
+def _flatten_solid(Vs, Fs, opt: UnwrapOptions):
+    import igl
+
+    planar = _planar_layout(Vs, Fs)
+    if planar is not None:
+        return planar, False
+    lscm = _lscm(Vs, Fs)
+    best = lscm
+    if lscm is not None and opt.arap_iterations > 0:
+        arap = _arap(Vs, Fs, lscm, opt.arap_iterations)
+        if arap is not None and _n_flipped(arap, Fs) == 0:
+            return _orient(arap, Fs), False
+        if _n_flipped(lscm, Fs) == 0:
+            return _orient(lscm, Fs), True
+    elif lscm is not None and _n_flipped(lscm, Fs) == 0:
+        return _orient(lscm, Fs), False
+    # Tutte's embedding is flip-free on a disk; SLIM then lowers distortion keeping it so.
+    tutte = _tutte(Vs, Fs)
+    if tutte is not None:
+        try:
+            sd = igl.slim_precompute(
+                np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)), np.asfortranarray(tutte),
+                igl.MappingEnergyType.SYMMETRIC_DIRICHLET, np.zeros(0, dtype=np.int32), np.zeros((0, 2)), 0.0,
+            )
+            slim = np.asarray(igl.slim_solve(sd, opt.slim_iterations))[:, :2]
+            if np.isfinite(slim).all() and _n_flipped(slim, Fs) == 0:
+                return _orient(slim, Fs), True
+        except Exception:
+            pass
+        if _n_flipped(tutte, Fs) == 0:
+            return _orient(tutte, Fs), True
+    if best is None:
+        best = tutte if tutte is not None else _planar_projection(Vs)
+    return _orient(best, Fs), True
+
+
+def _planar_layout(Vs, Fs, cos_tol: float = 1e-7):
+    """Exact isometric layout of a flat island (all normals within ~0.03 deg): its projection
+    onto its own plane. None if the island is not flat or the projection folds."""
+    n = np.cross(Vs[Fs[:, 1]] - Vs[Fs[:, 0]], Vs[Fs[:, 2]] - Vs[Fs[:, 0]])
+    total = n.sum(axis=0)
+    norm = np.linalg.norm(total)
+    lengths = np.linalg.norm(n, axis=1)
+    if norm <= 0 or (lengths <= 0).any():
+        return None
+    axis = total / norm
+    if ((n @ axis) / lengths < 1.0 - cos_tol).any():
+        return None
+    helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
+    u = np.cross(axis, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    uv = np.stack([Vs @ u, Vs @ v], axis=1)
+    return uv if _n_flipped(uv, Fs) == 0 and _signed_areas(uv, Fs).sum() > 0 else None
+
+
+def _lscm(Vs, Fs):
+    import igl
+
+    b = _far_boundary_pair(Vs, Fs)
+    d = float(np.linalg.norm(Vs[b[0]] - Vs[b[1]])) or 1.0
+    try:
+        uv, _ = igl.lscm(Vs, Fs, b, np.array([[0.0, 0.0], [d, 0.0]]))
+    except Exception:
+        return None
+    uv = np.asarray(uv)
+    if uv.shape != (len(Vs), 2) or not np.isfinite(uv).all() or np.abs(_signed_areas(uv, Fs)).sum() <= 0:
+        return None
+    return uv
+
+
+def _arap(Vs, Fs, uv0, iterations):
+    import igl
+
+    try:
+        data = igl.ARAPData()
+        data.with_dynamics = True
+        data.max_iter = int(iterations)
+        igl.arap_precomputation(Vs, Fs, 2, np.zeros(0, dtype=np.int32), data)
+        uv = np.asarray(igl.arap_solve(np.zeros((0, 2)), data, np.ascontiguousarray(uv0)))
+    except Exception:
+        return None
+    if uv.shape != uv0.shape or not np.isfinite(uv).all():
+        return None
+    return uv
+
+
+def _far_boundary_pair(Vs, Fs):
+    t = edge_topology(Fs)
+    bv = np.unique(t.E[t.face_count == 1])
+    if len(bv) < 2:
+        bv = np.arange(len(Vs))
+    a = bv[np.argmin(Vs[bv, 0] + Vs[bv, 1] + Vs[bv, 2])]
+    b = bv[np.argmax(np.linalg.norm(Vs[bv] - Vs[a], axis=1))]
+    if a == b:
+        b = bv[0] if bv[0] != a else bv[-1]
+    return np.array([a, b], dtype=np.int64)
+
+
+def _tutte(Vs, Fs):
+    """Uniform-weight Tutte embedding with the longest boundary loop on a circle."""
+    import igl
+
+    loop = np.asarray(igl.boundary_loop(Fs))
+    if len(loop) < 3:
+        return None
+    n = len(Vs)
+    seg = np.linalg.norm(Vs[np.roll(loop, -1)] - Vs[loop], axis=1)
+    ang = 2 * np.pi * np.concatenate([[0], np.cumsum(seg)[:-1]]) / max(seg.sum(), 1e-300)
+    r = np.sqrt(max(float(np.abs(face_geometry(Vs, Fs).area).sum()), 1e-300) / np.pi)
+    fixed = np.zeros(n, dtype=bool)
+    fixed[loop] = True
+    uv = np.zeros((n, 2))
+    uv[loop] = r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    t = edge_topology(Fs)
+    E = t.E
+    A = sp.coo_matrix((np.ones(2 * len(E)), (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))), shape=(n, n)).tocsr()
+    L = sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A
+    free = np.flatnonzero(~fixed)
+    if len(free):
+        from scipy.sparse.linalg import spsolve
+
+        Lff = L[free][:, free].tocsc()
+        rhs = -(L[free][:, loop] @ uv[loop])
+        try:
+            sol = spsolve(Lff, rhs)
+        except Exception:
+            return None
+        uv[free] = np.asarray(sol).reshape(-1, 2)
+    if not np.isfinite(uv).all():
+        return None
+    return uv
+
+
+def _planar_projection(Vs):
+    c = Vs - Vs.mean(axis=0)
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    return c @ vt[:2].T
+
+
+def _orient(uv, F):
+    """Mirror a layout whose total signed area is negative (no mirrored islands)."""
+    if _signed_areas(uv, F).sum() < 0:
+        uv = uv.copy()
+        uv[:, 0] *= -1
+    return uv
+
+
+def _place_leftovers(Vl, Fl, uv):
+    """Place vertices used only by degenerate faces, on the segment of their face's others."""
+    for _ in range(len(Vl)):
+        missing = np.isnan(uv[:, 0])
+        if not missing.any():
+            return
+        progress = False
+        for f in Fl[missing[Fl].any(axis=1)]:
+            known = [v for v in f if not np.isnan(uv[v, 0])]
+            unknown = [v for v in f if np.isnan(uv[v, 0])]
+            if len(known) == 2:
+                a, b = known
+                ab = Vl[b] - Vl[a]
+                den = float(ab @ ab)
+                for v in unknown:
+                    s = float((Vl[v] - Vl[a]) @ ab / den) if den > 0 else 0.0
+                    uv[v] = uv[a] + s * (uv[b] - uv[a])
+                progress = True
+            elif len(known) == 1:
+                for v in unknown:
+                    uv[v] = uv[known[0]]
+                progress = True
+        if not progress:
+            uv[missing] = 0.0
+            return
