@@ -143,7 +143,8 @@ def uv_seam_edges(F: np.ndarray, uv: np.ndarray, topo: EdgeTopology | None = Non
     """Artist seams: edges (k, 2) where the UV is discontinuous, plus open boundary edges.
 
     An edge is a seam when its faces don't all agree about the UVs of its two endpoints, or when
-    it has a single face. Faces without UV take no part (an edge with no UV faces is no seam).
+    it has a single face; a non-manifold edge whose faces agree in pairs is no seam (each pair
+    is a sheet continuous in UV). Faces without UV take no part (an edge with no UV faces is no seam).
     """
     topo = topo or edge_topology(F)
     return topo.E[uv_seam_mask(F, uv, topo)]
@@ -173,7 +174,14 @@ def uv_seam_mask(F, uv, topo: EdgeTopology) -> np.ndarray:
     new_key = ~same_as_prev  # start of a distinct (edge, key) run
     n_keys = np.bincount(e_sorted, weights=new_key, minlength=topo.n_edges)
     n_uv_corners = np.bincount(e_sel, minlength=topo.n_edges)
-    return (n_uv_corners >= 1) & ((n_keys > 1) | (n_uv_corners == 1))
+    seam = (n_uv_corners >= 1) & ((n_keys > 1) | (n_uv_corners == 1))
+    # A non-manifold edge whose faces agree in pairs (two sheets, each continuous in UV) is no
+    # seam: each sheet is continuous across it. Any other grouping is.
+    run_id = np.cumsum(new_key) - 1
+    run_size = np.bincount(run_id)
+    odd_run = np.bincount(e_sorted[new_key], weights=(run_size != 2), minlength=topo.n_edges) > 0
+    sheets = (n_uv_corners > 2) & ~odd_run
+    return seam & ~sheets
 
 
 # ----------------------------------------------------------------------------------------------
@@ -195,31 +203,111 @@ def _next_corner(c: np.ndarray) -> np.ndarray:
     return c - c % 3 + (c % 3 + 1) % 3
 
 
-def cut_wedges(F: np.ndarray, topo: EdgeTopology, joined: np.ndarray):
+@dataclass
+class Links:
+    """Pairs of face corners glued across an edge: the connectivity a flattening may keep.
+
+    edge (L,) edge id; a, b (L,) corner ids (f * 3 + c) owning the half-edges x->y and y->x.
+    Every corner appears in at most one link, so the surface they describe is manifold.
+    """
+
+    edge: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+
+
+def face_links(V: np.ndarray, F: np.ndarray, topo: EdgeTopology) -> Links:
+    """Links across two-face edges traversed in opposite directions, plus, on non-manifold
+    edges, faces paired into sheets: greedily the pair of opposite-direction faces closest to
+    flat (dihedral angle nearest 180 deg) first. Exact duplicate faces thus form their own sheet
+    instead of gluing onto the one they copy."""
+    F = np.asarray(F, dtype=np.int64)
+    Ff = F.reshape(-1)
+    two, c1, c2 = topo.manifold_pairs()
+    ok = Ff[c1] != Ff[c2]
+    edges, ca, cb = [two[ok]], [c1[ok]], [c2[ok]]
+    nm = np.flatnonzero(topo.face_count > 2)
+    if len(nm):
+        V = np.asarray(V, dtype=np.float64)
+        pe, pa, pb = [], [], []
+        for e in nm.tolist():
+            cs = topo.order[topo.start[e] : topo.start[e + 1]]
+            lo, hi = topo.E[e]
+            d = V[hi] - V[lo]
+            dn = np.linalg.norm(d)
+            if dn == 0:
+                continue
+            d = d / dn
+            helper = np.eye(3)[int(np.argmin(np.abs(d)))]
+            x = np.cross(d, helper)
+            x /= np.linalg.norm(x)
+            y = np.cross(d, x)
+            third = F[cs // 3, (cs % 3 + 2) % 3]
+            w = V[third] - V[lo]
+            theta = np.arctan2(w @ y, w @ x)
+            forward = Ff[cs] == lo  # half-edge lo -> hi
+            i, j = np.nonzero(forward[:, None] & ~forward[None, :])
+            if len(i) == 0:
+                continue
+            gap = np.abs((theta[i] - theta[j] + np.pi) % (2 * np.pi) - np.pi)  # in [0, pi]
+            used = set()
+            for k in np.argsort(np.pi - gap, kind="stable").tolist():
+                if i[k] in used or j[k] in used:
+                    continue
+                used.add(i[k])
+                used.add(j[k])
+                pe.append(e)
+                pa.append(int(cs[i[k]]))
+                pb.append(int(cs[j[k]]))
+        if pe:
+            edges.append(np.array(pe, dtype=np.int64))
+            ca.append(np.array(pa, dtype=np.int64))
+            cb.append(np.array(pb, dtype=np.int64))
+    return Links(np.concatenate(edges), np.concatenate(ca), np.concatenate(cb))
+
+
+def _as_links(F, topo_or_links) -> Links:
+    if isinstance(topo_or_links, Links):
+        return topo_or_links
+    two, c1, c2 = topo_or_links.manifold_pairs()
+    Ff = np.asarray(F).reshape(-1)
+    ok = Ff[c1] != Ff[c2]
+    return Links(two[ok], c1[ok], c2[ok])
+
+
+def cut_wedges(F: np.ndarray, links, joined: np.ndarray):
     """Split vertices along every edge that is not ``joined``.
 
-    joined (k,) bool: edges across which the surface stays connected; only two-face,
-    consistently oriented edges may be joined (others are ignored, i.e. always cut).
+    links: :class:`Links` (or an EdgeTopology, meaning its consistently oriented two-face
+    edges); joined (k,) bool per edge: links across joined edges keep the surface connected.
     Returns (n_wedges, wedge_of_corner (m, 3)): corners of one vertex that stay connected
-    through joined edges around it share a wedge -- the vertices of the cut mesh.
+    through joined links around it share a wedge -- the vertices of the cut mesh.
     """
     m = len(F)
-    two, c1, c2 = topo.manifold_pairs()
-    Ff = F.reshape(-1)
-    ok = joined[two] & (Ff[c1] != Ff[c2])
-    c1, c2 = c1[ok], c2[ok]
-    # c1 owns a->b, c2 owns b->a: a's corner in face 1 is c1, in face 2 it's next(c2)
+    L = _as_links(F, links)
+    ok = joined[L.edge]
+    c1, c2 = L.a[ok], L.b[ok]
+    # c1 owns x->y, c2 owns y->x: x's corner in face 1 is c1, in face 2 it's next(c2)
     i = np.concatenate([c1, _next_corner(c1)])
     j = np.concatenate([_next_corner(c2), c2])
     n, labels = _components(3 * m, i, j)
     return n, labels.reshape(m, 3)
 
 
-def face_components(m: int, topo: EdgeTopology, joined: np.ndarray):
-    """Components of faces connected through ``joined`` two-face edges. Returns (n, labels (m,))."""
-    two, c1, c2 = topo.manifold_pairs()
-    ok = joined[two]
-    return _components(m, c1[ok] // 3, c2[ok] // 3)
+def face_components(m: int, links, joined: np.ndarray, F: np.ndarray | None = None):
+    """Components of faces connected through links across ``joined`` edges. Returns (n, labels (m,)).
+
+    links: :class:`Links`, or an EdgeTopology (then F is needed to drop inconsistent edges;
+    without F all two-face edges count)."""
+    if isinstance(links, Links):
+        L = links
+    elif F is not None:
+        L = _as_links(F, links)
+    else:
+        two, c1, c2 = links.manifold_pairs()
+        L = Links(two, c1, c2)
+    ok = joined[L.edge]
+    return _components(m, L.a[ok] // 3, L.b[ok] // 3)
 
 
 def boundary_loops(Fw: np.ndarray) -> int:

@@ -2,9 +2,10 @@
 
 ``unwrap(V, F, seam_edges)`` is the whole stage:
 
-1. **cut** the mesh along the seam edges; non-manifold edges and edges whose two faces disagree
-   about orientation are cut too (no flattening can keep them), and faces degenerate in 3D are
-   attached to one neighbouring island so they never glue two flat pieces together;
+1. **cut** the mesh along the seam edges; faces meeting at a non-manifold edge are paired into
+   sheets (flattest opposite-direction pairs first), edges whose two faces disagree about
+   orientation are cut (no flattening can keep them), and faces degenerate in 3D are attached
+   to one neighbouring island so they never glue two flat pieces together;
 2. **make disks**: an island that is closed (no boundary) or has handles (genus > 0) can't be
    flattened; it gets a minimal cut graph (dual spanning tree, pruned), or for a closed sphere
    the shortest path between two far-apart vertices. Islands with holes are left as they are;
@@ -33,7 +34,7 @@ from .topology import (
     edge_lookup,
     edge_topology,
     face_components,
-    orientation_consistent,
+    face_links,
 )
 
 
@@ -42,7 +43,8 @@ class UnwrapOptions:
     arap_iterations: int = 20
     slim_iterations: int = 20
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
-    max_split_rounds: int = 6  # rounds of splitting islands that flip or overlap themselves
+    max_split_rounds: int = 12  # rounds of splitting islands that flip or overlap themselves
+    voronoi_split_rounds: int = 4  # of which the first split in two; later ones cut faces loose
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for
 
 
@@ -53,7 +55,7 @@ class UnwrapReport:
     extra_cut_edges: int = 0  # edges cut beyond the given seams to make islands disks
     closed_islands_cut: int = 0
     handle_islands_cut: int = 0
-    nonmanifold_edges_cut: int = 0
+    nonmanifold_edges: int = 0  # non-manifold edges, their faces paired into sheets
     orientation_edges_cut: int = 0
     flip_fallbacks: int = 0  # islands where ARAP flipped faces and a fallback was used
     split_islands: int = 0  # islands split because every flattening flipped or overlapped
@@ -88,22 +90,23 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     joined = np.ones(topo.n_edges, dtype=bool)
     joined[ids] = False
     rep.seam_edges = int(len(np.unique(ids)))
-    nonmanifold = topo.face_count > 2
-    inconsistent = (topo.face_count == 2) & ~orientation_consistent(F, topo)
-    rep.nonmanifold_edges_cut = int((nonmanifold & joined).sum())
-    rep.orientation_edges_cut = int((inconsistent & joined).sum())
-    joined &= topo.face_count == 2
-    joined &= ~inconsistent
+    # which corners stay glued: opposite-direction face pairs (non-manifold edges paired into
+    # sheets); an edge whose two faces disagree about orientation is cut
+    links = face_links(V, F, topo)
+    rep.nonmanifold_edges = int((topo.face_count > 2).sum())
+    linked = np.zeros(topo.n_edges, dtype=bool)
+    linked[links.edge] = True
+    rep.orientation_edges_cut = int(((topo.face_count == 2) & ~linked & joined).sum())
 
     geo = face_geometry(V, F)
-    joined = _attach_degenerate_faces(m, topo, joined, geo.degenerate)
-    n_isl, island = face_components(m, topo, joined)
+    joined = _attach_degenerate_faces(m, links, joined, geo.degenerate)
+    n_isl, island = face_components(m, links, joined)
     rep.seconds["cut"] = time.perf_counter() - t0
 
     t = time.perf_counter()
-    extra = _make_disks(V, F, topo, joined, island, n_isl, rep)
+    extra = _make_disks(V, F, topo, links, joined, island, n_isl, rep)
     rep.extra_cut_edges = int(len(extra))
-    n_wedges, wedge_of_corner = cut_wedges(F, topo, joined)
+    n_wedges, wedge_of_corner = cut_wedges(F, links, joined)
     wedge_vertex = np.empty(n_wedges, dtype=np.int64)
     wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
     rep.seconds["disks"] = time.perf_counter() - t
@@ -133,10 +136,13 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
             rep.notes.append(f"{len(bad)} islands still flip or overlap after {opt.max_split_rounds} rounds of splitting")
             break
         new_parts = []
-        for i, seeds in bad.items():
-            new_parts.extend(_split_faces(V, F, flat[i][0], topo, joined, seeds))
+        for i, (fa, fb, offenders) in bad.items():
+            if _round < opt.voronoi_split_rounds:
+                new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb)))
+            else:  # splitting in two didn't settle it: cut the offending faces loose
+                new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
         rep.split_islands += len(bad)
-        _, wedge_of_corner = cut_wedges(F, topo, joined)
+        _, wedge_of_corner = cut_wedges(F, links, joined)
         wedge_vertex = np.empty(wedge_of_corner.max() + 1, dtype=np.int64)
         wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
         flat = [x for i, x in enumerate(flat) if i not in bad]
@@ -161,7 +167,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
 # ----------------------------------------------------------------------------------------------
 
 
-def _attach_degenerate_faces(m, topo, joined, degenerate):
+def _attach_degenerate_faces(m, links, joined, degenerate):
     """Give each face degenerate in 3D to exactly one neighbouring flat piece.
 
     Islands are grown from the non-degenerate faces; a degenerate face joins the island that
@@ -170,10 +176,8 @@ def _attach_degenerate_faces(m, topo, joined, degenerate):
     """
     if not degenerate.any():
         return joined
-    two, c1, c2 = topo.manifold_pairs()
-    f1, f2 = c1 // 3, c2 // 3
-    ok = joined[two]
-    f1, f2, e_ids = f1[ok], f2[ok], two[ok]
+    ok = joined[links.edge]
+    f1, f2, e_ids = links.a[ok] // 3, links.b[ok] // 3, links.edge[ok]
     good = ~degenerate[f1] & ~degenerate[f2]
     n, lab = _components(m, f1[good], f2[good])
     label = np.where(degenerate, -1, lab)
@@ -195,13 +199,12 @@ def _attach_degenerate_faces(m, topo, joined, degenerate):
     return joined
 
 
-def _make_disks(V, F, topo, joined, island, n_isl, rep):
+def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
     """Cut islands that are closed or have handles until each is a disk (holes allowed).
 
     Updates ``joined`` in place; returns the extra cut edges (c, 2) as vertex pairs.
     """
-    m = len(F)
-    _, wedge_of_corner = cut_wedges(F, topo, joined)
+    _, wedge_of_corner = cut_wedges(F, links, joined)
     Fw = wedge_of_corner
     wt = edge_topology(Fw)
     e_island = island[wt.order[wt.start[:-1]] // 3]
@@ -339,25 +342,27 @@ def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt):
 
 
 def _bad_pieces(group, area, m, opt):
-    """{index in group: (face, other face or None)} for pieces that flip or overlap themselves."""
+    """{index in group: (face, other face or None, offending faces)} for pieces that flip or
+    overlap themselves."""
     placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _, _ in group], gap=opt.gap, rotate=False)
     faces_all = np.concatenate([x[0] for x in group])
     corner_uv = np.concatenate([uv_p[x[1]] for x, uv_p in zip(group, placed)])
     sub = [(np.arange(len(x[0])) + off,) for x, off in zip(group, np.cumsum([0] + [len(x[0]) for x in group])[:-1])]
     found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution)
-    bad = {i: (int(faces_all[fa]), None if fb is None else int(faces_all[fb])) for i, (fa, fb) in found.items()}
+    bad = {i: (int(faces_all[fa]), None if fb is None else int(faces_all[fb]), faces_all[sorted(allf)])
+           for i, (fa, fb, allf) in found.items()}
     for i, (faces, Fl, uv_l, _, n_flipped) in enumerate(group):
         if n_flipped and i not in bad:
             s = _signed_areas(uv_l, Fl)
             s = s if s.sum() >= 0 else -s
-            bad[i] = (int(faces[int(np.argmin(s))]), None)
+            bad[i] = (int(faces[int(np.argmin(s))]), None, faces[s <= 0])
     return bad
 
 
 def _overlapping_pieces(corner_uv, flat, resolution):
     """Pieces with a triangle that shares a pixel centre with another triangle.
 
-    Returns {piece index: (face, other face or None)}: two faces of the piece that overlap.
+    Returns {piece index: [face, other face or None, all overlapping faces of the piece]}.
 
     Works on the rasteriser's row spans: sorted by (row, first column), a span overlaps an
     earlier one of its row iff it starts before the furthest end seen so far in that row.
@@ -388,14 +393,31 @@ def _overlapping_pieces(corner_uv, flat, resolution):
     for fa, fb in zip(a.tolist(), b.tolist()):
         pa, pb = int(piece_of_face[fa]), int(piece_of_face[fb])
         if pa == pb:  # one island over itself: split between the two faces
-            out.setdefault(pa, (fa, fb))
+            out.setdefault(pa, [fa, fb, set()])[2].update((fa, fb))
         else:  # (packing keeps islands apart, so this is only a safety net)
-            out.setdefault(pa, (fa, None))
-            out.setdefault(pb, (fb, None))
+            out.setdefault(pa, [fa, None, set()])[2].add(fa)
+            out.setdefault(pb, [fb, None, set()])[2].add(fb)
     return out
 
 
-def _split_faces(V, F, faces, topo, joined, seeds=(None, None)):
+def _isolate_faces(faces, offenders, links, joined, m):
+    """Cut every joined edge of the ``offenders`` faces within the piece ``faces``; return the
+    piece's connected parts (each offender becomes an island of its own)."""
+    local = np.full(m, -1, dtype=np.int64)
+    local[faces] = np.arange(len(faces))
+    off = np.zeros(m, dtype=bool)
+    off[offenders] = True
+    f1, f2 = links.a // 3, links.b // 3
+    inside = joined[links.edge] & (local[f1] >= 0) & (local[f2] >= 0)
+    cut = inside & (off[f1] | off[f2])
+    joined[links.edge[cut]] = False
+    keep = inside & ~cut
+    k, lab = _components(len(faces), local[f1[keep]], local[f2[keep]])
+    order = np.argsort(lab, kind="stable")
+    return [faces[p] for p in np.split(order, np.cumsum(np.bincount(lab, minlength=k))[:-1])]
+
+
+def _split_faces(V, F, faces, links, joined, seeds=(None, None)):
     """Split an island in two by growing regions from two seed faces (graph distance over face
     centroids); cuts the edges between the parts in ``joined``. Returns the parts' face sets.
 
@@ -406,10 +428,9 @@ def _split_faces(V, F, faces, topo, joined, seeds=(None, None)):
     m = len(F)
     local = np.full(m, -1, dtype=np.int64)
     local[faces] = np.arange(len(faces))
-    two, c1, c2 = topo.manifold_pairs()
-    f1, f2 = c1 // 3, c2 // 3
-    sel = joined[two] & (local[f1] >= 0) & (local[f2] >= 0)
-    a, b, e_ids = local[f1[sel]], local[f2[sel]], two[sel]
+    f1, f2 = links.a // 3, links.b // 3
+    sel = joined[links.edge] & (local[f1] >= 0) & (local[f2] >= 0)
+    a, b, e_ids = local[f1[sel]], local[f2[sel]], links.edge[sel]
     cen = V[F[faces]].mean(axis=1)
     w = np.linalg.norm(cen[a] - cen[b], axis=1) + 1e-12
     n = len(faces)
