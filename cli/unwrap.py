@@ -19,11 +19,13 @@ from .common import fail, handle_errors
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Unwrapped mesh to write (.obj or .glb).")
 @click.option("--preview", type=click.Path(dir_okay=False), help="Also write a PNG of the UV layout coloured by distortion.")
 @click.option("--seams-out", type=click.Path(dir_okay=False), help="Also write the seams actually cut (given + extra cuts).")
+@click.option("--method", type=click.Choice(["arap", "lscm"]), default="arap", show_default=True,
+              help="arap keeps angles and areas; lscm is conformal (angles only: lowest |s1^2-s2^2|, more area stretch).")
 @click.option("--arap-iterations", default=20, show_default=True, type=click.IntRange(0, 1000), help="ARAP iterations after LSCM.")
 @click.option("--gap", default=0.004, show_default=True, type=click.FloatRange(0, 0.1), help="Space between packed islands (fraction of the square).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @handle_errors
-def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, arap_iterations, gap, as_json):
+def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, method, arap_iterations, gap, as_json):
     """Cut MESH along seams, flatten every island (LSCM, then ARAP) and pack them into [0,1]^2.
 
     Islands that are still closed or have handles get the fewest extra cuts that make them disks;
@@ -37,7 +39,7 @@ def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, arap
     """
     if bool(seams_path) == bool(seams_from_uv):
         fail("give exactly one of --seams FILE or --seams-from-uv", 2)
-    opts = UnwrapOptions(arap_iterations=arap_iterations, gap=gap)
+    opts = UnwrapOptions(method=method, arap_iterations=arap_iterations, gap=gap)
     s = unwrap_file(mesh, output, seams_path=seams_path, from_uv=seams_from_uv, preview_path=preview,
                     seams_out=seams_out, options=opts)
     if as_json:

@@ -43,7 +43,8 @@ class UnwrapOptions:
     arap_iterations: int = 20
     slim_iterations: int = 20
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
-    max_split_rounds: int = 12  # rounds of splitting islands that flip or overlap themselves
+    method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
+    max_split_rounds: int = 20  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 4  # of which the first split in two; later ones cut faces loose
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for
 
@@ -135,25 +136,32 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         if _round == opt.max_split_rounds:
             rep.notes.append(f"{len(bad)} islands still flip or overlap after {opt.max_split_rounds} rounds of splitting")
             break
-        new_parts = []
+        new_parts, retry = [], []
         for i, (fa, fb, offenders) in bad.items():
-            if _round < opt.voronoi_split_rounds:
+            level = flat[i][5]
+            if flat[i][4] == 0 and level == 0 and opt.method == "arap":
+                # overlaps itself: try a conformal map first (Tutte's would not overlap but
+                # stretches far too much to be worth it; splitting is better then)
+                retry.append((flat[i][0], 1))
+            elif _round < opt.voronoi_split_rounds + 1:
                 new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb)))
+                rep.split_islands += 1
             else:  # splitting in two didn't settle it: cut the offending faces loose
                 new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
-        rep.split_islands += len(bad)
+                rep.split_islands += 1
         _, wedge_of_corner = cut_wedges(F, links, joined)
         wedge_vertex = np.empty(wedge_of_corner.max() + 1, dtype=np.int64)
         wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
         flat = [x for i, x in enumerate(flat) if i not in bad]
-        unchecked = list(range(len(flat), len(flat) + len(new_parts)))
+        unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
         flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, geo.degenerate, opt) for f in new_parts]
+        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, geo.degenerate, opt, lv) for f, lv in retry]
     rep.seconds["repair"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    placed = pack_islands([(uv_l, Fl, geo.area[faces]) for faces, Fl, uv_l, _, _ in flat], gap=opt.gap)
+    placed = pack_islands([(uv_l, Fl, geo.area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap)
     corner_uv = np.empty((m, 3, 2))
-    for (faces, Fl, _, _, _), uv_p in zip(flat, placed):
+    for (faces, Fl, *_), uv_p in zip(flat, placed):
         corner_uv[faces] = uv_p[Fl]
     rep.seconds["pack"] = time.perf_counter() - t
     n_isl = len(flat)
@@ -330,28 +338,30 @@ def _cut_graph(Fl):
 # ----------------------------------------------------------------------------------------------
 
 
-def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt):
-    """Flatten the island made of ``faces``: returns (faces, Fl, uv_l, used_fallback, n_flipped)."""
+def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, level=0):
+    """Flatten the island made of ``faces`` starting at FLATTEN_LEVELS[level].
+
+    Returns (faces, Fl, uv_l, used_fallback, n_flipped, level)."""
     w_local, Fl = np.unique(wedge_of_corner[faces], return_inverse=True)
     Fl = Fl.reshape(-1, 3)
     Vl = V[wedge_vertex[w_local]]
-    uv_l, fell_back = _flatten_island(Vl, Fl, degenerate[faces], opt)
+    uv_l, fell_back = _flatten_island(Vl, Fl, degenerate[faces], opt, level)
     solid = Fl[~degenerate[faces]]
     flipped = _n_flipped(uv_l, solid) if len(solid) else 0
-    return faces, Fl, uv_l, fell_back, flipped
+    return faces, Fl, uv_l, fell_back, flipped, level
 
 
 def _bad_pieces(group, area, m, opt):
     """{index in group: (face, other face or None, offending faces)} for pieces that flip or
     overlap themselves."""
-    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _, _ in group], gap=opt.gap, rotate=False)
+    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in group], gap=opt.gap, rotate=False)
     faces_all = np.concatenate([x[0] for x in group])
     corner_uv = np.concatenate([uv_p[x[1]] for x, uv_p in zip(group, placed)])
     sub = [(np.arange(len(x[0])) + off,) for x, off in zip(group, np.cumsum([0] + [len(x[0]) for x in group])[:-1])]
     found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution)
     bad = {i: (int(faces_all[fa]), None if fb is None else int(faces_all[fb]), faces_all[sorted(allf)])
            for i, (fa, fb, allf) in found.items()}
-    for i, (faces, Fl, uv_l, _, n_flipped) in enumerate(group):
+    for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
         if n_flipped and i not in bad:
             s = _signed_areas(uv_l, Fl)
             s = s if s.sum() >= 0 else -s
@@ -483,7 +493,7 @@ def _isometric_triangle(Vl, tri):
     return np.array([[0.0, 0.0], [l1, 0.0], [x, y]])
 
 
-def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions):
+def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0):
     """UVs (w, 2) for one island's local vertices, oriented counter-clockwise.
 
     Vl (w, 3), Fl (f, 3) local indices, degenerate (f,) faces degenerate in 3D (they are left
@@ -505,47 +515,64 @@ def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions):
     if len(Fs) == 1:
         uvs = _isometric_triangle(Vs, Fs[0])
     else:
-        uvs, fell_back = _flatten_solid(Vs, Fs, opt)
+        uvs, fell_back = _flatten_solid(Vs, Fs, opt, level)
     uv[used] = uvs
     if len(used) < len(Vl):
         _place_leftovers(Vl, Fl, uv)
     return uv, fell_back
 
 
-def _flatten_solid(Vs, Fs, opt: UnwrapOptions):
+# Flattening methods, tried in this order until one gives no flipped face. A piece that
+# overlaps itself under ARAP is flattened again from LSCM on (see unwrap's repair loop).
+FLATTEN_LEVELS = ("arap", "lscm", "tutte+slim", "tutte")
+
+
+def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0):
+    """UVs for a connected piece of non-degenerate faces; returns (uv, used_fallback)."""
+    planar = _planar_layout(Vs, Fs)
+    if planar is not None and level == 0:
+        return planar, False
+    first = level if opt.method == "arap" else max(level, 1)
+    cache = {}
+    for k in range(first, len(FLATTEN_LEVELS)):
+        uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
+        if uv is not None and _n_flipped(uv, Fs) == 0:
+            return _orient(uv, Fs), k > first
+    for name in FLATTEN_LEVELS:  # nothing is flip-free: the least bad layout we have
+        if cache.get(name) is not None:
+            return _orient(cache[name], Fs), True
+    return _orient(_planar_projection(Vs), Fs), True
+
+
+def _flatten_with(name, Vs, Fs, opt, cache):
     import igl
 
-    planar = _planar_layout(Vs, Fs)
-    if planar is not None:
-        return planar, False
-    lscm = _lscm(Vs, Fs)
-    best = lscm
-    if lscm is not None and opt.arap_iterations > 0:
-        arap = _arap(Vs, Fs, lscm, opt.arap_iterations)
-        if arap is not None and _n_flipped(arap, Fs) == 0:
-            return _orient(arap, Fs), False
-        if _n_flipped(lscm, Fs) == 0:
-            return _orient(lscm, Fs), True
-    elif lscm is not None and _n_flipped(lscm, Fs) == 0:
-        return _orient(lscm, Fs), False
-    # Tutte's embedding is flip-free on a disk; SLIM then lowers distortion keeping it so.
-    tutte = _tutte(Vs, Fs)
-    if tutte is not None:
-        try:
-            sd = igl.slim_precompute(
-                np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)), np.asfortranarray(tutte),
-                igl.MappingEnergyType.SYMMETRIC_DIRICHLET, np.zeros(0, dtype=np.int32), np.zeros((0, 2)), 0.0,
-            )
-            slim = np.asarray(igl.slim_solve(sd, opt.slim_iterations))[:, :2]
-            if np.isfinite(slim).all() and _n_flipped(slim, Fs) == 0:
-                return _orient(slim, Fs), True
-        except Exception:
-            pass
-        if _n_flipped(tutte, Fs) == 0:
-            return _orient(tutte, Fs), True
-    if best is None:
-        best = tutte if tutte is not None else _planar_projection(Vs)
-    return _orient(best, Fs), True
+    if name in cache:
+        return cache[name]
+    uv = None
+    if name == "lscm":
+        uv = _lscm(Vs, Fs)
+    elif name == "arap":
+        start = _flatten_with("lscm", Vs, Fs, opt, cache)
+        uv = _arap(Vs, Fs, start, opt.arap_iterations) if start is not None and opt.arap_iterations > 0 else start
+    elif name == "tutte":
+        uv = _tutte(Vs, Fs)
+    elif name == "tutte+slim":
+        # Tutte's embedding is flip-free on a disk; SLIM then lowers distortion keeping it so
+        start = _flatten_with("tutte", Vs, Fs, opt, cache)
+        if start is not None and _n_flipped(start, Fs) == 0:
+            try:
+                sd = igl.slim_precompute(
+                    np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)), np.asfortranarray(start),
+                    igl.MappingEnergyType.SYMMETRIC_DIRICHLET, np.zeros(0, dtype=np.int32), np.zeros((0, 2)), 0.0,
+                )
+                uv = np.asarray(igl.slim_solve(sd, opt.slim_iterations))[:, :2]
+                if not np.isfinite(uv).all():
+                    uv = None
+            except Exception:
+                uv = None
+    cache[name] = uv
+    return uv
 
 
 def _planar_layout(Vs, Fs, cos_tol: float = 1e-7):

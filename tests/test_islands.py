@@ -1,0 +1,146 @@
+"""UV islands and UV seams (topology.uv_islands / uv_seam_edges), on hand-made layouts."""
+
+import numpy as np
+import pytest
+
+from seamcrafter.metrics import evaluate
+from seamcrafter.topology import edge_topology, uv_islands, uv_seam_edges
+
+
+def cube_edge(a, b):
+    return tuple(sorted((a, b)))
+
+
+def vid(x, y, z):
+    return x + 2 * y + 4 * z  # the cube builder's vertex numbering
+
+
+def test_cube_has_8_vertices_12_faces_18_edges(shapes):
+    V, F, _ = shapes.cube()
+    assert V.shape == (8, 3) and F.shape == (12, 3)
+    topo = edge_topology(F)
+    # 12 cube edges + 6 face diagonals, each shared by exactly two triangles (closed surface)
+    assert topo.n_edges == 18
+    assert (topo.face_count == 2).all()
+
+
+def test_cube_with_each_face_its_own_uv_square_has_6_islands(shapes):
+    V, F, names = shapes.cube()
+    uv = shapes.cube_six_layout(V, F, names)
+    n, labels = uv_islands(F, uv)
+    assert n == 6
+    # the two triangles of one cube face form one island
+    by_face = {}
+    for name, lab in zip(names, labels.tolist()):
+        by_face.setdefault(name, set()).add(lab)
+    assert all(len(s) == 1 for s in by_face.values())
+    assert len({next(iter(s)) for s in by_face.values()}) == 6
+    # every one of the 12 cube edges is a seam; the 6 diagonals are not
+    seams = shapes.edge_set(uv_seam_edges(F, uv))
+    assert len(seams) == 12
+    diagonals = {cube_edge(F[2 * k, 0], F[2 * k, 2]) for k in range(6)}
+    assert not seams & diagonals
+
+
+def test_cube_cross_net_is_one_island_with_seven_seam_edges(shapes):
+    V, F, names = shapes.cube()
+    uv = shapes.cube_cross_net(V, F, names)
+    n, labels = uv_islands(F, uv)
+    assert n == 1
+    assert (labels == 0).all()
+    # 12 cube edges, of which the 5 net hinges stay joined -> 7 seams
+    hinges = {
+        cube_edge(vid(0, 0, 0), vid(1, 0, 0)),  # down-front
+        cube_edge(vid(0, 1, 0), vid(1, 1, 0)),  # down-back
+        cube_edge(vid(0, 0, 0), vid(0, 1, 0)),  # down-left
+        cube_edge(vid(1, 0, 0), vid(1, 1, 0)),  # down-right
+        cube_edge(vid(0, 1, 1), vid(1, 1, 1)),  # back-top
+    }
+    seams = shapes.edge_set(uv_seam_edges(F, uv))
+    assert len(seams) == 7
+    assert not seams & hinges
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1
+    assert s.seam_edges == 7
+    assert s.seam_length == pytest.approx(7 / np.sqrt(6))  # 7 unit edges over sqrt(area 6)
+    assert s.distortion == pytest.approx(0.0, abs=1e-12)  # the net is an unfolding: isometric
+    assert s.flipped_fraction == 0.0
+    assert s.overlap_fraction == 0.0
+
+
+def test_faces_touching_only_at_a_vertex_are_separate_islands():
+    # bow tie: two triangles share vertex 0 (same UV there) but no edge
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [0, 3, 4]])
+    uv = V[:, :2][F]
+    n, labels = uv_islands(F, uv)
+    assert n == 2
+    assert labels.tolist() == [0, 1]
+
+
+def test_cube_faces_touching_at_uv_corners_only_stay_separate(shapes):
+    # six-square layout moved so that neighbouring squares touch at UV corners (u in [k, k+1],
+    # v alternating [0,1] / [1,2]): still no shared UV edge, so still 6 islands
+    V, F, names = shapes.cube()
+    uv = shapes.cube_six_layout(V, F, names)
+    for k in range(6):
+        rows = slice(2 * k, 2 * k + 2)
+        uv[rows, :, 0] -= k
+        uv[rows, :, 1] += k % 2
+    assert uv_islands(F, uv)[0] == 6
+
+
+def test_edge_joins_faces_only_when_both_endpoint_uvs_agree():
+    # two triangles on edge 1-2. Same UV at vertex 1, different at vertex 2 -> 2 islands, edge is a seam
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    uv = V[:, :2][F].copy()
+    uv[1, 2] = [0.0, 1.5]  # face 1's corner at vertex 2
+    n, _ = uv_islands(F, uv)
+    assert n == 2
+    assert (1, 2) in {tuple(e) for e in uv_seam_edges(F, uv).tolist()}
+
+
+def test_minus_zero_and_zero_uv_are_the_same_uv():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    uv = V[:, :2][F].copy()
+    uv[1, 2] = [-0.0, 1.0]  # vertex 2 at u = -0.0 in face 1, u = 0.0 in face 0
+    assert uv_islands(F, uv)[0] == 1
+
+
+def test_non_manifold_edge_joins_only_the_faces_that_agree():
+    # three triangles on edge 0-1: faces 0 and 1 agree on its UVs, face 2 does not
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], dtype=float)
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    uv = np.array([
+        [[0, 0], [1, 0], [0, 1]],
+        [[1, 0], [0, 0], [0, -1]],
+        [[5, 0], [6, 0], [5, 1]],
+    ], dtype=float)
+    n, labels = uv_islands(F, uv)
+    assert n == 2
+    assert labels[0] == labels[1] != labels[2]
+    # the edge's faces don't all agree: it is a seam
+    assert (0, 1) in {tuple(e) for e in uv_seam_edges(F, uv).tolist()}
+
+
+def test_open_boundary_edges_are_seams_and_faces_without_uv_take_no_part(shapes):
+    V, F = shapes.grid(2)  # 2 x 2 cells: 8 faces, 4 sides x 2 = 8 boundary edges
+    uv = shapes.xy_uv(V, F)
+    assert len(uv_seam_edges(F, uv)) == 8
+    uv[:] = np.nan
+    n, labels = uv_islands(F, uv)
+    assert n == 0 and (labels == -1).all()
+    assert len(uv_seam_edges(F, uv)) == 0
+
+
+def test_island_labels_are_numbered_in_order_of_first_face():
+    # three separate triangles, listed so that their islands are met in order 0, 1, 2
+    V = np.array([[i, 0, 0] for i in range(3)] + [[i, 1, 0] for i in range(3)], dtype=float)
+    V = np.concatenate([V, V + [10, 0, 0], V + [20, 0, 0]])
+    F = np.array([[0, 1, 3], [6, 7, 9], [12, 13, 15], [1, 4, 3]])
+    uv = V[:, :2][F]
+    n, labels = uv_islands(F, uv)
+    assert n == 3
+    assert labels.tolist() == [0, 1, 2, 0]
