@@ -11,7 +11,7 @@ import click
 
 from seamcrafter.errors import SeamcraftError
 from seamcrafter.io_util import atomic_write_text, ensure_writable
-from seamcrafter.jobs import failed_record, find_meshes, score_file
+from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_file
 
 from .common import EXIT_INPUT, fail, handle_errors
 
@@ -56,10 +56,12 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
     if preview and many:
         Path(preview).mkdir(parents=True, exist_ok=True)
 
+    names = dict(zip(paths, preview_names(paths)))
+
     def preview_for(p: Path):
         if not preview:
             return None
-        return str(Path(preview) / (p.stem + ".png")) if many else preview
+        return str(Path(preview) / names[p]) if many else preview
 
     records = []
     if many:

@@ -68,3 +68,33 @@ def atomic_write_text(path, text: str) -> None:
 def atomic_write_bytes(path, data: bytes) -> None:
     with atomic_open(path, "wb") as fh:
         fh.write(data)
+
+
+def atomic_write_all(items) -> None:
+    """Write several files all-or-nothing: items is [(path, bytes)].
+
+    Every file is first written to a temp file beside its target; only when all succeeded are
+    they renamed into place. If any write fails, no target is touched and the temps are removed.
+    """
+    temps = []
+    try:
+        for path, data in items:
+            p = ensure_writable(path)
+            try:
+                fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.parent))
+            except OSError as exc:
+                raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+            temps.append((tmp, p))
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(data)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            except OSError as exc:
+                raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+        for tmp, p in temps:
+            os.replace(tmp, p)
+        temps = []
+    finally:
+        for tmp, _ in temps:
+            _unlink(tmp)

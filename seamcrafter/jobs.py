@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshError, SeamcraftError
-from .io_util import ensure_writable
-from .mesh import MESH_EXTENSIONS, Mesh, load_mesh, write_mesh
+from .io_util import atomic_write_all, ensure_writable
+from .mesh import MESH_EXTENSIONS, Mesh, load_mesh, mesh_bytes
 from .metrics import evaluate
-from .seams import SeamSet, read_seams, seam_edges_for_mesh, write_seams
+from .seams import SeamSet, read_seams, seam_edges_for_mesh, seams_text
 from .topology import uv_seam_edges
 from .unwrap import UnwrapOptions, unwrap
 
@@ -65,15 +65,16 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
     uv, rep, extra = unwrap(mesh.V, mesh.F, edges, options)
     out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(out_path))
     header = f"written by seamcraft unwrap from {Path(mesh_path).name}: {rep.islands} UV islands"
-    write_mesh(out, out_path, header=header)
     ev = evaluate(mesh.V, mesh.F, uv)
+    files = [(out_path, mesh_bytes(out, out_path, header=header))]
     if preview_path is not None:
-        from .preview import write_uv_preview
+        from .preview import render_uv_preview
 
-        write_uv_preview(preview_path, uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))
+        files.append((preview_path, render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))))
     if seams_out is not None:
         all_edges = np.concatenate([edges, extra]) if len(extra) else edges
-        write_seams(seams_out, SeamSet.for_mesh(mesh, edges=all_edges, source="unwrap"))
+        files.append((seams_out, seams_text(SeamSet.for_mesh(mesh, edges=all_edges, source="unwrap")).encode("utf-8")))
+    atomic_write_all(files)  # all outputs or none
     summary = {
         "mesh": str(mesh_path),
         "output": str(out_path),
@@ -127,7 +128,27 @@ def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution
 
 
 def failed_record(mesh_path, err: SeamcraftError) -> dict:
-    return {"mesh": str(mesh_path), "ok": False, "error": err.problem}
+    """A record for a mesh that could not be scored; the error names the file at fault when
+    that is not the mesh itself (e.g. its seams file)."""
+    same = err.path is None or Path(err.path) == Path(mesh_path)
+    return {"mesh": str(mesh_path), "ok": False, "error": err.problem if same else str(err)}
+
+
+def preview_names(paths) -> list[str]:
+    """A distinct PNG file name for each mesh path: its stem, or where stems collide, its path
+    relative to the common folder with separators turned into '__'."""
+    paths = [Path(p) for p in paths]
+    stems = [p.stem for p in paths]
+    if len(set(stems)) == len(stems):
+        return [s + ".png" for s in stems]
+    import os
+
+    root = Path(os.path.commonpath([str(p.resolve().parent) for p in paths]))
+    names = []
+    for p in paths:
+        rel = p.resolve().relative_to(root).with_suffix("")
+        names.append("__".join(rel.parts) + ".png")
+    return names
 
 
 def _clean(d: dict) -> dict:

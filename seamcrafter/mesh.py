@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshError
-from .io_util import atomic_write_bytes, atomic_write_text
+from .io_util import atomic_write_bytes
 
 MESH_EXTENSIONS = (".obj", ".glb", ".gltf", ".ply", ".off", ".stl")
 
@@ -141,6 +141,8 @@ def load_mesh(path) -> Mesh:
         raise MeshError(path, "empty file")
     try:
         obj = trimesh.load(str(p), process=False)
+    except ImportError:  # trimesh reaches for an optional text-encoding detector on binary junk
+        raise MeshError(path, f"not a readable {ext[1:].upper()} mesh (binary data or unknown text encoding)") from None
     except Exception as exc:  # trimesh raises many types on garbage input
         raise MeshError(path, f"not a readable {ext[1:].upper()} mesh ({_short(exc)})") from None
     parts = _flatten_trimesh_object(obj, p)
@@ -149,8 +151,8 @@ def load_mesh(path) -> Mesh:
         raise MeshError(path, "no faces (not a triangle mesh, or an empty one)")
 
     if ext == ".obj" and all(uv is None for _, _, uv, _ in parts) and _obj_has_vt(p):
-        # trimesh can drop `vt` when an .mtl names missing images; libigl reads corners exactly.
-        parts = _load_obj_with_igl(p) or parts
+        # trimesh can drop `vt` (an .mtl naming missing images, UVs on only some faces)
+        parts = _load_obj_plain(p) or parts
 
     positions, faces, corner_uv = [], [], []
     offset = 0
@@ -186,21 +188,39 @@ def load_mesh(path) -> Mesh:
     return Mesh(V=V, F=F, uv=uv, source=str(p), dropped_faces=dropped)
 
 
-def _load_obj_with_igl(p: Path):
-    import igl
-
-    try:
-        V, TC, _N, F, FTC, _FN = igl.readOBJ(str(p))
-    except Exception:
+def _load_obj_plain(p: Path):
+    """Fallback OBJ reader for files whose ``vt`` trimesh drops (e.g. an .mtl naming missing
+    images, or UVs on only some faces): v, vt and f lines, polygons fan-triangulated, faces
+    without a complete set of vt get NaN UVs. Returns parts in _flatten_trimesh_object's form."""
+    pos, tex, corners_v, corners_t = [], [], [], []
+    with open(p, "r", encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            if line.startswith("v "):
+                pos.append([float(x) for x in line.split()[1:4]])
+            elif line.startswith("vt "):
+                tex.append([float(x) for x in (line.split()[1:3] + ["0"])[:2]])
+            elif line.startswith("f "):
+                refs = [r.split("/") for r in line.split()[1:]]
+                vi = [int(r[0]) for r in refs]
+                ti = [int(r[1]) if len(r) > 1 and r[1] else 0 for r in refs]
+                vi = [v - 1 if v > 0 else len(pos) + v for v in vi]
+                ti = [t - 1 if t > 0 else (len(tex) + t if t < 0 else -1) for t in ti]
+                for k in range(1, len(vi) - 1):
+                    corners_v.append([vi[0], vi[k], vi[k + 1]])
+                    corners_t.append([ti[0], ti[k], ti[k + 1]])
+    if not corners_v or not pos:
         return None
-    F = np.asarray(F)
-    FTC = np.asarray(FTC)
-    if F.ndim != 2 or F.shape[1] != 3 or FTC.shape != F.shape or len(TC) == 0:
+    P = np.asarray(pos, dtype=np.float64)
+    Fv = np.asarray(corners_v, dtype=np.int64)
+    Ft = np.asarray(corners_t, dtype=np.int64)
+    if Fv.min() < 0 or Fv.max() >= len(P):
         return None
+    T = np.asarray(tex, dtype=np.float64).reshape(-1, 2)
+    ok = (Ft >= 0).all(axis=1) & (Ft < len(T)).all(axis=1)
+    uv = np.full((len(Fv), 3, 2), np.nan)
+    uv[ok] = T[Ft[ok]]
     # one "vertex" per corner so per-vertex UV is per-corner UV; welding restores topology
-    corner_pos = np.asarray(V, dtype=np.float64)[F].reshape(-1, 3)
-    corner_uv = np.asarray(TC, dtype=np.float64)[FTC].reshape(-1, 2)[:, :2]
-    return [(corner_pos, np.arange(3 * len(F)).reshape(-1, 3), corner_uv, False)]
+    return [(P[Fv].reshape(-1, 3), np.arange(3 * len(Fv)).reshape(-1, 3), uv.reshape(-1, 2), False)]
 
 
 def _short(exc: Exception) -> str:
@@ -274,6 +294,12 @@ def glb_bytes(mesh: Mesh) -> bytes:
     from trimesh.visual import TextureVisuals
 
     wedge_of_corner, wedge_vertex, wedge_uv = corner_wedges(mesh.F, mesh.uv)
+    # order glTF vertices by mesh vertex, so welding them on load gives back the same vertex
+    # order (and so the same fingerprint) as the mesh written
+    perm = np.argsort(wedge_vertex, kind="stable")
+    rank = np.empty_like(perm)
+    rank[perm] = np.arange(len(perm))
+    wedge_of_corner, wedge_vertex, wedge_uv = rank[wedge_of_corner], wedge_vertex[perm], wedge_uv[perm]
     positions = mesh.V[wedge_vertex]
     kwargs = {}
     if mesh.uv is not None and np.isfinite(wedge_uv).all():
@@ -282,14 +308,18 @@ def glb_bytes(mesh: Mesh) -> bytes:
     return tm.export(file_type="glb")
 
 
-def write_mesh(mesh: Mesh, path, header: str | None = None) -> None:
-    """Write OBJ (with vt) or GLB (TEXCOORD_0) atomically; the format follows the extension."""
+def mesh_bytes(mesh: Mesh, path, header: str | None = None) -> bytes:
+    """The file contents for writing ``mesh`` to ``path``: OBJ (with vt) or GLB, by extension."""
     ext = Path(path).suffix.lower()
     if ext == ".obj":
-        atomic_write_text(path, obj_text(mesh, header))
-    elif ext == ".glb":
-        atomic_write_bytes(path, glb_bytes(mesh))
-    else:
-        from .errors import OutputError
+        return obj_text(mesh, header).encode("utf-8")
+    if ext == ".glb":
+        return glb_bytes(mesh)
+    from .errors import OutputError
 
-        raise OutputError(path, f"can't write '{ext or os.path.basename(str(path))}' meshes (use .obj or .glb)")
+    raise OutputError(path, f"can't write '{ext or os.path.basename(str(path))}' meshes (use .obj or .glb)")
+
+
+def write_mesh(mesh: Mesh, path, header: str | None = None) -> None:
+    """Write OBJ (with vt) or GLB (TEXCOORD_0) atomically; the format follows the extension."""
+    atomic_write_bytes(path, mesh_bytes(mesh, path, header))

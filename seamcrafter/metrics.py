@@ -56,12 +56,12 @@ def face_geometry(V: np.ndarray, F: np.ndarray) -> FaceGeometry:
 def jacobians(geo: FaceGeometry, uv: np.ndarray) -> np.ndarray:
     """3D->UV Jacobian of each face, (m, 2, 2): J = [u1-u0, u2-u0] . [q1-q0, q2-q0]^-1."""
     W = np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]], axis=2)  # columns are UV edges
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         inv = np.zeros((len(uv), 2, 2))
         inv[:, 0, 0] = 1.0 / geo.q1x
         inv[:, 0, 1] = -geo.q2x / (geo.q1x * geo.q2y)
         inv[:, 1, 1] = 1.0 / geo.q2y
-    return W @ inv
+        return W @ inv  # NaN/inf on degenerate faces, which are never measured
 
 
 def singular_values(J: np.ndarray):
@@ -153,7 +153,8 @@ def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: i
     face_mirror = np.where(use, np.append(mirror, False)[lab], False)
     uv_n = uv.copy()
     uv_n[face_mirror, :, 0] *= -1.0
-    J = jacobians(geo, uv_n) * face_scale[:, None, None]
+    with np.errstate(invalid="ignore", over="ignore"):
+        J = jacobians(geo, uv_n) * face_scale[:, None, None]
     s1, s2, det = singular_values(J)
     measured = use & ~np.append(collapsed, True)[lab]
     w = np.where(measured, geo.area, 0.0)

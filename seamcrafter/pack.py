@@ -99,4 +99,4 @@ def pack_islands(islands, gap: float = 0.004, rotate: bool = True):
         if best is None or side < best[0]:
             best = (side, pos)
     side, pos = best
-    return [(p + o) / side for p, o in zip(placed, pos)]
+    return [np.clip((p + o) / side, 0.0, 1.0) for p, o in zip(placed, pos)]

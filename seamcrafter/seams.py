@@ -23,13 +23,12 @@ import json
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .errors import SeamsFileError
 from .io_util import atomic_write_text
-from .topology import edge_lookup, edge_topology
+from .topology import edge_lookup, edge_topology, weighted_graph
 
 SEAMS_FORMAT = "seamcraft.seams"
 SEAMS_VERSION = 1
@@ -79,9 +78,14 @@ class SeamSet:
         return doc
 
 
+def seams_text(seams: SeamSet) -> str:
+    """The JSON text of a seams file."""
+    return json.dumps(seams.to_json(), separators=(",", ":")) + "\n"
+
+
 def write_seams(path, seams: SeamSet) -> None:
     """Write a seams file atomically."""
-    atomic_write_text(path, json.dumps(seams.to_json(), separators=(",", ":")) + "\n")
+    atomic_write_text(path, seams_text(seams))
 
 
 def read_seams(path) -> SeamSet:
@@ -182,7 +186,7 @@ def project_segments(V: np.ndarray, F: np.ndarray, segments: np.ndarray, topo=No
     w = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))  # zero-length edges still connect
     n = len(V)
-    G = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))), shape=(n, n)).tocsr()
+    G = weighted_graph(n, E[:, 0], E[:, 1], w)
     out = []
     pairs = np.unique(np.sort(ends, axis=1), axis=0)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]

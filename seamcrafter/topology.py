@@ -79,6 +79,11 @@ def edge_lookup(E: np.ndarray, n_vertices: int):
     return find
 
 
+def weighted_graph(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> sp.csr_matrix:
+    """Symmetric sparse (n, n) graph with an edge of weight w[k] between i[k] and j[k]."""
+    return sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)).tocsr()
+
+
 def _components(n: int, i: np.ndarray, j: np.ndarray):
     """Connected components of an n-node graph given as edge lists i, j."""
     g = sp.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n, n)).tocsr()

@@ -35,6 +35,7 @@ from .topology import (
     edge_topology,
     face_components,
     face_links,
+    weighted_graph,
 )
 
 
@@ -44,8 +45,8 @@ class UnwrapOptions:
     slim_iterations: int = 20
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
-    max_split_rounds: int = 20  # rounds of re-flattening / splitting islands that flip or overlap
-    voronoi_split_rounds: int = 4  # of which the first split in two; later ones cut faces loose
+    max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
+    voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for
 
 
@@ -125,11 +126,12 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     # the pieces made in the round before, packed on their own.
     t = time.perf_counter()
     unchecked = list(range(len(flat)))
+    centroids = V[F].mean(axis=1)
     for _round in range(opt.max_split_rounds + 1):
         if not unchecked:
             break
         group = [flat[i] for i in unchecked]
-        bad = _bad_pieces(group, geo.area, m, opt)
+        bad = _bad_pieces(group, geo.area, m, opt, centroids)
         bad = {unchecked[i]: seeds for i, seeds in bad.items() if len(flat[unchecked[i]][0]) > 1}
         if not bad:
             break
@@ -273,7 +275,7 @@ def _sphere_cut(Vl, Fl):
     E = t.E
     w = np.linalg.norm(Vl[E[:, 0]] - Vl[E[:, 1]], axis=1) + 1e-12
     n = len(Vl)
-    G = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))), shape=(n, n)).tocsr()
+    G = weighted_graph(n, E[:, 0], E[:, 1], w)
     d0 = dijkstra(G, indices=0)
     a = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
     da, pred = dijkstra(G, indices=a, return_predecessors=True)
@@ -351,7 +353,7 @@ def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, lev
     return faces, Fl, uv_l, fell_back, flipped, level
 
 
-def _bad_pieces(group, area, m, opt):
+def _bad_pieces(group, area, m, opt, centroids):
     """{index in group: (face, other face or None, offending faces)} for pieces that flip or
     overlap themselves."""
     placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in group], gap=opt.gap, rotate=False)
@@ -359,8 +361,18 @@ def _bad_pieces(group, area, m, opt):
     corner_uv = np.concatenate([uv_p[x[1]] for x, uv_p in zip(group, placed)])
     sub = [(np.arange(len(x[0])) + off,) for x, off in zip(group, np.cumsum([0] + [len(x[0]) for x in group])[:-1])]
     found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution)
-    bad = {i: (int(faces_all[fa]), None if fb is None else int(faces_all[fb]), faces_all[sorted(allf)])
-           for i, (fa, fb, allf) in found.items()}
+    bad = {}
+    for i, (pairs, allf) in found.items():
+        fa = fb = None
+        if pairs:
+            # of the faces lying on top of each other, split between the pair farthest apart on
+            # the surface: they belong to the two layers that fold over one another
+            p = faces_all[np.asarray(pairs)]
+            k = int(np.argmax(np.linalg.norm(centroids[p[:, 0]] - centroids[p[:, 1]], axis=1)))
+            fa, fb = int(p[k, 0]), int(p[k, 1])
+        else:
+            fa = int(faces_all[min(allf)])
+        bad[i] = (fa, fb, faces_all[sorted(allf)])
     for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
         if n_flipped and i not in bad:
             s = _signed_areas(uv_l, Fl)
@@ -372,7 +384,7 @@ def _bad_pieces(group, area, m, opt):
 def _overlapping_pieces(corner_uv, flat, resolution):
     """Pieces with a triangle that shares a pixel centre with another triangle.
 
-    Returns {piece index: [face, other face or None, all overlapping faces of the piece]}.
+    Returns {piece index: [overlapping face pairs of the piece, all its overlapping faces]}.
 
     Works on the rasteriser's row spans: sorted by (row, first column), a span overlaps an
     earlier one of its row iff it starts before the furthest end seen so far in that row.
@@ -402,11 +414,13 @@ def _overlapping_pieces(corner_uv, flat, resolution):
     out = {}
     for fa, fb in zip(a.tolist(), b.tolist()):
         pa, pb = int(piece_of_face[fa]), int(piece_of_face[fb])
-        if pa == pb:  # one island over itself: split between the two faces
-            out.setdefault(pa, [fa, fb, set()])[2].update((fa, fb))
+        if pa == pb:  # one island over itself
+            rec = out.setdefault(pa, [[], set()])
+            rec[0].append((fa, fb))
+            rec[1].update((fa, fb))
         else:  # (packing keeps islands apart, so this is only a safety net)
-            out.setdefault(pa, [fa, None, set()])[2].add(fa)
-            out.setdefault(pb, [fb, None, set()])[2].add(fb)
+            out.setdefault(pa, [[], set()])[1].add(fa)
+            out.setdefault(pb, [[], set()])[1].add(fb)
     return out
 
 
@@ -444,7 +458,7 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None)):
     cen = V[F[faces]].mean(axis=1)
     w = np.linalg.norm(cen[a] - cen[b], axis=1) + 1e-12
     n = len(faces)
-    G = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n, n)).tocsr()
+    G = weighted_graph(n, a, b, w)
     if seeds[0] is None:
         d0 = _dijkstra(G, indices=0)
         s0 = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
@@ -554,7 +568,12 @@ def _flatten_with(name, Vs, Fs, opt, cache):
         uv = _lscm(Vs, Fs)
     elif name == "arap":
         start = _flatten_with("lscm", Vs, Fs, opt, cache)
-        uv = _arap(Vs, Fs, start, opt.arap_iterations) if start is not None and opt.arap_iterations > 0 else start
+        if start is not None and opt.arap_iterations > 0:
+            # ARAP's local-global iterations don't rescale well: started from a layout smaller
+            # or larger than the surface they stall far from the isometry. Match areas first.
+            uv = _arap(Vs, Fs, _area_matched(start, Vs, Fs), opt.arap_iterations)
+        else:
+            uv = start
     elif name == "tutte":
         uv = _tutte(Vs, Fs)
     elif name == "tutte+slim":
@@ -593,6 +612,16 @@ def _planar_layout(Vs, Fs, cos_tol: float = 1e-7):
     v = np.cross(axis, u)
     uv = np.stack([Vs @ u, Vs @ v], axis=1)
     return uv if _n_flipped(uv, Fs) == 0 and _signed_areas(uv, Fs).sum() > 0 else None
+
+
+def _area_matched(uv, Vs, Fs):
+    """uv scaled about its centroid so its total (unsigned) area equals the 3D area."""
+    a_uv = float(np.abs(_signed_areas(uv, Fs)).sum())
+    a_3d = float(face_geometry(Vs, Fs).area.sum())
+    if a_uv <= 0 or a_3d <= 0:
+        return uv
+    c = uv.mean(axis=0)
+    return c + (uv - c) * np.sqrt(a_3d / a_uv)
 
 
 def _lscm(Vs, Fs):
@@ -655,7 +684,7 @@ def _tutte(Vs, Fs):
     uv[loop] = r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
     t = edge_topology(Fs)
     E = t.E
-    A = sp.coo_matrix((np.ones(2 * len(E)), (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))), shape=(n, n)).tocsr()
+    A = weighted_graph(n, E[:, 0], E[:, 1], np.ones(len(E)))
     L = sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A
     free = np.flatnonzero(~fixed)
     if len(free):

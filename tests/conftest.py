@@ -156,6 +156,31 @@ def icosahedron():
     return V, F
 
 
+def icosphere(level: int = 2):
+    """Icosahedron subdivided ``level`` times (each triangle into 4, new points pushed onto the
+    unit sphere): 20 * 4**level faces, closed genus 0, outward wound."""
+    V, F = icosahedron()
+    V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    for _ in range(level):
+        points = list(V)
+        mid = {}  # edge -> id of its midpoint
+
+        def midpoint(a, b):
+            key = (min(a, b), max(a, b))
+            if key not in mid:
+                p = (points[a] + points[b]) / 2
+                mid[key] = len(points)
+                points.append(p / np.linalg.norm(p))
+            return mid[key]
+
+        out = []
+        for a, b, c in F.tolist():
+            ab, bc, ca = midpoint(a, b), midpoint(b, c), midpoint(c, a)
+            out += [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
+        V, F = np.asarray(points), np.asarray(out, dtype=np.int64)
+    return V, F
+
+
 # ----------------------------------------------------------------------------------------------
 # files
 # ----------------------------------------------------------------------------------------------
@@ -258,7 +283,7 @@ def shapes():
     """The builders and helpers above, as one namespace."""
     return types.SimpleNamespace(
         grid=grid, grid_faces=grid_faces, xy_uv=xy_uv, cube=cube, cube_six_layout=cube_six_layout,
-        cube_cross_net=cube_cross_net, cylinder=cylinder, torus=torus, icosahedron=icosahedron,
+        cube_cross_net=cube_cross_net, cylinder=cylinder, torus=torus, icosahedron=icosahedron, icosphere=icosphere,
         obj_text=obj_text, write_obj=write_obj, edge_set=edge_set, partition=partition,
         island_topology=island_topology,
     )

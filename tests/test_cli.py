@@ -1,0 +1,397 @@
+"""The ``seamcraft`` command line, through click's CliRunner.
+
+Exit codes (cli/common.py): 0 ok, 1 input/output problem, 2 usage error, 3 internal error.
+Every failure must be one line ``error: <file>: <problem>`` -- no traceback -- and must leave
+no output file (final or ``*.part`` temp file) behind.
+"""
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import seamcrafter
+from seamcrafter.mesh import Mesh, load_mesh
+from seamcrafter.seams import SeamSet, read_seams, write_seams
+from seamcrafter.topology import edge_topology, uv_seam_edges
+
+SCORE_COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet",
+                 "flipped_fraction", "overlap_fraction", "seam_length", "seam_edges", "degenerate_faces",
+                 "degenerate_islands", "zero_area_uv_faces", "seconds_total", "error"]
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    d = tmp_path / "in"
+    d.mkdir()
+    return d
+
+
+@pytest.fixture
+def out_dir(tmp_path):
+    return tmp_path / "out"
+
+
+@pytest.fixture
+def cube_obj(inputs, shapes):
+    """The unit cube, each face its own UV square: 12 faces, 6 islands, 12 seam edges, isometric."""
+    V, F, names = shapes.cube()
+    return shapes.write_obj(inputs / "cube.obj", V, F, shapes.cube_six_layout(V, F, names))
+
+
+def files_under(path: Path):
+    return sorted(p for p in Path(path).rglob("*") if p.is_file()) if Path(path).exists() else []
+
+
+def assert_one_line_failure(result, name, code=1):
+    assert result.exit_code == code, result.output
+    assert "Traceback" not in result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1, result.output
+    assert lines[0].startswith("error: ")
+    assert name in lines[0]
+
+
+def assert_nothing_written(tmp_path, out_dir):
+    assert files_under(out_dir) == []
+    assert list(tmp_path.rglob("*.part")) == []
+
+
+# ----------------------------------------------------------------------------------------------
+# success
+# ----------------------------------------------------------------------------------------------
+
+
+def test_version(cli):
+    result = cli("--version")
+    assert result.exit_code == 0
+    assert result.output.strip() == f"seamcraft, version {seamcrafter.__version__}"
+
+
+def test_score_json_reports_the_hand_known_numbers(cli, cube_obj):
+    result = cli("score", cube_obj, "--json")
+    assert result.exit_code == 0, result.output
+    records = json.loads(result.stdout)
+    assert len(records) == 1
+    r = records[0]
+    assert r["mesh"] == str(cube_obj) and r["ok"] is True
+    assert r["faces"] == 12
+    assert r["islands"] == 6
+    assert r["seam_edges"] == 12
+    assert r["distortion"] == pytest.approx(0.0, abs=1e-12)
+    assert r["symmetric_dirichlet"] == pytest.approx(4.0, abs=1e-12)
+    assert r["flipped_fraction"] == 0.0
+    assert r["overlap_fraction"] == 0.0  # the six squares lie side by side
+    assert r["seam_length"] == pytest.approx(12 / np.sqrt(6))
+
+
+def test_score_csv_has_the_documented_header_and_one_row(cli, cube_obj):
+    result = cli("score", cube_obj, "--csv")
+    assert result.exit_code == 0, result.output
+    rows = list(csv.reader(io.StringIO(result.stdout)))
+    assert rows[0] == SCORE_COLUMNS
+    assert len(rows) == 2
+    row = dict(zip(rows[0], rows[1]))
+    assert row["islands"] == "6" and row["faces"] == "12" and row["ok"] == "True" and row["error"] == ""
+
+
+def test_score_table_names_the_mesh(cli, cube_obj):
+    result = cli("score", cube_obj)
+    assert result.exit_code == 0, result.output
+    assert "cube.obj" in result.output
+
+
+@pytest.mark.parametrize("name, fmt", [("scores.json", "json"), ("scores.csv", "csv")])
+def test_score_output_file_format_follows_its_extension(cli, cube_obj, out_dir, name, fmt):
+    result = cli("score", cube_obj, "-o", out_dir / name)
+    assert result.exit_code == 0, result.output
+    text = (out_dir / name).read_text()
+    if fmt == "json":
+        assert json.loads(text)[0]["islands"] == 6
+    else:
+        assert text.splitlines()[0] == ",".join(SCORE_COLUMNS)
+    assert files_under(out_dir) == [out_dir / name]
+
+
+def test_unwrap_seams_from_uv_writes_mesh_and_preview_that_rescore_the_same(cli, cube_obj, out_dir, tmp_path):
+    out, png = out_dir / "cube_uv.obj", out_dir / "cube_uv.png"
+    result = cli("unwrap", cube_obj, "--seams-from-uv", "-o", out, "--preview", png)
+    assert result.exit_code == 0, result.output
+    assert f"{out}: 6 islands" in result.output
+    assert files_under(out_dir) == [out, png]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from PIL import Image
+
+    with Image.open(png) as im:
+        assert im.size[0] == 1024 and im.size[1] > 1024  # the layout square plus a legend strip
+    rescored = cli("score", out, "--json")
+    assert rescored.exit_code == 0, rescored.output
+    r = json.loads(rescored.stdout)[0]
+    assert r["islands"] == 6
+    assert r["distortion"] == pytest.approx(0.0, abs=1e-9)
+    assert r["flipped_fraction"] == 0.0 and r["overlap_fraction"] == 0.0
+    # the new layout splits at exactly the same edges (compare by position: files may renumber)
+    a, b = load_mesh(cube_obj), load_mesh(out)
+
+    def seams_by_position(m):
+        return {frozenset((tuple(m.V[i]), tuple(m.V[j]))) for i, j in uv_seam_edges(m.F, m.uv).tolist()}
+
+    assert seams_by_position(a) == seams_by_position(b)
+    assert b.uv.min() >= -1e-12 and b.uv.max() <= 1 + 1e-12  # (packing can overshoot 1 by an ulp)
+    assert list(tmp_path.rglob("*.part")) == []
+
+
+def test_unwrap_json_summary(cli, cube_obj, out_dir):
+    result = cli("unwrap", cube_obj, "--seams-from-uv", "-o", out_dir / "c.glb", "--json")
+    assert result.exit_code == 0, result.output
+    s = json.loads(result.stdout)
+    assert s["islands"] == 6 and s["faces"] == 12 and s["vertices"] == 8
+    assert s["seam_edges_in"] == 12 and s["extra_cut_edges"] == 0
+    assert s["scores"]["islands"] == 6
+    assert load_mesh(out_dir / "c.glb").n_faces == 12
+
+
+def test_unwrap_with_a_seams_file_cuts_there_and_records_the_cut(cli, inputs, out_dir, shapes):
+    V, F, seam = shapes.cylinder(16, 4)
+    mesh_path = shapes.write_obj(inputs / "tube.obj", V, F)
+    mesh = load_mesh(mesh_path)
+    # the seam given as one 3D segment along the vertical line at angle 0: x = 1, y = 0
+    seams_path = inputs / "tube.seams.json"
+    write_seams(seams_path, SeamSet.for_mesh(mesh, segments=[[[1, 0, 0], [1, 0, 2]]]))
+    out, seams_out = out_dir / "tube_uv.obj", out_dir / "tube_cut.seams.json"
+    result = cli("unwrap", mesh_path, "--seams", seams_path, "-o", out, "--seams-out", seams_out, "--json")
+    assert result.exit_code == 0, result.output
+    s = json.loads(result.stdout)
+    assert s["islands"] == 1 and s["seam_edges_in"] == 4 and s["extra_cut_edges"] == 0
+    cut = read_seams(seams_out)
+    assert cut.mesh_fingerprint == mesh.fingerprint()
+    line = {frozenset(map(tuple, mesh.V[e].round(9).tolist())) for e in cut.edges}
+    assert line == {frozenset([(1.0, 0.0, z0), (1.0, 0.0, z1)]) for z0, z1 in [(0, .5), (.5, 1), (1, 1.5), (1.5, 2)]}
+
+
+# ----------------------------------------------------------------------------------------------
+# usage errors: exit 2
+# ----------------------------------------------------------------------------------------------
+
+
+def test_unwrap_needs_seams_or_seams_from_uv(cli, cube_obj, inputs, out_dir, tmp_path):
+    result = cli("unwrap", cube_obj, "-o", out_dir / "x.obj")
+    assert result.exit_code == 2
+    assert "--seams" in result.output and "Traceback" not in result.output
+    seams = inputs / "s.seams.json"
+    write_seams(seams, SeamSet.for_mesh(load_mesh(cube_obj)))
+    both = cli("unwrap", cube_obj, "--seams", seams, "--seams-from-uv", "-o", out_dir / "x.obj")
+    assert both.exit_code == 2
+    assert_nothing_written(tmp_path, out_dir)
+
+
+@pytest.mark.parametrize("args", [["score", "--json", "--csv"], ["score", "--no-such-option"], ["unwrap"],
+                                  ["no-such-command"]])
+def test_bad_command_lines_exit_2(cli, cube_obj, args):
+    result = cli(*args, cube_obj)  # ["unwrap", MESH] lacks the required -o
+    assert result.exit_code == 2
+    assert "Traceback" not in result.output
+
+
+# ----------------------------------------------------------------------------------------------
+# bad input: exit 1, one line naming the file, nothing written
+# ----------------------------------------------------------------------------------------------
+
+
+def make_bad_mesh(kind: str, inputs: Path) -> Path:
+    rng = np.random.default_rng(0)
+    if kind == "empty":
+        p = inputs / "empty.obj"
+        p.write_bytes(b"")
+    elif kind == "text":
+        p = inputs / "x.obj"
+        p.write_text("Dear diary,\ntoday I did not write a mesh.\n")
+    elif kind == "junk-glb":
+        p = inputs / "x.glb"
+        p.write_bytes(rng.bytes(600))
+    elif kind == "nan":
+        p = inputs / "nan.obj"
+        p.write_text("v nan 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    elif kind == "no-faces":
+        p = inputs / "points.obj"
+        p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n")
+    elif kind == "missing":
+        p = inputs / "missing.obj"
+    else:
+        raise AssertionError(kind)
+    return p
+
+
+BAD_MESHES = ["empty", "text", "junk-glb", "nan", "no-faces", "missing"]
+
+
+@pytest.mark.parametrize("kind", BAD_MESHES)
+def test_unwrap_of_a_bad_mesh_fails_cleanly(cli, inputs, out_dir, tmp_path, kind):
+    mesh = make_bad_mesh(kind, inputs)
+    result = cli("unwrap", mesh, "--seams-from-uv", "-o", out_dir / "u.obj", "--preview", out_dir / "u.png")
+    assert_one_line_failure(result, mesh.name)
+    assert_nothing_written(tmp_path, out_dir)
+
+
+@pytest.mark.parametrize("kind", BAD_MESHES)
+def test_score_of_a_bad_mesh_fails_cleanly(cli, inputs, out_dir, tmp_path, kind):
+    mesh = make_bad_mesh(kind, inputs)
+    result = cli("score", mesh, "--json", "-o", out_dir / "scores.json", "--preview", out_dir / "p.png")
+    assert_one_line_failure(result, mesh.name)
+    assert_nothing_written(tmp_path, out_dir)
+
+
+def test_mesh_without_uvs_cannot_be_scored_or_reflattened(cli, inputs, out_dir, tmp_path, shapes):
+    V, F = shapes.grid(2)
+    mesh = shapes.write_obj(inputs / "plain.obj", V, F)
+    assert_one_line_failure(cli("score", mesh), "plain.obj")
+    assert_one_line_failure(cli("unwrap", mesh, "--seams-from-uv", "-o", out_dir / "u.obj"), "plain.obj")
+    assert_nothing_written(tmp_path, out_dir)
+
+
+def make_bad_seams(kind: str, cube_obj: Path, inputs: Path) -> Path:
+    mesh = load_mesh(cube_obj)
+    p = inputs / f"{kind}.seams.json"
+    if kind == "unknown-edges":
+        known = {tuple(e) for e in edge_topology(mesh.F).E.tolist()}
+        non_edge = next((a, b) for a in range(8) for b in range(a + 1, 8) if (a, b) not in known)
+        write_seams(p, SeamSet.for_mesh(mesh, edges=[non_edge]))
+    elif kind == "other-mesh":
+        other = Mesh(V=mesh.V * 2.0, F=mesh.F, source="big_cube.obj")
+        write_seams(p, SeamSet.for_mesh(other, edges=[mesh.F[0, :2]]))
+    elif kind == "not-json":
+        p.write_text("edges: 1-2, 2-3\n")
+    elif kind == "missing":
+        pass
+    else:
+        raise AssertionError(kind)
+    return p
+
+
+BAD_SEAMS = ["unknown-edges", "other-mesh", "not-json", "missing"]
+
+
+@pytest.mark.parametrize("kind", BAD_SEAMS)
+def test_unwrap_with_a_bad_seams_file_fails_cleanly_naming_the_seams_file(cli, cube_obj, inputs, out_dir, tmp_path, kind):
+    seams = make_bad_seams(kind, cube_obj, inputs)
+    result = cli("unwrap", cube_obj, "--seams", seams, "-o", out_dir / "u.obj", "--preview", out_dir / "u.png",
+                 "--seams-out", out_dir / "u.seams.json")
+    assert_one_line_failure(result, seams.name)
+    if kind == "other-mesh":
+        assert "fingerprint" in result.output
+    assert_nothing_written(tmp_path, out_dir)
+
+
+@pytest.mark.parametrize("kind", BAD_SEAMS)
+def test_score_with_a_bad_seams_file_names_the_seams_file(cli, cube_obj, inputs, kind):
+    seams = make_bad_seams(kind, cube_obj, inputs)
+    result = cli("score", cube_obj, "--seams", seams)
+    assert_one_line_failure(result, seams.name)
+
+
+@pytest.mark.parametrize("which", ["-o", "--preview", "--seams-out"])
+def test_unwrap_to_an_unwritable_path_fails_before_writing_anything(cli, cube_obj, tmp_path, out_dir, which):
+    blocker = out_dir / "blocker"
+    blocker.parent.mkdir(parents=True)
+    blocker.write_text("a regular file, not a folder")
+    paths = {"-o": out_dir / "u.obj", "--preview": out_dir / "u.png", "--seams-out": out_dir / "u.seams.json"}
+    paths[which] = blocker / paths[which].name  # a path "inside" a regular file
+    args = ["unwrap", cube_obj, "--seams-from-uv"]
+    for opt, p in paths.items():
+        args += [opt, p]
+    result = cli(*args)
+    assert_one_line_failure(result, str(paths[which]))
+    assert files_under(out_dir) == [blocker]  # in particular: no u.obj though -o itself was fine
+    assert list(tmp_path.rglob("*.part")) == []
+
+
+@pytest.mark.parametrize("late", [2, 3], ids=["preview", "seams-out"])
+def test_unwrap_whose_late_write_fails_leaves_no_output_at_all(cli, cube_obj, tmp_path, out_dir, monkeypatch, late):
+    # The mesh is written first, then the preview, then the seams; the disk "fills up" while
+    # writing output number `late`. All outputs are written all-or-nothing, so none may remain.
+    import errno
+    import os
+
+    import seamcrafter.io_util
+
+    real_fsync = os.fsync
+    calls = {"n": 0}
+
+    def fsync_until_full(fd):
+        calls["n"] += 1
+        if calls["n"] == late:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_fsync(fd)
+
+    monkeypatch.setattr(seamcrafter.io_util.os, "fsync", fsync_until_full)
+    result = cli("unwrap", cube_obj, "--seams-from-uv", "-o", out_dir / "u.obj", "--preview", out_dir / "u.png",
+                 "--seams-out", out_dir / "u.seams.json")
+    assert_one_line_failure(result, "No space left")
+    assert_nothing_written(tmp_path, out_dir)
+
+
+def test_unwrap_to_an_unsupported_format_fails_cleanly(cli, cube_obj, tmp_path, out_dir):
+    result = cli("unwrap", cube_obj, "--seams-from-uv", "-o", out_dir / "u.ply")
+    assert_one_line_failure(result, "u.ply")
+    assert_nothing_written(tmp_path, out_dir)
+
+
+def test_score_to_an_unwritable_path_fails_cleanly(cli, cube_obj, tmp_path, out_dir):
+    out_dir.mkdir()
+    (out_dir / "blocker").write_text("x")
+    result = cli("score", cube_obj, "--json", "-o", out_dir / "blocker" / "scores.json")
+    assert_one_line_failure(result, "scores.json")
+    assert files_under(out_dir) == [out_dir / "blocker"]
+
+
+def test_internal_error_exits_3_with_one_line(cli, cube_obj, monkeypatch):
+    import seamcrafter.jobs
+
+    def broken(*a, **k):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(seamcrafter.jobs, "evaluate", broken)
+    monkeypatch.delenv("SEAMCRAFT_DEBUG", raising=False)
+    result = cli("score", cube_obj)
+    assert result.exit_code == 3
+    assert result.output.strip() == "error: internal error (RuntimeError: boom); set SEAMCRAFT_DEBUG=1 for details"
+
+
+# ----------------------------------------------------------------------------------------------
+# many meshes at once
+# ----------------------------------------------------------------------------------------------
+
+
+def test_scoring_a_folder_with_one_bad_file_reports_the_good_ones_and_exits_1(cli, inputs, shapes):
+    V, F, names = shapes.cube()
+    shapes.write_obj(inputs / "a_cube.obj", V, F, shapes.cube_six_layout(V, F, names))
+    shapes.write_obj(inputs / "sub" / "c_net.obj", V, F, shapes.cube_cross_net(V, F, names))
+    (inputs / "b_broken.obj").write_text("this is not a mesh\n")
+    result = cli("score", inputs, "--json")
+    assert result.exit_code == 1
+    assert "Traceback" not in result.output
+    records = {Path(r["mesh"]).name: r for r in json.loads(result.stdout)}
+    assert set(records) == {"a_cube.obj", "b_broken.obj", "c_net.obj"}
+    assert records["a_cube.obj"]["ok"] and records["a_cube.obj"]["islands"] == 6
+    assert records["c_net.obj"]["ok"] and records["c_net.obj"]["islands"] == 1
+    bad = records["b_broken.obj"]
+    assert bad["ok"] is False and bad["error"]
+    assert f"error: {inputs / 'b_broken.obj'}: " in result.stderr
+
+
+def test_scoring_an_empty_folder_fails_cleanly(cli, tmp_path):
+    (tmp_path / "nothing").mkdir()
+    assert_one_line_failure(cli("score", tmp_path / "nothing"), "nothing")
+
+
+def test_scoring_a_folder_writes_one_preview_per_mesh(cli, inputs, out_dir, shapes):
+    V, F, names = shapes.cube()
+    uv = shapes.cube_six_layout(V, F, names)
+    shapes.write_obj(inputs / "a" / "m.obj", V, F, uv)
+    shapes.write_obj(inputs / "b" / "m.obj", V, F, uv)
+    result = cli("score", inputs, "--json", "--preview", out_dir)
+    assert result.exit_code == 0, result.output
+    assert len(files_under(out_dir)) == 2

@@ -1,0 +1,172 @@
+"""Meshes on disk: write_mesh -> load_mesh round trips (OBJ, GLB), welding, load errors."""
+
+import numpy as np
+import pytest
+
+from seamcrafter.errors import MeshError, OutputError
+from seamcrafter.mesh import Mesh, load_mesh, write_mesh
+from seamcrafter.metrics import evaluate
+from seamcrafter.topology import uv_islands, uv_seam_edges
+
+
+def layouts(shapes):
+    """(name, V, F, uv) meshes with seams: both cube layouts and a grid with a slit."""
+    V, F, names = shapes.cube()
+    out = [("cube-six", V, F, shapes.cube_six_layout(V, F, names)),
+           ("cube-net", V, F, shapes.cube_cross_net(V, F, names))]
+    # 3 x 3 grid, non-round coordinates, with its UV split along the middle column (x < 1.5 vs > 1.5)
+    Vg, Fg = shapes.grid(3, spacing=0.37)
+    uv = shapes.xy_uv(Vg, Fg) * 1.3
+    right = Vg[Fg].mean(axis=1)[:, 0] > 1.5 * 0.37
+    uv[right] += [0.25, 0.0]
+    out.append(("grid-slit", Vg, Fg, uv))
+    return out
+
+
+def position_keyed_seams(V, F, uv):
+    """Seam edges as sets of their two endpoint positions (float32, as GLB stores them)."""
+    P = np.asarray(V, dtype=np.float32)
+    return {frozenset((tuple(P[a].tolist()), tuple(P[b].tolist()))) for a, b in uv_seam_edges(F, uv).tolist()}
+
+
+@pytest.mark.parametrize("i", range(3), ids=["cube-six", "cube-net", "grid-slit"])
+def test_obj_round_trip_keeps_mesh_uvs_seams_and_islands_exactly(tmp_path, shapes, i):
+    name, V, F, uv = layouts(shapes)[i]
+    p = tmp_path / f"{name}.obj"
+    write_mesh(Mesh(V=V, F=F, uv=uv), p)
+    back = load_mesh(p)
+    # the OBJ writer uses repr floats: everything comes back bit-identical, in the same order
+    assert np.array_equal(back.V, V)
+    assert np.array_equal(back.F, F)
+    assert np.array_equal(back.uv, uv)
+    assert shapes.edge_set(uv_seam_edges(back.F, back.uv)) == shapes.edge_set(uv_seam_edges(F, uv))
+    n0, lab0 = uv_islands(F, uv)
+    n1, lab1 = uv_islands(back.F, back.uv)
+    assert n0 == n1
+    assert np.array_equal(lab0, lab1)
+    assert back.fingerprint() == Mesh(V=V, F=F).fingerprint()
+    assert not list(tmp_path.glob("*.part"))
+
+
+@pytest.mark.parametrize("i", range(3), ids=["cube-six", "cube-net", "grid-slit"])
+def test_glb_round_trip_keeps_seams_and_islands(tmp_path, shapes, i):
+    name, V, F, uv = layouts(shapes)[i]
+    p = tmp_path / f"{name}.glb"
+    write_mesh(Mesh(V=V, F=F, uv=uv), p)
+    back = load_mesh(p)
+    assert back.n_vertices == len(V) and back.n_faces == len(F)
+    # GLB stores float32; compare seams by their endpoint positions
+    assert position_keyed_seams(back.V, back.F, back.uv) == position_keyed_seams(V, F, uv)
+    n0, lab0 = uv_islands(F, uv)
+    n1, lab1 = uv_islands(back.F, back.uv)
+    assert n0 == n1
+    assert shapes.partition(lab0) == shapes.partition(lab1)  # face order is kept
+    assert np.allclose(back.uv, uv, atol=1e-6)
+
+
+def test_glb_round_trip_keeps_vertex_order_and_fingerprint(tmp_path):
+    # two triangles of a unit square: F = [[0, 1, 3], [0, 3, 2]] meets vertex 3 before vertex 2
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 3], [0, 3, 2]])
+    mesh = Mesh(V=V, F=F, uv=V[:, :2][F])
+    write_mesh(mesh, tmp_path / "sq.glb")
+    back = load_mesh(tmp_path / "sq.glb")
+    assert np.array_equal(back.V, V)
+    assert np.array_equal(back.F, F)
+    assert back.fingerprint() == mesh.fingerprint()
+
+
+def test_mesh_without_uv_round_trips_through_obj_without_uv(tmp_path, shapes):
+    V, F = shapes.grid(2)
+    write_mesh(Mesh(V=V, F=F), tmp_path / "plain.obj")
+    back = load_mesh(tmp_path / "plain.obj")
+    assert np.array_equal(back.V, V) and np.array_equal(back.F, F)
+    assert not back.has_uv()
+
+
+def test_obj_with_uvs_on_some_faces_keeps_them(tmp_path):
+    # faces 0 and 1 (a unit square) have vt, face 2 has none
+    text = ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nv 2 0 0\n"
+            "vt 0 0\nvt 1 0\nvt 0 1\nvt 1 1\n"
+            "f 1/1 2/2 4/4\nf 1/1 4/4 3/3\nf 2 5 4\n")
+    p = tmp_path / "partial.obj"
+    p.write_text(text)
+    mesh = load_mesh(p)
+    assert mesh.uv is not None
+    assert mesh.uv[:2].tolist() == [[[0, 0], [1, 0], [1, 1]], [[0, 0], [1, 1], [0, 1]]]
+    assert np.isnan(mesh.uv[2]).all()
+    s = evaluate(mesh.V, mesh.F, mesh.uv).scores
+    assert s.uv_coverage == pytest.approx(2 / 3)
+    assert s.islands == 1
+
+
+def test_duplicate_positions_are_welded_into_one_vertex(tmp_path):
+    # vertex lines 1 and 4 are the same point (one written as -0): the two triangles share edge 1-2
+    text = ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv -0 0 -0\nv 0 1 0\n"
+            "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+            "f 1/1 2/2 3/3\nf 4/1 3/3 5/4\n")
+    p = tmp_path / "dup.obj"
+    p.write_text(text)
+    mesh = load_mesh(p)
+    assert mesh.n_vertices == 4
+    assert mesh.F.tolist() == [[0, 1, 2], [0, 2, 3]]
+    assert uv_islands(mesh.F, mesh.uv)[0] == 1
+
+
+def test_face_collapsed_by_welding_is_dropped_and_counted(tmp_path):
+    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 0 0\nf 1 2 3\nf 1 2 4\n"  # face 2 uses the point (1,0,0) twice
+    p = tmp_path / "collapsed.obj"
+    p.write_text(text)
+    mesh = load_mesh(p)
+    assert mesh.n_faces == 1 and mesh.dropped_faces == 1
+
+
+def test_quads_arrive_triangulated(tmp_path):
+    p = tmp_path / "quad.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3 4/4\n")
+    mesh = load_mesh(p)
+    assert mesh.n_faces == 2
+    s = evaluate(mesh.V, mesh.F, mesh.uv).scores
+    assert s.islands == 1 and s.distortion == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("name, content, problem", [
+    ("empty.obj", b"", "empty file"),
+    ("words.obj", b"hello world\nthis is not a mesh\n", "no faces"),
+    ("points.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"),
+    ("nan.obj", b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "NaN or infinite"),
+    ("inf.obj", b"v inf 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "NaN or infinite"),
+    ("junk.glb", bytes(range(256)) * 3, "not a readable GLB mesh"),
+    ("mesh.xyz", b"v 0 0 0\n", "unsupported mesh format"),
+])
+def test_unusable_mesh_files_raise_mesh_error_naming_file_and_problem(tmp_path, name, content, problem):
+    p = tmp_path / name
+    p.write_bytes(content)
+    with pytest.raises(MeshError) as err:
+        load_mesh(p)
+    assert problem in err.value.problem
+    assert err.value.path == str(p)
+    assert "\n" not in str(err.value)
+
+
+def test_missing_file_and_folder_are_mesh_errors(tmp_path):
+    with pytest.raises(MeshError, match="no such file"):
+        load_mesh(tmp_path / "nope.obj")
+    (tmp_path / "d.obj").mkdir()
+    with pytest.raises(MeshError, match="is a folder"):
+        load_mesh(tmp_path / "d.obj")
+
+
+def test_writing_an_unsupported_format_is_an_output_error(tmp_path, shapes):
+    V, F = shapes.grid(1)
+    with pytest.raises(OutputError, match="can't write"):
+        write_mesh(Mesh(V=V, F=F), tmp_path / "m.ply")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_writing_under_a_regular_file_is_an_output_error_and_leaves_nothing(tmp_path, shapes):
+    V, F = shapes.grid(1)
+    (tmp_path / "blocker").write_text("x")
+    with pytest.raises(OutputError):
+        write_mesh(Mesh(V=V, F=F), tmp_path / "blocker" / "m.obj")
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["blocker"]

@@ -1,0 +1,185 @@
+"""unwrap.unwrap: cut along seams, make disks, flatten, pack -- judged by metrics.evaluate."""
+
+import numpy as np
+import pytest
+
+from seamcrafter.metrics import evaluate
+from seamcrafter.topology import edge_topology, uv_seam_edges
+from seamcrafter.unwrap import UnwrapOptions, unwrap
+
+NO_SEAMS = np.zeros((0, 2), dtype=np.int64)
+
+
+def assert_valid_layout(uv, m):
+    assert uv.shape == (m, 3, 2)
+    assert np.isfinite(uv).all()
+    assert uv.min() >= -1e-12 and uv.max() <= 1 + 1e-12
+
+
+# ----------------------------------------------------------------------------------------------
+# an open tube cut along one vertical line: a developable strip
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def cut_cylinder(shapes):
+    V, F, seam = shapes.cylinder(32, 8)
+    uv, rep, extra = unwrap(V, F, seam)
+    return V, F, seam, uv, rep, extra
+
+
+def test_cut_cylinder_unwraps_to_one_flip_free_non_overlapping_island(cut_cylinder):
+    V, F, seam, uv, rep, extra = cut_cylinder
+    assert_valid_layout(uv, len(F))
+    assert rep.islands == 1
+    assert rep.seam_edges == 8
+    assert rep.extra_cut_edges == 0 and len(extra) == 0  # a cut tube is already a disk
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1
+    assert s.flipped_fraction == 0.0
+    assert s.overlap_fraction == 0.0
+
+
+def test_cut_cylinder_layout_splits_exactly_at_the_cut_and_the_rims(cut_cylinder, shapes):
+    V, F, seam, uv, _, _ = cut_cylinder
+    topo = edge_topology(F)
+    rims = shapes.edge_set(topo.E[topo.face_count == 1])
+    assert len(rims) == 64  # 32 edges on each of the two rings
+    assert shapes.edge_set(uv_seam_edges(F, uv)) == shapes.edge_set(seam) | rims
+
+
+def test_cut_cylinder_flattens_without_distortion(cut_cylinder):
+    V, F, _, uv, _, _ = cut_cylinder
+    # a cut tube made of flat triangles is exactly developable: isometric flattening exists
+    assert evaluate(V, F, uv).scores.distortion < 1e-3
+
+
+def test_cut_cylinder_flattened_conformally_is_isometric(shapes):
+    # LSCM alone (method="lscm") is exact on a developable strip: once the island is rescaled to
+    # its 3D area, distortion is 0. (This is the contrast for the ARAP bug above.)
+    V, F, seam = shapes.cylinder(32, 8)
+    uv, rep, _ = unwrap(V, F, seam, UnwrapOptions(method="lscm"))
+    s = evaluate(V, F, uv).scores
+    assert rep.islands == s.islands == 1
+    assert s.distortion < 1e-6
+    assert s.symmetric_dirichlet == pytest.approx(4.0, abs=1e-6)
+
+
+def test_cube_cut_along_its_net_seams_flattens_without_distortion(shapes):
+    V, F, names = shapes.cube()
+    seams = uv_seam_edges(F, shapes.cube_cross_net(V, F, names))
+    uv, rep, _ = unwrap(V, F, seams)
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1
+    assert s.distortion < 1e-3
+
+
+def test_cube_cut_along_every_face_border_gives_six_undistorted_squares(shapes):
+    V, F, names = shapes.cube()
+    seams = uv_seam_edges(F, shapes.cube_six_layout(V, F, names))  # the 12 cube edges
+    uv, rep, _ = unwrap(V, F, seams)
+    assert_valid_layout(uv, len(F))
+    assert rep.islands == 6
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 6
+    assert s.distortion == pytest.approx(0.0, abs=1e-9)
+    assert s.flipped_fraction == 0.0
+    assert s.overlap_fraction == 0.0
+
+
+# ----------------------------------------------------------------------------------------------
+# closed surfaces with no seams: unwrap must cut them to disks itself
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", ["cube", "icosahedron", "icosphere"])
+def test_closed_genus_0_mesh_without_seams_is_cut_to_a_disk(shapes, shape):
+    if shape == "cube":
+        V, F, _ = shapes.cube()
+    elif shape == "icosahedron":
+        V, F = shapes.icosahedron()
+    else:
+        V, F = shapes.icosphere(2)
+        assert (len(V), len(F)) == (162, 320)  # closed genus 0: 162 - 480 + 320 = 2
+        assert len(V) - edge_topology(F).n_edges + len(F) == 2
+    uv, rep, extra = unwrap(V, F, NO_SEAMS)
+    assert_valid_layout(uv, len(F))
+    assert rep.closed_islands_cut == 1
+    assert rep.handle_islands_cut == 0
+    assert rep.extra_cut_edges > 0
+    assert len(extra) == rep.extra_cut_edges
+    # the extra cuts are mesh edges, and they are exactly where the layout splits
+    topo = edge_topology(F)
+    assert shapes.edge_set(extra) <= shapes.edge_set(topo.E)
+    assert shapes.edge_set(uv_seam_edges(F, uv)) == shapes.edge_set(extra)
+    # a disk: one island, Euler characteristic 1, one boundary loop
+    assert shapes.island_topology(F, uv) == [(1, 1)]
+    s = evaluate(V, F, uv).scores
+    assert s.islands == rep.islands == 1
+    assert s.flipped_fraction == 0.0
+    assert s.overlap_fraction == 0.0
+
+
+def test_torus_without_seams_gets_handle_cuts_and_flattens_cleanly(shapes):
+    V, F = shapes.torus(24, 12)
+    # a closed torus: V - E + F = 288 - 864 + 576 = 0
+    assert len(V) - edge_topology(F).n_edges + len(F) == 0
+    uv, rep, extra = unwrap(V, F, NO_SEAMS)
+    assert_valid_layout(uv, len(F))
+    assert rep.handle_islands_cut == 1
+    assert rep.extra_cut_edges > 0
+    for chi, loops in shapes.island_topology(F, uv):
+        assert (chi, loops) == (1, 1)  # every island is a disk
+    s = evaluate(V, F, uv).scores
+    assert s.islands == rep.islands
+    assert s.flipped_fraction == 0.0
+    assert s.overlap_fraction == 0.0
+
+
+def test_seam_loop_around_a_torus_tube_leaves_an_annulus_with_no_extra_cut(shapes):
+    # cutting the torus along one meridian (ring of tube vertices at angle t = 0) gives a
+    # cylinder: genus 0, two boundary loops. It is flattened as it is, without extra cuts.
+    nu, nv = 24, 12
+    V, F = shapes.torus(nu, nv)
+    meridian = np.array([[j * nu, ((j + 1) % nv) * nu] for j in range(nv)])
+    uv, rep, extra = unwrap(V, F, meridian)
+    assert rep.extra_cut_edges == 0 and rep.handle_islands_cut == 0
+    assert shapes.island_topology(F, uv) == [(0, 2)]
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1
+    assert s.flipped_fraction == 0.0
+    assert s.overlap_fraction == 0.0
+
+
+def test_packed_islands_do_not_overlap_each_other(shapes):
+    # two separate cut cylinders: two islands, packed into [0,1]^2 side by side
+    V1, F1, s1 = shapes.cylinder(16, 4)
+    n = len(V1)
+    V = np.concatenate([V1, V1 + [5.0, 0, 0]])
+    F = np.concatenate([F1, F1 + n])
+    seams = np.concatenate([s1, s1 + n])
+    uv, rep, _ = unwrap(V, F, seams)
+    assert_valid_layout(uv, len(F))
+    s = evaluate(V, F, uv).scores
+    assert s.islands == rep.islands == 2
+    assert s.overlap_fraction == 0.0
+
+
+def test_seam_that_is_not_a_mesh_edge_is_rejected(shapes):
+    V, F = shapes.grid(2)
+    with pytest.raises(ValueError, match="not edges of the mesh"):
+        unwrap(V, F, np.array([[0, 8]]))  # opposite corners of the grid
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shape", ["icosphere-5", "torus-160x80"])
+def test_large_closed_meshes_unwrap_to_flip_free_disks(shapes, shape):
+    V, F = shapes.icosphere(5) if shape == "icosphere-5" else shapes.torus(160, 80)
+    uv, rep, _ = unwrap(V, F, NO_SEAMS)
+    assert_valid_layout(uv, len(F))
+    assert rep.closed_islands_cut == 1
+    assert rep.handle_islands_cut == (1 if shape.startswith("torus") else 0)
+    s = evaluate(V, F, uv).scores
+    assert s.islands == rep.islands
+    assert s.flipped_fraction == 0.0
+    assert s.overlap_fraction == 0.0
