@@ -356,6 +356,22 @@ def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, lev
 def _bad_pieces(group, area, m, opt, centroids):
     """{index in group: (face, other face or None, offending faces)} for pieces that flip or
     overlap themselves."""
+    # only flip-free pieces are rastered: a broken one (flipped, maybe flung far) would dwarf
+    # the others in the shared frame and hide their overlaps
+    clean = [i for i, x in enumerate(group) if x[4] == 0]
+    found = _overlap_in_group([group[i] for i in clean], area, opt, centroids) if clean else {}
+    bad = {clean[i]: v for i, v in found.items()}
+    for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
+        if n_flipped and i not in bad:
+            s = _signed_areas(uv_l, Fl)
+            s = s if s.sum() >= 0 else -s
+            bad[i] = (int(faces[int(np.argmin(s))]), None, faces[s <= 0])
+    return bad
+
+
+def _overlap_in_group(group, area, opt, centroids):
+    """{index in group: (face, other face or None, offending faces)} for pieces whose layout
+    overlaps itself, the pieces packed side by side in one frame and rastered together."""
     placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in group], gap=opt.gap, rotate=False)
     faces_all = np.concatenate([x[0] for x in group])
     corner_uv = np.concatenate([uv_p[x[1]] for x, uv_p in zip(group, placed)])
@@ -373,11 +389,6 @@ def _bad_pieces(group, area, m, opt, centroids):
         else:
             fa = int(faces_all[min(allf)])
         bad[i] = (fa, fb, faces_all[sorted(allf)])
-    for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
-        if n_flipped and i not in bad:
-            s = _signed_areas(uv_l, Fl)
-            s = s if s.sum() >= 0 else -s
-            bad[i] = (int(faces[int(np.argmin(s))]), None, faces[s <= 0])
     return bad
 
 
@@ -550,11 +561,13 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0):
     cache = {}
     for k in range(first, len(FLATTEN_LEVELS)):
         uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
-        if uv is not None and _n_flipped(uv, Fs) == 0:
+        if uv is not None and _n_flipped(uv, Fs) == 0 and _sane_stretch(uv, Vs, Fs):
             return _orient(uv, Fs), k > first
-    for name in FLATTEN_LEVELS:  # nothing is flip-free: the least bad layout we have
-        if cache.get(name) is not None:
-            return _orient(cache[name], Fs), True
+    # nothing is flip-free: the least bad layout we have (the repair loop will split the piece)
+    tried = [uv for uv in (cache.get(n) for n in FLATTEN_LEVELS) if uv is not None]
+    if tried:
+        best = min(tried, key=lambda uv: (not _sane_stretch(uv, Vs, Fs), _n_flipped(uv, Fs)))
+        return _orient(best, Fs), True
     return _orient(_planar_projection(Vs), Fs), True
 
 
@@ -612,6 +625,21 @@ def _planar_layout(Vs, Fs, cos_tol: float = 1e-7):
     v = np.cross(axis, u)
     uv = np.stack([Vs @ u, Vs @ v], axis=1)
     return uv if _n_flipped(uv, Fs) == 0 and _signed_areas(uv, Fs).sum() > 0 else None
+
+
+def _sane_stretch(uv, Vs, Fs, limit: float = 1e3) -> bool:
+    """False for a broken solve: some face stretched over ``limit`` times (after matching the
+    layout's area to the surface's), e.g. one vertex flung far away."""
+    from .metrics import jacobians, singular_values
+
+    geo = face_geometry(Vs, Fs)
+    ok = ~geo.degenerate
+    if not ok.any():
+        return True
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        s1, s2, _ = singular_values(jacobians(geo, _area_matched(uv, Vs, Fs)[Fs]))
+        worst = np.nanmax(np.where(ok, np.maximum(s1, 1.0 / np.maximum(s2, 1e-300)), 0.0))
+    return bool(np.isfinite(worst) and worst < limit)
 
 
 def _area_matched(uv, Vs, Fs):
