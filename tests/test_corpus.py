@@ -14,12 +14,14 @@ For every other corpus file the plain "vt indices agree" rule gives the same ans
 """
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-CORPUS = Path("/work/shared/corpus")
+# shared/ sits beside the checkout (../shared/corpus); SEAMCRAFT_CORPUS overrides
+CORPUS = Path(os.environ.get("SEAMCRAFT_CORPUS", Path(__file__).resolve().parents[2] / "shared" / "corpus"))
 ALL_FILES = sorted(CORPUS.glob("*.obj")) if CORPUS.is_dir() else []
 
 pytestmark = pytest.mark.skipif(not ALL_FILES, reason="corpus not available")
