@@ -50,9 +50,12 @@ def edge_topology(F: np.ndarray) -> EdgeTopology:
     m = len(F)
     a = F.reshape(-1)
     b = F[:, [1, 2, 0]].reshape(-1)
-    und = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
-    E, inverse = np.unique(und, axis=0, return_inverse=True)
+    n = int(F.max()) + 1 if m else 0
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    # one int64 key per undirected edge: much faster to sort than rows
+    keys, inverse = np.unique(lo * n + hi, return_inverse=True)
     inverse = inverse.reshape(-1)
+    E = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
     EMAP = inverse.reshape(m, 3)
     order = np.argsort(inverse, kind="stable")
     face_count = np.bincount(inverse, minlength=len(E))
@@ -120,17 +123,22 @@ def uv_islands(F: np.ndarray, uv: np.ndarray, topo: EdgeTopology | None = None):
     swap = a > b
     u_lo = np.where(swap[:, None], ub, ua)
     u_hi = np.where(swap[:, None], ua, ub)
-    key = np.concatenate([topo.EMAP.reshape(-1, 1), _float_bits(u_lo), _float_bits(u_hi)], axis=1)
+    key = np.concatenate([_float_bits(u_lo), _float_bits(u_hi)], axis=1)
     corner_has = np.repeat(has_uv, 3)
-    key = key[corner_has]
-    face_of = np.repeat(np.arange(m), 3)[corner_has]
-    if len(key) == 0:
-        return 0, np.full(m, -1, dtype=np.int64)
-    _, group = np.unique(key, axis=0, return_inverse=True)
-    group = group.reshape(-1)
-    n_groups = int(group.max()) + 1
-    # bipartite graph: faces 0..m-1, edge-groups m..m+n_groups-1
-    _, labels = _components(m + n_groups, face_of, m + group)
+    # Two-face edges (nearly all of them): join the faces when both have UV and their keys
+    # agree. Other edges: group their corners by (edge, key) and join each group.
+    two, c1, c2 = topo.manifold_pairs()
+    ok = corner_has[c1] & corner_has[c2] & (key[c1] == key[c2]).all(axis=1)
+    i, j = [c1[ok] // 3], [c2[ok] // 3]
+    n_nodes = m
+    corners = np.flatnonzero((topo.face_count[topo.EMAP.reshape(-1)] > 2) & corner_has)
+    if len(corners):
+        gkey = np.concatenate([topo.EMAP.reshape(-1)[corners, None], key[corners]], axis=1)
+        _, group = np.unique(gkey, axis=0, return_inverse=True)
+        i.append(corners // 3)
+        j.append(m + group.reshape(-1))  # group nodes after the face nodes
+        n_nodes = m + int(group.max()) + 1
+    _, labels = _components(n_nodes, np.concatenate(i), np.concatenate(j))
     labels = labels[:m]
     # renumber islands over faces with UV only, in order of first face
     out = np.full(m, -1, dtype=np.int64)
