@@ -7,6 +7,7 @@ import click
 
 from seamcrafter import __version__
 
+from .bench import bench_cmd
 from .score import score_cmd
 from .unwrap import unwrap_cmd
 
@@ -24,3 +25,4 @@ def main():
 
 main.add_command(unwrap_cmd)
 main.add_command(score_cmd)
+main.add_command(bench_cmd)

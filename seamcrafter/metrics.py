@@ -73,6 +73,55 @@ def singular_values(J: np.ndarray):
 
 
 @dataclass
+class Normalised:
+    """Per-face singular values after each island's mirror and area rescaling (see evaluate)."""
+
+    s1: np.ndarray
+    s2: np.ndarray
+    det: np.ndarray
+    measured: np.ndarray  # faces with UV, not degenerate in 3D, in a non-collapsed island
+    collapsed: np.ndarray  # (n_islands,) islands with zero UV area
+    uv: np.ndarray  # UVs after the per-island mirror (not rescaled)
+
+
+def normalised_jacobians(geo: FaceGeometry, uv: np.ndarray, island: np.ndarray, n_islands: int) -> Normalised:
+    """Each island mirrored to positive orientation and scaled so its UV area equals its 3D
+    area, then every face's Jacobian singular values. island (m,) labels, -1 = no UV."""
+    use = (island >= 0) & ~geo.degenerate
+    uva = uv[:, 1] - uv[:, 0]
+    uvb = uv[:, 2] - uv[:, 0]
+    uv_area_signed = 0.5 * (uva[:, 0] * uvb[:, 1] - uva[:, 1] * uvb[:, 0])
+    lab = np.where(use, island, n_islands)  # bucket n_islands collects the unused faces
+    k = n_islands + 1
+    area3 = np.bincount(lab, weights=np.where(use, geo.area, 0), minlength=k)[:n_islands]
+    area_uv_signed = np.bincount(lab, weights=np.where(use, uv_area_signed, 0), minlength=k)[:n_islands]
+    area_uv_abs = np.bincount(lab, weights=np.where(use, np.abs(uv_area_signed), 0), minlength=k)[:n_islands]
+    # each island's UV extent (its bounding-box side) decides what "zero UV area" means for it
+    lo = np.full((k, 2), np.inf)
+    hi = np.full((k, 2), -np.inf)
+    corner_lab = np.repeat(lab, 3)
+    flat = uv.reshape(-1, 2)
+    for d in range(2):
+        np.minimum.at(lo[:, d], corner_lab, np.where(np.isfinite(flat[:, d]), flat[:, d], np.inf))
+        np.maximum.at(hi[:, d], corner_lab, np.where(np.isfinite(flat[:, d]), flat[:, d], -np.inf))
+    extent = np.max(hi - lo, axis=1)[:n_islands]
+    collapsed = ~(area_uv_abs > TOL.island_collapsed_rel * np.maximum(extent, 0) ** 2) | ~(area3 > 0)
+    # uniform texel density: UV area := 3D area, island by island; mirrored islands are flipped
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(collapsed, 0.0, np.sqrt(area3 / np.maximum(area_uv_abs, 1e-300)))
+    mirror = area_uv_signed < 0
+    face_scale = np.where(use, np.append(scale, 0.0)[lab], 0.0)
+    face_mirror = np.where(use, np.append(mirror, False)[lab], False)
+    uv_n = uv.copy()
+    uv_n[face_mirror, :, 0] *= -1.0
+    with np.errstate(invalid="ignore", over="ignore"):
+        J = jacobians(geo, uv_n) * face_scale[:, None, None]
+    s1, s2, det = singular_values(J)
+    measured = use & ~np.append(collapsed, True)[lab]
+    return Normalised(s1, s2, det, measured, collapsed, uv_n)
+
+
+@dataclass
 class Scores:
     """What ``seamcraft score`` reports for one UV map (see docs/metrics.md)."""
 
@@ -126,37 +175,8 @@ def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: i
     t = time.perf_counter()
     geo = face_geometry(V, F)
     has_uv = island >= 0
-    uva = uv[:, 1] - uv[:, 0]
-    uvb = uv[:, 2] - uv[:, 0]
-    uv_area_signed = 0.5 * (uva[:, 0] * uvb[:, 1] - uva[:, 1] * uvb[:, 0])
-    use = has_uv & ~geo.degenerate
-    lab = np.where(use, island, n_islands)  # bucket n_islands collects the unused faces
-    k = n_islands + 1
-    area3 = np.bincount(lab, weights=np.where(use, geo.area, 0), minlength=k)[:n_islands]
-    area_uv_signed = np.bincount(lab, weights=np.where(use, uv_area_signed, 0), minlength=k)[:n_islands]
-    area_uv_abs = np.bincount(lab, weights=np.where(use, np.abs(uv_area_signed), 0), minlength=k)[:n_islands]
-    # each island's UV extent (its bounding-box side) decides what "zero UV area" means for it
-    lo = np.full((k, 2), np.inf)
-    hi = np.full((k, 2), -np.inf)
-    corner_lab = np.repeat(lab, 3)
-    flat = uv.reshape(-1, 2)
-    for d in range(2):
-        np.minimum.at(lo[:, d], corner_lab, np.where(np.isfinite(flat[:, d]), flat[:, d], np.inf))
-        np.maximum.at(hi[:, d], corner_lab, np.where(np.isfinite(flat[:, d]), flat[:, d], -np.inf))
-    extent = np.max(hi - lo, axis=1)[:n_islands]
-    collapsed = ~(area_uv_abs > TOL.island_collapsed_rel * np.maximum(extent, 0) ** 2) | ~(area3 > 0)
-    # uniform texel density: UV area := 3D area, island by island; mirrored islands are flipped
-    with np.errstate(invalid="ignore", divide="ignore"):
-        scale = np.where(collapsed, 0.0, np.sqrt(area3 / np.maximum(area_uv_abs, 1e-300)))
-    mirror = area_uv_signed < 0
-    face_scale = np.where(use, np.append(scale, 0.0)[lab], 0.0)
-    face_mirror = np.where(use, np.append(mirror, False)[lab], False)
-    uv_n = uv.copy()
-    uv_n[face_mirror, :, 0] *= -1.0
-    with np.errstate(invalid="ignore", over="ignore"):
-        J = jacobians(geo, uv_n) * face_scale[:, None, None]
-    s1, s2, det = singular_values(J)
-    measured = use & ~np.append(collapsed, True)[lab]
+    norm = normalised_jacobians(geo, uv, island, n_islands)
+    s1, s2, det, measured, collapsed, uv_n = norm.s1, norm.s2, norm.det, norm.measured, norm.collapsed, norm.uv
     w = np.where(measured, geo.area, 0.0)
     wsum = float(w.sum())
     face_dist = np.where(measured, np.abs(s1**2 - s2**2), np.nan)

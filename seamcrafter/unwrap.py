@@ -70,11 +70,41 @@ class UnwrapReport:
         return asdict(self)
 
 
-def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None):
-    """Cut a mesh along seams and compute a packed, flip-free UV map.
+@dataclass
+class FlatIslands:
+    """Islands cut and flattened, not yet repaired or packed (``flatten_islands``).
 
-    V (n, 3) float64, F (m, 3) int64, seam_edges (s, 2) vertex pairs that are edges of F.
-    Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, UnwrapReport, extra_cuts (c, 2)).
+    pieces: list of (faces (f,), Fl (f, 3) local wedge faces, uv_l (w, 2), used_fallback,
+    n_flipped, level); the rest is the cutting state the repair stage keeps working on.
+    """
+
+    pieces: list
+    links: object
+    joined: np.ndarray
+    wedge_of_corner: np.ndarray
+    wedge_vertex: np.ndarray
+    degenerate: np.ndarray
+    area: np.ndarray
+    extra: np.ndarray
+    report: UnwrapReport
+
+    def corner_uv(self, m: int) -> np.ndarray:
+        """(m, 3, 2) per-corner UVs, each island in its own frame (islands may overlap)."""
+        uv = np.full((m, 3, 2), np.nan)
+        for faces, Fl, uv_l, *_ in self.pieces:
+            uv[faces] = uv_l[Fl]
+        return uv
+
+    def island_of_face(self, m: int) -> np.ndarray:
+        lab = np.full(m, -1, dtype=np.int64)
+        for i, x in enumerate(self.pieces):
+            lab[x[0]] = i
+        return lab
+
+
+def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None) -> FlatIslands:
+    """Steps 1-3 of unwrap: cut along the seams, make disks, flatten each island on its own.
+
     Raises ValueError if a seam edge is not an edge of the mesh.
     """
     opt = options or UnwrapOptions()
@@ -120,7 +150,25 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     flat = [_flatten_piece(V, faces, wedge_of_corner, wedge_vertex, geo.degenerate, opt) for faces in pieces]
     rep.flip_fallbacks = sum(int(x[3]) for x in flat)
     rep.seconds["flatten"] = time.perf_counter() - t
+    return FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, geo.degenerate, geo.area, extra, rep)
 
+
+def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None):
+    """Cut a mesh along seams and compute a packed, flip-free UV map.
+
+    V (n, 3) float64, F (m, 3) int64, seam_edges (s, 2) vertex pairs that are edges of F.
+    Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, UnwrapReport, extra_cuts (c, 2)).
+    Raises ValueError if a seam edge is not an edge of the mesh.
+    """
+    opt = options or UnwrapOptions()
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    t0 = time.perf_counter()
+    st = flatten_islands(V, F, seam_edges, opt)
+    rep, flat, links, joined, extra = st.report, st.pieces, st.links, st.joined, st.extra
+    wedge_of_corner, wedge_vertex = st.wedge_of_corner, st.wedge_vertex
+    degenerate, area = st.degenerate, st.area
     # Islands that still flip or overlap themselves are split between the offending faces and
     # flattened again. Self-overlap is a property of an island alone, so each round checks only
     # the pieces made in the round before, packed on their own.
@@ -131,7 +179,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         if not unchecked:
             break
         group = [flat[i] for i in unchecked]
-        bad = _bad_pieces(group, geo.area, m, opt, centroids)
+        bad = _bad_pieces(group, area, m, opt, centroids)
         bad = {unchecked[i]: seeds for i, seeds in bad.items() if len(flat[unchecked[i]][0]) > 1}
         if not bad:
             break
@@ -156,12 +204,12 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
         flat = [x for i, x in enumerate(flat) if i not in bad]
         unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
-        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, geo.degenerate, opt) for f in new_parts]
-        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, geo.degenerate, opt, lv) for f, lv in retry]
+        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt) for f in new_parts]
+        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt, lv) for f, lv in retry]
     rep.seconds["repair"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    placed = pack_islands([(uv_l, Fl, geo.area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap)
+    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap)
     corner_uv = np.empty((m, 3, 2))
     for (faces, Fl, *_), uv_p in zip(flat, placed):
         corner_uv[faces] = uv_p[Fl]
