@@ -8,6 +8,7 @@ import click
 from seamcrafter import __version__
 
 from .bench import bench_cmd
+from .predict import predict_cmd
 from .score import score_cmd
 from .unwrap import unwrap_cmd
 
@@ -18,11 +19,13 @@ def main():
     """seamcraft: artist-quality UV seams, automatically.
 
     \b
+    predict  seams + unwrapped mesh + preview for each mesh (geometric generator)
     unwrap  cut a mesh along seams, flatten and pack its UV islands
     score   the seam evaluation system: distortion, islands, overlap, ...
     """
 
 
 main.add_command(unwrap_cmd)
+main.add_command(predict_cmd)
 main.add_command(score_cmd)
 main.add_command(bench_cmd)

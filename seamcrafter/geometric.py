@@ -28,12 +28,14 @@ from .unwrap import UnwrapOptions, flatten_islands
 
 @dataclass
 class GeometricOptions:
-    target_distortion: float = 0.05  # per island, area-weighted |s1^2 - s2^2| to reach
-    max_cuts: int = 24  # cuts added per island at most
+    target_distortion: float = 0.2  # per island, area-weighted |s1^2 - s2^2| to reach
+    max_cuts: int = 48  # cuts added per island at most
+    cuts_per_round: int = 3  # cuts made between two flattenings, from vertices apart
+    cut_spacing: float = 0.15  # ... at least this x sqrt(island area) apart
     crease_weight: float = 0.1  # cost factor of a cut along a 180-degree crease (flat = 1)
     concave_weight: float = 0.6  # extra factor for concave edges
     min_gain: float = 0.02  # a cut "helps" when it lowers its island's distortion by this share
-    patience: int = 3  # stop cutting an island after this many cuts in a row that didn't help
+    patience: int = 4  # stop cutting an island after this many cuts in a row that didn't help
     search_arap_iterations: int = 5  # ARAP iterations while searching for cuts (unwrap does more)
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
@@ -144,23 +146,42 @@ class _Sub:
         return total, d, st
 
     def relieve(self, opt, uopt) -> int:
-        """Add relief cuts until under target; returns how many cuts were kept."""
+        """Add relief cuts until under target; returns how many cuts were made.
+
+        Each round flattens once and then cuts from up to ``cuts_per_round`` worst-stretched
+        vertices that lie apart from each other (a cut changes the stretch near it, so
+        vertices close to one just cut wait for the next round)."""
         dist, d, st = self.flatten(uopt)
         best, misses, cuts = dist, 0, 0
-        for _ in range(opt.max_cuts):
+        area = face_geometry(self.V, self.F).area
+        radius = opt.cut_spacing * np.sqrt(area.sum())
+        while cuts < opt.max_cuts:
             if dist <= opt.target_distortion or misses >= opt.patience:
                 break
-            path = _relief_path(self.V, self.F, d, self.topo, self.seam, self.cost)
-            if path is None or len(path) == 0:
+            made = 0
+            taken = np.zeros(len(self.V), dtype=bool)
+            for _ in range(opt.cuts_per_round):
+                path, worst = _relief_path(self.V, self.F, d, self.topo, self.seam, self.cost, taken)
+                if path is None or len(path) == 0:
+                    break
+                self.seam[path] = True
+                made += 1
+                # keep the next cut of this round away from this one
+                near = dijkstra(self._graph(), indices=worst, limit=radius)
+                taken |= np.isfinite(near)
+            if not made:
                 break
-            self.seam[path] = True
-            cuts += 1
+            cuts += made
             dist, d, st = self.flatten(uopt)
             if dist < best * (1 - opt.min_gain):
                 best, misses = dist, 0
             else:
                 misses += 1
         return cuts
+
+    def _graph(self):
+        E = self.topo.E
+        return weighted_graph(len(self.V), E[:, 0], E[:, 1], np.linalg.norm(self.V[E[:, 0]] - self.V[E[:, 1]], axis=1) + 1e-12)
 
 
 def _face_distortion(V, F, st):
@@ -175,31 +196,31 @@ def _face_distortion(V, F, st):
     return d, w, island
 
 
-def _relief_path(V, F, d, topo, seam, cost):
-    """Edge ids of the cheapest path from the worst-stretched interior vertex to the boundary
-    (None if the island has no interior vertex)."""
+def _relief_path(V, F, d, topo, seam, cost, taken=None):
+    """(edge ids, start vertex) of the cheapest path from the worst-stretched interior vertex
+    (not ``taken``) to the boundary; (None, None) if there is no such vertex."""
     n = len(V)
     area = face_geometry(V, F).area
     score = np.bincount(F.reshape(-1), weights=np.repeat(d * area, 3), minlength=n)
     inner = ~seam & (topo.face_count == 2)
     on_boundary = np.zeros(n, dtype=bool)
     on_boundary[topo.E[~inner].reshape(-1)] = True
-    candidates = ~on_boundary
+    candidates = ~on_boundary if taken is None else ~on_boundary & ~taken
     if not candidates.any() or not on_boundary.any():
-        return None
+        return None, None
     worst = int(np.argmax(np.where(candidates, score, -1.0)))
     ie = np.flatnonzero(inner)
     G = weighted_graph(n, topo.E[ie, 0], topo.E[ie, 1], cost[ie])
     dist, pred = dijkstra(G, indices=worst, return_predecessors=True)
     targets = np.flatnonzero(on_boundary & np.isfinite(dist))
     if len(targets) == 0:
-        return None
+        return None, None
     t = int(targets[np.argmin(dist[targets])])
     path = [t]
     while path[-1] != worst and pred[path[-1]] >= 0:
         path.append(int(pred[path[-1]]))
     p = np.array(path, dtype=np.int64)
-    return edge_lookup(topo.E, n)(np.stack([p[:-1], p[1:]], axis=1))
+    return edge_lookup(topo.E, n)(np.stack([p[:-1], p[1:]], axis=1)), worst
 
 
 def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, t0) -> int:

@@ -127,6 +127,52 @@ def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution
     return rec
 
 
+def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, options=None) -> dict:
+    """Seams + unwrapped mesh (+ preview) for one mesh, written into ``out_dir`` as
+    ``<stem>.seams.json``, ``<stem>.<fmt>`` and ``<stem>.png``, all or nothing.
+
+    Returns a summary dict (paths, islands, distortion, seconds)."""
+    from .predict import predict_uv
+
+    out_dir = Path(out_dir)
+    stem = Path(mesh_path).stem
+    paths = {"seams": out_dir / f"{stem}.seams.json", "mesh": out_dir / f"{stem}.{fmt}"}
+    if preview:
+        paths["preview"] = out_dir / f"{stem}.png"
+    for p in paths.values():
+        ensure_writable(p)
+    t0 = time.perf_counter()
+    mesh = load_mesh(mesh_path)
+    uv, info = predict_uv(mesh, options)
+    ev = evaluate(mesh.V, mesh.F, uv)
+    out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(paths["mesh"]))
+    header = f"written by seamcraft predict from {Path(mesh_path).name}: {ev.scores.islands} UV islands"
+    files = [
+        (paths["seams"], seams_text(SeamSet.for_mesh(mesh, edges=info["seam_edges"], source="geometric")).encode("utf-8")),
+        (paths["mesh"], mesh_bytes(out, paths["mesh"], header=header)),
+    ]
+    if preview:
+        from .preview import render_uv_preview
+
+        files.append((paths["preview"], render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))))
+    atomic_write_all(files)
+    gen = info["generator"]
+    return {
+        "mesh": str(mesh_path),
+        "outputs": {k: str(v) for k, v in paths.items()},
+        "method": info["method"],
+        "faces": mesh.n_faces,
+        "islands": ev.scores.islands,
+        "distortion": None if math.isnan(ev.scores.distortion) else ev.scores.distortion,
+        "flipped_fraction": ev.scores.flipped_fraction,
+        "overlap_fraction": ev.scores.overlap_fraction,
+        "seam_edges": int(len(info["seam_edges"])),
+        "generator": {k: v for k, v in gen.items() if k != "seconds"},
+        "split_islands": info["unwrap"]["split_islands"],
+        "seconds": {**{k: round(v, 4) for k, v in info["seconds"].items()}, "all": round(time.perf_counter() - t0, 4)},
+    }
+
+
 def failed_record(mesh_path, err: SeamcraftError) -> dict:
     """A record for a mesh that could not be scored; the error names the file at fault when
     that is not the mesh itself (e.g. its seams file)."""

@@ -47,7 +47,7 @@ class UnwrapOptions:
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
-    overlap_resolution: int = 4096  # grid on which self-overlap is looked for
+    overlap_resolution: int = 2048  # grid on which self-overlap is looked for (2x score's default)
 
 
 @dataclass

@@ -325,3 +325,29 @@ def test_blender_failure_is_recorded(cli, meshes, tmp_path):
     assert r.exit_code == 0, r.output
     row = read_csv(out / "results.csv")[0]
     assert row["status"] == "error" and "No module named 'bpy'" in row["error"]
+
+
+@pytest.mark.skipif(not os.environ.get("SEAMCRAFT_BLENDER_PYTHON"),
+                    reason="set SEAMCRAFT_BLENDER_PYTHON to a Python with bpy (or a blender binary)")
+def test_blender_smart_project_for_real(cli, meshes, tmp_path):
+    out = tmp_path / "report"
+    r = cli("bench", meshes / "cube.obj", meshes / "grid.obj", "--methods", "blender",
+            "--blender-python", os.environ["SEAMCRAFT_BLENDER_PYTHON"], "-o", out, "--limit-s", "120")
+    assert r.exit_code == 0, r.output
+    got = {row["mesh"]: row for row in read_csv(out / "results.csv")}
+    assert all(row["status"] == "ok" for row in got.values()), got
+    assert 1 <= int(got["cube.obj"]["islands"]) <= 6 and float(got["cube.obj"]["distortion"]) < 1e-6
+    assert int(got["grid.obj"]["islands"]) == 1
+
+
+def test_geometric_runs_through_the_bench(cli, meshes, tmp_path):
+    out = tmp_path / "report"
+    r = cli("bench", meshes / "cube.obj", meshes / "grid.obj", "--methods", "geometric,artist", "-o", out,
+            "--reference", "artist")
+    assert r.exit_code == 0, r.output
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    geo = {row["mesh"]: row for row in rows if row["method"] == "geometric"}
+    assert all(row["status"] == "ok" for row in geo.values()), geo
+    assert all(row["runtime_s"] > 0 and row["uv_coverage"] == 1.0 and row["islands"] >= 1 for row in geo.values())
+    assert geo["grid.obj"]["info"]["method"] == "geometric"
+    assert "Per-mesh ratios to artist" in (out / "report.md").read_text()

@@ -1,0 +1,86 @@
+"""``seamcraft predict``: good seams and an unwrapped mesh for each input mesh."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from seamcrafter.errors import SeamcraftError
+from seamcrafter.geometric import GeometricOptions
+from seamcrafter.jobs import failed_record, find_meshes, predict_file
+from seamcrafter.predict import PredictOptions
+
+from .common import EXIT_INPUT, fail, handle_errors
+
+
+@click.command("predict")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=str))
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False), help="Folder for the results.")
+@click.option("--format", "fmt", type=click.Choice(["obj", "glb"]), default="obj", show_default=True, help="Unwrapped mesh format.")
+@click.option("--target-distortion", default=0.2, show_default=True, type=click.FloatRange(0.0, None, min_open=True),
+              help="Cut each island until its distortion is below this (lower: more seams, same islands).")
+@click.option("--crease-angle", default=89.0, show_default=True, type=click.FloatRange(0, 180),
+              help="Edges bent more than this many degrees start as seams (then merged back where flat enough).")
+@click.option("--max-cuts", default=24, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
+@click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON record per mesh instead of a line.")
+@handle_errors
+def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, no_preview, as_json):
+    """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
+    (or .glb) and OUT/<name>.png.
+
+    INPUTS are mesh files or folders (searched recursively). The seams come from the geometric
+    generator: hard creases, then cuts where the flattening stretches, then islands glued back
+    along creases where the union stays flat. A mesh that fails is reported and the others go
+    on; the exit code is 1 if any failed.
+
+    \b
+    Examples:
+      seamcraft predict chair.obj -o out/
+      seamcraft predict meshes/ -o out/ --format glb --json > predictions.jsonl
+    """
+    paths = find_meshes(inputs)
+    stems = [p.stem for p in paths]
+    if len(set(stems)) != len(stems):
+        dup = sorted({s for s in stems if stems.count(s) > 1})[0]
+        fail(f"two inputs are named '{dup}': their outputs would overwrite each other", 2)
+    opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
+                                                      max_cuts=max_cuts))
+    failed = 0
+
+    def one(p):
+        nonlocal failed
+        try:
+            r = predict_file(p, out_dir, fmt=fmt, preview=not no_preview, options=opts)
+        except SeamcraftError as err:
+            failed += 1
+            r = failed_record(p, err)
+            click.echo(f"error: {r['mesh']}: {r['error']}", err=True)
+            if as_json:
+                click.echo(json.dumps(r))
+            return
+        if as_json:
+            click.echo(json.dumps(r))
+        else:
+            d = "n/a" if r["distortion"] is None else f"{r['distortion']:.4f}"
+            click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}, "
+                       f"{r['seam_edges']} seam edges ({r['seconds']['all']:.2f} s)")
+
+    if len(paths) > 1 and not as_json:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("predicting"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                      TextColumn("{task.description}"), console=Console(stderr=True), transient=True) as prog:
+            task = prog.add_task("", total=len(paths))
+            for p in paths:
+                prog.update(task, description=p.name)
+                one(p)
+                prog.advance(task)
+    else:
+        for p in paths:
+            one(p)
+    if failed:
+        raise SystemExit(EXIT_INPUT)
