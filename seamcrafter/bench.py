@@ -587,6 +587,7 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
     total = len(entries) * len(names)
     already = sum((e.key, n) in done for e in entries for n in names)
     _warm_imports(config.methods)
+    commit = _git_commit()
     reporter.start(total - already, already)
     ran = 0
     computed: set = set()
@@ -600,6 +601,7 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
 
         def record(row):
             nonlocal ran
+            row["seamcraft_commit"] = commit
             done[(row["path"], row["method"])] = row
             computed.add((row["path"], row["method"]))
             log.write(json.dumps(row, allow_nan=False) + "\n")
@@ -658,6 +660,9 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
             continue
         rows.extend(mrows)
     metadata = run_metadata(config, started)
+    stamps = sorted(r["recorded_at"] for r in rows if r.get("recorded_at"))
+    metadata["rows_recorded"] = {"first": stamps[0] if stamps else None, "last": stamps[-1] if stamps else None,
+                                 "this_run": sum(1 for r in rows if (r["path"], r["method"]) in computed)}
     summary = summarize(rows, names, config.reference)
     summary["skipped_over_max_faces"] = len(skipped)
     png, plot_note = scatter_png(rows, names)
@@ -712,6 +717,7 @@ def _stats(rows: list[dict]) -> dict:
         "mean_overlap_fraction": _mean(r["overlap_fraction"] for r in ok),
         "meshes_with_overlap": sum(1 for r in ok if (r["overlap_fraction"] or 0) > 0),
         "meshes_with_flips": sum(1 for r in ok if (r["flipped_fraction"] or 0) > 0),
+        "meshes_without_distortion": sum(1 for r in ok if not _finite([r["distortion"]])),
     }
 
 
@@ -775,6 +781,10 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
           f"python {metadata['python']}, numpy {metadata['numpy']}, xatlas {metadata['xatlas'] or 'n/a'}; "
           f"{metadata['machine']}, {metadata['cpu_count']} cpus; {metadata['date']}; "
           f"limit {config.limit_s:g} s per method and mesh, seed {config.seed}, workers {config.workers}.", ""]
+    rec = metadata.get("rows_recorded") or {}
+    if rec.get("this_run", len(rows)) < len(rows):
+        L += [f"Resumed: {len(rows) - rec['this_run']} of {len(rows)} results come from earlier runs into this folder "
+              f"(results recorded {rec['first']} to {rec['last']}; each row's `recorded_at` says when).", ""]
     if skipped:
         L += [f"{len(skipped)} meshes over --max-faces {config.max_faces} left out.", ""]
 
@@ -804,12 +814,14 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
                      f"{_f(b['median_islands_ratio'], '.3g')} | {_f(b['median_time_ratio'], '.3g')} |")
         L += ["", f"A ratio below 1 means less than {ref}. Ratios skip meshes where {ref}'s value is 0.", ""]
     L += ["## Other scores", "",
-          "| method | median symmetric Dirichlet | mean flipped fraction | meshes with flips | mean overlap fraction | meshes with overlap |",
-          "|---|---:|---:|---:|---:|---:|"]
+          "| method | median symmetric Dirichlet | mean flipped fraction | meshes with flips | mean overlap fraction | "
+          "meshes with overlap | meshes with no measurable distortion |",
+          "|---|---:|---:|---:|---:|---:|---:|"]
     for m in methods:
         s = summary["methods"][m]
-        L.append(f"| {m} | {_f(s['median_symmetric_dirichlet'])} | {_f(s['mean_flipped_fraction'], '.3%') if s['mean_flipped_fraction'] is not None else 'n/a'} | "
-                 f"{s['meshes_with_flips']} | {_f(s['mean_overlap_fraction'], '.3%') if s['mean_overlap_fraction'] is not None else 'n/a'} | {s['meshes_with_overlap']} |")
+        L.append(f"| {m} | {_f(s['median_symmetric_dirichlet'])} | {_f(s['mean_flipped_fraction'], '.3%')} | "
+                 f"{s['meshes_with_flips']} | {_f(s['mean_overlap_fraction'], '.3%')} | "
+                 f"{s['meshes_with_overlap']} | {s['meshes_without_distortion']} |")
     L.append("")
     fails = [r for r in rows if r["status"] != "ok"]
     if fails:
@@ -854,8 +866,10 @@ def scatter_png(rows: list[dict], methods: list[str]):
         x = [max(r["distortion"], floor) for r in ok]
         y = [r["islands"] for r in ok]
         ax.scatter(x, y, s=10, alpha=0.45, color=c, label=f"{m} ({len(ok)})", edgecolors="none")
-        ax.scatter([statistics.median(x)], [statistics.median(y)], s=160, marker="*", color=c, edgecolors="black",
-                   linewidths=1.0, zorder=5)
+        # the star is Table 1's medians (over every mesh the method succeeded on)
+        st = _stats([r for r in rows if r["method"] == m])
+        ax.scatter([max(st["median_distortion"], floor)], [st["median_islands"]], s=160, marker="*", color=c,
+                   edgecolors="black", linewidths=1.0, zorder=5)
     if drawn:
         from matplotlib.ticker import ScalarFormatter
 

@@ -28,10 +28,14 @@ from .unwrap import UnwrapOptions, flatten_islands
 
 @dataclass
 class GeometricOptions:
-    target_distortion: float = 0.2  # per island, area-weighted |s1^2 - s2^2| to reach
+    target_distortion: float = 0.1  # per island, area-weighted |s1^2 - s2^2| to reach
     max_cuts: int = 48  # cuts added per island at most
     cuts_per_round: int = 3  # cuts made between two flattenings, from vertices apart
     cut_spacing: float = 0.15  # ... at least this x sqrt(island area) apart
+    faces_per_cut: int = 4000  # islands bigger than cuts_per_round x this take more per round
+    noise_islands: int = 200  # creases making more islands than components + max(this,
+    noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
+    noise_slit_share: float = 0.75  # creases of which more than this share end in mid-surface
     crease_weight: float = 0.1  # cost factor of a cut along a 180-degree crease (flat = 1)
     concave_weight: float = 0.6  # extra factor for concave edges
     min_gain: float = 0.02  # a cut "helps" when it lowers its island's distortion by this share
@@ -39,7 +43,8 @@ class GeometricOptions:
     search_arap_iterations: int = 5  # ARAP iterations while searching for cuts (unwrap does more)
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
-    time_budget_s: float = 2.0  # stop trying merges after this long (the result stays valid)
+    time_budget_s: float = 1.0  # time for cutting and merging: this, plus ...
+    time_per_kface_s: float = 0.04  # ... this per 1000 faces (the result is valid whenever it stops)
     crease_angle: float = 89.0  # edges bent more than this (degrees) are cut from the start
 
 
@@ -84,14 +89,27 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     find = edge_lookup(topo.E, len(V))
     seam = np.zeros(topo.n_edges, dtype=bool)
     info = {"components": 0, "crease_edges": 0, "opening_cuts": 0, "relief_cuts": 0, "islands_over_target": 0}
-    # hard creases are where an artist cuts a hard-surface model: cut them from the start
+    deadline = t0 + opt.time_budget_s + opt.time_per_kface_s * m / 1000.0
+    n_comp, comp = face_components(m, links, np.ones(topo.n_edges, dtype=bool))
+    info["components"] = int(n_comp)
+    # hard creases are where an artist cuts a hard-surface model: cut them from the start --
+    # unless they shatter the surface, which is noise (a scanned or jittered mesh), not design
     crease = _dihedral(V, F, topo) > np.radians(opt.crease_angle)
+    n_crease_isl, crease_isl = face_components(m, links, ~crease)
+    # Designed creases close into loops around parts; noise makes scattered sharp edges that
+    # mostly end in the middle of a surface (slits)
+    two, c1, c2 = topo.manifold_pairs()
+    slit = np.zeros_like(crease)
+    slit[two] = crease_isl[c1 // 3] == crease_isl[c2 // 3]
+    slit_share = float(slit.sum() / max(1, crease.sum()))
+    many = n_crease_isl > n_comp + max(opt.noise_islands, opt.noise_island_share * m)
+    if many or (crease.sum() > opt.noise_islands and slit_share > opt.noise_slit_share):
+        info["creases_ignored_as_noise"] = int(crease.sum())
+        crease = np.zeros_like(crease)
     seam |= crease
     info["crease_edges"] = int(crease.sum())
 
     # 1. open closed components along a cheap path between two far-apart vertices
-    n_comp, comp = face_components(m, links, np.ones(topo.n_edges, dtype=bool))
-    info["components"] = int(n_comp)
     boundary = topo.face_count == 1
     comp_has_boundary = np.zeros(n_comp, dtype=bool)
     bf = topo.order[topo.start[:-1][boundary]] // 3
@@ -110,14 +128,17 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     st = flatten_islands(V, F, topo.E[seam], uopt)
     active = _over_target(V, F, st, opt.target_distortion)
     info["islands_over_target"] = len(active)
-    for faces, _dist in active:
+    for faces, _dist in sorted(active, key=lambda a: -len(a[0])):
+        if time.perf_counter() > deadline:
+            info["stopped_at_time_budget"] = True
+            break
         sub = _Sub(V, F, faces, topo, seam, cost)
-        info["relief_cuts"] += sub.relieve(opt, uopt)
+        info["relief_cuts"] += sub.relieve(opt, uopt, deadline)
         seam[sub.global_edges[sub.seam]] = True
 
     # 3. merge neighbouring islands across creases while the union still flattens well
     if opt.merge:
-        info["merges"] = _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, t0)
+        info["merges"] = _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, deadline)
     info["seconds"] = time.perf_counter() - t0
     return topo.E[seam], info
 
@@ -145,7 +166,7 @@ class _Sub:
         total = float((d * w).sum() / w.sum()) if w.sum() > 0 else 0.0
         return total, d, st
 
-    def relieve(self, opt, uopt) -> int:
+    def relieve(self, opt, uopt, deadline=float("inf")) -> int:
         """Add relief cuts until under target; returns how many cuts were made.
 
         Each round flattens once and then cuts from up to ``cuts_per_round`` worst-stretched
@@ -155,12 +176,14 @@ class _Sub:
         best, misses, cuts = dist, 0, 0
         area = face_geometry(self.V, self.F).area
         radius = opt.cut_spacing * np.sqrt(area.sum())
-        while cuts < opt.max_cuts:
+        # big islands take several cuts per flattening: a flattening is what costs
+        per_round = max(opt.cuts_per_round, len(self.F) // opt.faces_per_cut)
+        while cuts < opt.max_cuts and time.perf_counter() < deadline:
             if dist <= opt.target_distortion or misses >= opt.patience:
                 break
             made = 0
             taken = np.zeros(len(self.V), dtype=bool)
-            for _ in range(opt.cuts_per_round):
+            for _ in range(per_round):
                 path, worst = _relief_path(self.V, self.F, d, self.topo, self.seam, self.cost, taken)
                 if path is None or len(path) == 0:
                     break
@@ -223,7 +246,7 @@ def _relief_path(V, F, d, topo, seam, cost, taken=None):
     return edge_lookup(topo.E, n)(np.stack([p[:-1], p[1:]], axis=1)), worst
 
 
-def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, t0) -> int:
+def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, deadline) -> int:
     """Greedily glue neighbouring islands back together along the creases between them, longest
     shared crease first, keeping a merge only if the union flattens under the target with no
     flipped face and no self-overlap. Updates ``seam``; returns the number of merges."""
@@ -254,7 +277,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, t0) -> int:
     faces_of = {i: x[0] for i, x in enumerate(st.pieces)}
     merges = 0
     for k in np.argsort(-shared):
-        if time.perf_counter() - t0 > opt.time_budget_s:
+        if time.perf_counter() > deadline:
             break
         ia, ib = root(int(keys[k] // (len(st.pieces) + 1))), root(int(keys[k] % (len(st.pieces) + 1)))
         if ia == ib:

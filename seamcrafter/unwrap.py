@@ -43,11 +43,12 @@ from .topology import (
 class UnwrapOptions:
     arap_iterations: int = 20
     slim_iterations: int = 20
+    slim_max_faces: int = 20000  # SLIM costs ~0.25 s per iteration per 50k faces: not beyond this
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
-    overlap_resolution: int = 2048  # grid on which self-overlap is looked for (2x score's default)
+    overlap_resolution: int = 4096  # grid on which self-overlap is looked for (4x score's default)
 
 
 @dataclass
@@ -640,7 +641,7 @@ def _flatten_with(name, Vs, Fs, opt, cache):
     elif name == "tutte+slim":
         # Tutte's embedding is flip-free on a disk; SLIM then lowers distortion keeping it so
         start = _flatten_with("tutte", Vs, Fs, opt, cache)
-        if start is not None and _n_flipped(start, Fs) == 0:
+        if start is not None and _n_flipped(start, Fs) == 0 and len(Fs) <= opt.slim_max_faces:
             try:
                 sd = igl.slim_precompute(
                     np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)), np.asfortranarray(start),
