@@ -44,6 +44,7 @@ def atomic_open(path, mode: str = "w"):
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, _default_mode())
         os.replace(tmp, p)
     except OSError as exc:
         _unlink(tmp)
@@ -51,6 +52,13 @@ def atomic_open(path, mode: str = "w"):
     except BaseException:
         _unlink(tmp)
         raise
+
+
+def _default_mode() -> int:
+    """The mode a plain open() would give a new file (mkstemp makes them 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def _unlink(tmp):
@@ -92,7 +100,9 @@ def atomic_write_all(items) -> None:
                     os.fsync(fh.fileno())
             except OSError as exc:
                 raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+        mode = _default_mode()
         for tmp, p in temps:
+            os.chmod(tmp, mode)
             os.replace(tmp, p)
         temps = []
     finally:

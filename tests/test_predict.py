@@ -1,0 +1,144 @@
+"""The geometric seam generator and `seamcraft predict`.
+
+Hand-checkable cases: a cube's faces meet at 90-degree creases, are cut there and glued back
+into one net that flattens with no distortion at all; a flat sheet needs no seam; a smooth
+closed sphere is opened and relieved but stays one island.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from seamcrafter.geometric import GeometricOptions, geometric_seams
+from seamcrafter.mesh import Mesh, load_mesh
+from seamcrafter.metrics import evaluate
+from seamcrafter.predict import predict_uv
+from seamcrafter.topology import edge_topology
+
+
+@pytest.fixture
+def cube_obj(tmp_path, shapes):
+    """The unit cube with a 6-square UV layout, as an OBJ file."""
+    (tmp_path / "in").mkdir()
+    V, F, names = shapes.cube()
+    return shapes.write_obj(tmp_path / "in" / "cube.obj", V, F, shapes.cube_six_layout(V, F, names))
+
+
+def _scores(V, F, **kw):
+    uv, info = predict_uv(Mesh(V, F), **kw)
+    return evaluate(V, F, uv).scores, info, uv
+
+
+def test_cube_is_cut_at_its_creases_and_glued_back_into_one_flat_net(shapes):
+    V, F, _ = shapes.cube()
+    s, info, uv = _scores(V, F)
+    assert info["generator"]["crease_edges"] == 12  # every cube edge is a 90-degree crease
+    # a net of six unit squares: one island, isometric, nothing flipped or overlapping
+    assert s.islands == 1
+    assert s.distortion < 1e-9
+    assert abs(s.symmetric_dirichlet - 4.0) < 1e-9
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+    assert (uv >= 0).all() and (uv <= 1).all()
+    # a cube net cuts exactly 7 of the 12 edges (a spanning tree of the 8 corners)
+    assert len(info["seam_edges"]) == 7
+
+
+def test_flat_sheet_needs_no_seam(shapes):
+    V, F = shapes.grid(6, 4)
+    edges, info = geometric_seams(V, F)
+    assert len(edges) == 0 and info["relief_cuts"] == 0
+    s, _, _ = _scores(V, F)
+    assert s.islands == 1 and s.distortion < 1e-9
+
+
+def test_smooth_closed_sphere_stays_one_island_without_flips_or_overlap(shapes):
+    V, F = shapes.icosphere(3)
+    s, info, _ = _scores(V, F)
+    assert info["generator"]["opening_cuts"] == 1 and info["generator"]["crease_edges"] == 0
+    assert s.islands == 1
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+    assert s.distortion < 0.5
+
+
+def test_lower_target_distortion_cuts_more_and_distorts_less(shapes):
+    V, F = shapes.icosphere(3)
+    loose, _ = geometric_seams(V, F, GeometricOptions(target_distortion=1.0))
+    tight, _ = geometric_seams(V, F, GeometricOptions(target_distortion=0.02))
+    assert len(tight) > len(loose)
+    d_loose = evaluate(V, F, predict_uv(Mesh(V, F))[0]).scores.distortion  # default 0.1
+    assert d_loose < 1.0
+
+
+def test_every_component_gets_at_least_its_own_island(shapes):
+    V, F, _ = shapes.cube()
+    V2 = np.concatenate([V, V + [3.0, 0, 0]])
+    F2 = np.concatenate([F, F + len(V)])
+    s, _, _ = _scores(V2, F2)
+    assert s.islands == 2 and s.distortion < 1e-9
+
+
+def test_jittered_sphere_creases_are_treated_as_noise(shapes):
+    V, F = shapes.icosphere(4)  # 5,120 faces
+    rng = np.random.default_rng(7)
+    Vn = V * (1 + 0.05 * rng.standard_normal((len(V), 1)))
+    _, info = geometric_seams(Vn, F)
+    assert info.get("creases_ignored_as_noise", 0) > 0 and info["crease_edges"] == 0
+
+
+def test_seams_are_mesh_edges(shapes):
+    V, F = shapes.icosphere(2)
+    edges, _ = geometric_seams(V, F)
+    E = {tuple(e) for e in edge_topology(F).E.tolist()}
+    assert all(tuple(sorted(e)) in E for e in edges.tolist())
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI
+# ---------------------------------------------------------------------------------------------
+
+
+def test_predict_writes_seams_mesh_and_preview(cli, cube_obj, tmp_path):
+    out = tmp_path / "pred"
+    result = cli("predict", cube_obj, "-o", out, "--json")
+    assert result.exit_code == 0, result.output
+    rec = json.loads(result.output.strip().splitlines()[-1])
+    stem = cube_obj.stem
+    for name in (f"{stem}.seams.json", f"{stem}.obj", f"{stem}.png"):
+        assert (out / name).is_file()
+    assert rec["islands"] == 1 and rec["distortion"] < 1e-9
+    # the written mesh re-scores the same, and its seams file drives unwrap to the same islands
+    again = cli("score", out / f"{stem}.obj", "--json")
+    assert json.loads(again.output)[0]["islands"] == 1
+    redo = cli("unwrap", cube_obj, "--seams", out / f"{stem}.seams.json", "-o", tmp_path / "u.obj", "--json")
+    assert redo.exit_code == 0, redo.output
+    assert json.loads(redo.output)["islands"] == 1
+    assert load_mesh(tmp_path / "u.obj").has_uv()
+
+
+def test_predict_glb_without_preview(cli, cube_obj, tmp_path):
+    out = tmp_path / "pred"
+    result = cli("predict", cube_obj, "-o", out, "--format", "glb", "--no-preview")
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in out.iterdir()) == [f"{cube_obj.stem}.glb", f"{cube_obj.stem}.seams.json"]
+
+
+def test_predict_bad_input_is_one_line_and_goes_on(cli, cube_obj, tmp_path):
+    bad = tmp_path / "broken.obj"
+    bad.write_text("this is not a mesh\n")
+    out = tmp_path / "pred"
+    result = cli("predict", bad, cube_obj, "-o", out)
+    assert result.exit_code == 1
+    assert "broken.obj" in result.output and "Traceback" not in result.output
+    assert (out / f"{cube_obj.stem}.obj").is_file()
+    assert not (out / "broken.obj").exists() and not list(out.glob("*.part"))
+
+
+def test_predict_refuses_inputs_whose_outputs_would_collide(cli, cube_obj, tmp_path):
+    other = tmp_path / "sub"
+    other.mkdir()
+    twin = other / cube_obj.name
+    twin.write_bytes(cube_obj.read_bytes())
+    result = cli("predict", cube_obj, twin, "-o", tmp_path / "pred")
+    assert result.exit_code == 2
+    assert "overwrite" in result.output
