@@ -1,5 +1,5 @@
 # seamcraft -- set-up, tests, demo and benchmarks.
-#   make demo   unwrap + score the bundled example (sets everything up first)
+#   make demo   predict seams for the bundled example, unwrap + score (sets everything up first)
 #   make test   set up and run the test suite (slow corpus-wide checks: make test-slow)
 
 PYTHON ?= python3
@@ -11,7 +11,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
-.PHONY: install test test-slow demo bench corpus-check clean
+.PHONY: install test test-slow demo bench table1 corpus-check clean
 
 install: $(STAMP)
 
@@ -29,15 +29,19 @@ test-slow: install
 	$(BIN)/pytest -q -m slow
 
 demo: install
-	$(BIN)/seamcraft score examples/spot.obj --preview $(DEMO)/spot_artist.png
-	$(BIN)/seamcraft unwrap examples/spot.obj --seams-from-uv -o $(DEMO)/spot_unwrapped.obj \
-		--preview $(DEMO)/spot_unwrapped.png --seams-out $(DEMO)/spot.seams.json
-	$(BIN)/seamcraft unwrap examples/spot.obj --seams $(DEMO)/spot.seams.json -o $(DEMO)/spot_unwrapped.glb
-	$(BIN)/seamcraft score examples/spot.obj $(DEMO)/spot_unwrapped.obj $(DEMO)/spot_unwrapped.glb
+	$(BIN)/seamcraft predict examples/spot.obj -o $(DEMO)
+	$(BIN)/seamcraft unwrap examples/spot.obj --seams-from-uv -o $(DEMO)/spot_artist_reflattened.obj \
+		--preview $(DEMO)/spot_artist_reflattened.png --seams-out $(DEMO)/spot_artist.seams.json
+	$(BIN)/seamcraft unwrap examples/spot.obj --seams $(DEMO)/spot_artist.seams.json -o $(DEMO)/spot_artist_reflattened.glb
+	$(BIN)/seamcraft score examples/spot.obj $(DEMO)/spot.obj $(DEMO)/spot_artist_reflattened.obj \
+		$(DEMO)/spot_artist_reflattened.glb --preview $(DEMO)/scores
 	@echo "demo outputs in $(DEMO)/ (open the .png previews)"
 
 bench: install
 	$(BIN)/python benchmarks/bench_unwrap_score.py --out bench-out
+
+table1: install
+	$(BIN)/seamcraft bench ../shared/corpus --methods geometric,xatlas,artist -o bench-out/table1 --limit-s 120
 
 corpus-check: install
 	$(BIN)/python benchmarks/corpus_unwrap.py ../shared/corpus --out bench-out/corpus

@@ -326,20 +326,11 @@ def _far_path(graph, verts):
 
 def _over_target(V, F, st, target):
     """[(faces, distortion)] for flattened islands whose distortion exceeds the target."""
-    m = len(F)
-    uv = st.corner_uv(m)
-    island = st.island_of_face(m)
-    geo = face_geometry(V, F)
-    norm = normalised_jacobians(geo, np.nan_to_num(uv), island, len(st.pieces))
-    d = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
-    w = np.where(norm.measured, geo.area, 0.0)
+    d, w, island = _face_distortion(V, F, st)
     num = np.bincount(island, weights=d * w, minlength=len(st.pieces))
     den = np.bincount(island, weights=w, minlength=len(st.pieces))
     out = []
-    st.face_distortion = d
     for i, (faces, *_rest) in enumerate(st.pieces):
         if den[i] > 0 and num[i] / den[i] > target and len(faces) > 2:
             out.append((faces, float(num[i] / den[i])))
     return out
-
-
