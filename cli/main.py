@@ -3,6 +3,9 @@
 Each subcommand lives in its own module and is registered here once it works.
 """
 
+import os
+import warnings
+
 import click
 
 from seamcrafter import __version__
@@ -20,9 +23,14 @@ def main():
 
     \b
     predict  seams + unwrapped mesh + preview for each mesh (geometric generator)
-    unwrap  cut a mesh along seams, flatten and pack its UV islands
-    score   the seam evaluation system: distortion, islands, overlap, ...
+    unwrap   cut a mesh along seams, flatten and pack its UV islands
+    score    the seam evaluation system: distortion, islands, overlap, ...
+    bench    every method on every mesh, the paper's Table 1
     """
+    # numeric warnings from numpy/scipy on degenerate input are handled by the library; a user
+    # should see results and one-line errors, not library chatter (SEAMCRAFT_DEBUG shows it)
+    if not os.environ.get("SEAMCRAFT_DEBUG"):
+        warnings.simplefilter("ignore")
 
 
 main.add_command(unwrap_cmd)

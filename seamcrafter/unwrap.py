@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -770,7 +771,9 @@ def _tutte(Vs, Fs):
         Lff = L[free][:, free].tocsc()
         rhs = -(L[free][:, loop] @ uv[loop])
         try:
-            sol = spsolve(Lff, rhs)
+            with warnings.catch_warnings():  # a singular system (not a disk) is handled below
+                warnings.simplefilter("ignore")
+                sol = spsolve(Lff, rhs)
         except Exception:
             return None
         uv[free] = np.asarray(sol).reshape(-1, 2)
