@@ -19,7 +19,7 @@ from .common import EXIT_INPUT, fail, handle_errors
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=str))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False), help="Folder for the results.")
 @click.option("--format", "fmt", type=click.Choice(["obj", "glb"]), default="obj", show_default=True, help="Unwrapped mesh format.")
-@click.option("--target-distortion", default=0.1, show_default=True, type=click.FloatRange(0.0, None, min_open=True),
+@click.option("--target-distortion", default=0.04, show_default=True, type=click.FloatRange(0.0, None, min_open=True),
               help="Cut each island until its distortion is below this (lower: more seams, same islands).")
 @click.option("--crease-angle", default=89.0, show_default=True, type=click.FloatRange(0, 180),
               help="Edges bent more than this many degrees start as seams (then merged back where flat enough).")

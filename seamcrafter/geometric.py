@@ -28,7 +28,7 @@ from .unwrap import UnwrapOptions, flatten_islands
 
 @dataclass
 class GeometricOptions:
-    target_distortion: float = 0.1  # per island, area-weighted |s1^2 - s2^2| to reach
+    target_distortion: float = 0.04  # per island, area-weighted |s1^2 - s2^2| to reach
     max_cuts: int = 48  # cuts added per island at most
     cuts_per_round: int = 3  # cuts made between two flattenings, from vertices apart
     cut_spacing: float = 0.15  # ... at least this x sqrt(island area) apart
