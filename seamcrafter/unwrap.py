@@ -177,49 +177,72 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     t = time.perf_counter()
     unchecked = list(range(len(flat)))
     centroids = V[F].mean(axis=1)
-    for _round in range(opt.max_split_rounds + 1):
-        if not unchecked:
+    t_pack = 0.0
+    for attempt in range(3):
+        for _round in range(opt.max_split_rounds + 1):
+            if not unchecked:
+                break
+            group = [flat[i] for i in unchecked]
+            bad = _bad_pieces(group, area, m, opt, centroids)
+            bad = {unchecked[i]: seeds for i, seeds in bad.items() if len(flat[unchecked[i]][0]) > 1}
+            if not bad:
+                break
+            if _round == opt.max_split_rounds:
+                rep.notes.append(f"{len(bad)} islands still flip or overlap after {opt.max_split_rounds} rounds of splitting")
+                break
+            flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
+                V, F, flat, bad, _round, links, joined, degenerate, opt, rep, m)
+        # pack, then look once more at the final layout: its pixel grid falls differently, and
+        # an overlap smaller than a pixel of the check may show there
+        t0p = time.perf_counter()
+        placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap)
+        corner_uv = np.empty((m, 3, 2))
+        for (faces, Fl, *_), uv_p in zip(flat, placed):
+            corner_uv[faces] = uv_p[Fl]
+        t_pack += time.perf_counter() - t0p
+        found = _overlapping_pieces(corner_uv, flat, opt.overlap_resolution)
+        bad = {}
+        for i, (pairs, allf) in found.items():
+            if len(flat[i][0]) > 1:
+                fa, fb = (pairs[0] if pairs else (min(allf), None))
+                bad[i] = (int(fa), None if fb is None else int(fb), np.array(sorted(allf)))
+        if not bad or attempt == 2:
+            if bad:
+                rep.notes.append(f"{len(bad)} islands overlap themselves by less than a pixel of the check")
             break
-        group = [flat[i] for i in unchecked]
-        bad = _bad_pieces(group, area, m, opt, centroids)
-        bad = {unchecked[i]: seeds for i, seeds in bad.items() if len(flat[unchecked[i]][0]) > 1}
-        if not bad:
-            break
-        if _round == opt.max_split_rounds:
-            rep.notes.append(f"{len(bad)} islands still flip or overlap after {opt.max_split_rounds} rounds of splitting")
-            break
-        new_parts, retry = [], []
-        for i, (fa, fb, offenders) in bad.items():
-            level = flat[i][5]
-            if flat[i][4] == 0 and level == 0 and opt.method == "arap":
-                # overlaps itself: try a conformal map first (Tutte's would not overlap but
-                # stretches far too much to be worth it; splitting is better then)
-                retry.append((flat[i][0], 1))
-            elif _round < opt.voronoi_split_rounds + 1:
-                new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb)))
-                rep.split_islands += 1
-            else:  # splitting in two didn't settle it: cut the offending faces loose
-                new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
-                rep.split_islands += 1
-        _, wedge_of_corner = cut_wedges(F, links, joined)
-        wedge_vertex = np.empty(wedge_of_corner.max() + 1, dtype=np.int64)
-        wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
-        flat = [x for i, x in enumerate(flat) if i not in bad]
-        unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
-        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt) for f in new_parts]
-        flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt, lv) for f, lv in retry]
-    rep.seconds["repair"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap)
-    corner_uv = np.empty((m, 3, 2))
-    for (faces, Fl, *_), uv_p in zip(flat, placed):
-        corner_uv[faces] = uv_p[Fl]
-    rep.seconds["pack"] = time.perf_counter() - t
+        flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
+            V, F, flat, bad, opt.voronoi_split_rounds + 1, links, joined, degenerate, opt, rep, m, force_split=True)
+    rep.seconds["repair"] = time.perf_counter() - t - t_pack
+    rep.seconds["pack"] = t_pack
     n_isl = len(flat)
     rep.islands = int(n_isl)
     rep.seconds["total"] = time.perf_counter() - t0
     return corner_uv, rep, extra
+
+
+def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep, m, force_split=False):
+    """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges)."""
+    new_parts, retry = [], []
+    for i, (fa, fb, offenders) in bad.items():
+        level = flat[i][5]
+        if not force_split and flat[i][4] == 0 and level == 0 and opt.method == "arap":
+            # overlaps itself: try a conformal map first (Tutte's would not overlap but
+            # stretches far too much to be worth it; splitting is better then)
+            retry.append((flat[i][0], 1))
+        elif round_no < opt.voronoi_split_rounds + 1 or force_split:
+            new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb)))
+            rep.split_islands += 1
+        else:  # splitting in two didn't settle it: cut the offending faces loose
+            new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
+            rep.split_islands += 1
+    _, wedge_of_corner = cut_wedges(F, links, joined)
+    wedge_vertex = np.empty(wedge_of_corner.max() + 1, dtype=np.int64)
+    wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
+    flat = [x for i, x in enumerate(flat) if i not in bad]
+    unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
+    flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt) for f in new_parts]
+    flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt, lv) for f, lv in retry]
+    return flat, unchecked, wedge_of_corner, wedge_vertex
 
 
 # ----------------------------------------------------------------------------------------------
