@@ -137,11 +137,14 @@ def _table(records):
                       ("sym. Dirichlet", "right"), ("flipped", "right"), ("overlap", "right"),
                       ("seam len", "right"), ("s", "right")]:
         t.add_column(col, justify=just, no_wrap=True)
-    for r in records:
+    names = [Path(r["mesh"]).name for r in records]
+    if len(set(names)) != len(names):  # same file name in two folders: show the paths
+        names = [r["mesh"] for r in records]
+    for r, name in zip(records, names):
         if not r["ok"]:
-            t.add_row(Path(r["mesh"]).name, "", "", f"[red]{r['error']}[/red]", "", "", "", "", "")
+            t.add_row(name, "", "", f"[red]{r['error']}[/red]", "", "", "", "", "")
             continue
-        t.add_row(Path(r["mesh"]).name, str(r["faces"]), str(r["islands"]), _fmt(r["distortion"], ".4f"),
+        t.add_row(name, str(r["faces"]), str(r["islands"]), _fmt(r["distortion"], ".4f"),
                   _fmt(r["symmetric_dirichlet"], ".3f"), _fmt(r["flipped_fraction"], ".2%"),
                   _fmt(r["overlap_fraction"], ".2%"), _fmt(r["seam_length"], ".2f"), f"{r['seconds']['total']:.2f}")
     console = Console()

@@ -182,7 +182,7 @@ def failed_record(mesh_path, err: SeamcraftError) -> dict:
 
 def preview_names(paths) -> list[str]:
     """A distinct PNG file name for each mesh path: its stem, or where stems collide, its path
-    relative to the common folder with separators turned into '__'."""
+    relative to the common folder (extension kept) with separators turned into '__'."""
     paths = [Path(p) for p in paths]
     stems = [p.stem for p in paths]
     if len(set(stems)) == len(stems):
@@ -192,7 +192,7 @@ def preview_names(paths) -> list[str]:
     root = Path(os.path.commonpath([str(p.resolve().parent) for p in paths]))
     names = []
     for p in paths:
-        rel = p.resolve().relative_to(root).with_suffix("")
+        rel = p.resolve().relative_to(root)  # keeps the extension: a.obj and a.glb differ
         names.append("__".join(rel.parts) + ".png")
     return names
 

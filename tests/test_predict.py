@@ -142,3 +142,13 @@ def test_predict_refuses_inputs_whose_outputs_would_collide(cli, cube_obj, tmp_p
     result = cli("predict", cube_obj, twin, "-o", tmp_path / "pred")
     assert result.exit_code == 2
     assert "overwrite" in result.output
+
+
+def test_preview_names_stay_distinct_for_same_stem_in_two_formats(tmp_path):
+    from seamcrafter.jobs import preview_names
+
+    paths = [tmp_path / "a" / "m.obj", tmp_path / "a" / "m.glb", tmp_path / "b" / "m.obj", tmp_path / "c.obj"]
+    names = preview_names(paths)
+    assert len(set(names)) == len(names) == 4
+    assert names[0] == "a__m.obj.png" and names[3] == "c.obj.png"
+    assert preview_names([tmp_path / "x.obj", tmp_path / "y.glb"]) == ["x.png", "y.png"]
