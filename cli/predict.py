@@ -11,6 +11,7 @@ from seamcrafter.errors import SeamcraftError
 from seamcrafter.geometric import GeometricOptions
 from seamcrafter.jobs import failed_record, find_meshes, predict_file
 from seamcrafter.predict import PredictOptions
+from seamcrafter.unwrap import UnwrapOptions
 
 from .common import EXIT_INPUT, fail, handle_errors
 
@@ -24,10 +25,12 @@ from .common import EXIT_INPUT, fail, handle_errors
 @click.option("--crease-angle", default=89.0, show_default=True, type=click.FloatRange(0, 180),
               help="Edges bent more than this many degrees start as seams (then merged back where flat enough).")
 @click.option("--max-cuts", default=24, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
+@click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="lscm", show_default=True,
+              help="Final map: lscm (conformal, lowest |s1^2-s2^2|) or arap (keeps areas closer).")
 @click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per mesh instead of a line.")
 @handle_errors
-def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, no_preview, as_json):
+def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, flatten, no_preview, as_json):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 
@@ -47,7 +50,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         dup = sorted({s for s in stems if stems.count(s) > 1})[0]
         fail(f"two inputs are named '{dup}': their outputs would overwrite each other", 2)
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
-                                                      max_cuts=max_cuts))
+                                                      max_cuts=max_cuts),
+                          unwrap=UnwrapOptions(method=flatten))
     failed = 0
 
     def one(p):

@@ -40,7 +40,8 @@ class GeometricOptions:
     concave_weight: float = 0.6  # extra factor for concave edges
     min_gain: float = 0.02  # a cut "helps" when it lowers its island's distortion by this share
     patience: int = 4  # stop cutting an island after this many cuts in a row that didn't help
-    search_arap_iterations: int = 5  # ARAP iterations while searching for cuts (unwrap does more)
+    search_method: str = "arap"  # flattening used to rank cuts: ARAP keeps area stretch in view
+    search_arap_iterations: int = 5  # ARAP iterations while searching, when search_method is arap
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
     time_budget_s: float = 1.0  # time for cutting and merging: this, plus ...
@@ -77,7 +78,7 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     """
     opt = options or GeometricOptions()
     # the search only needs to rank layouts: a few ARAP iterations are enough for that
-    uopt = unwrap_options or UnwrapOptions(arap_iterations=opt.search_arap_iterations)
+    uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations)
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     t0 = time.perf_counter()
