@@ -44,8 +44,10 @@ class GeometricOptions:
     search_arap_iterations: int = 5  # ARAP iterations while searching, when search_method is arap
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
-    time_budget_s: float = 1.0  # time for cutting and merging: this, plus ...
-    time_per_kface_s: float = 0.04  # ... this per 1000 faces (the result is valid whenever it stops)
+    # Work budget for cutting and merging, counted in faces flattened (deterministic, unlike a
+    # clock; ~100k faces flatten per second here): this, plus ...
+    work_faces: int = 100_000
+    work_per_face: float = 4.0  # ... this many flattenings of every face (valid whenever it stops)
     crease_angle: float = 89.0  # edges bent more than this (degrees) are cut from the start
 
 
@@ -90,7 +92,7 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     find = edge_lookup(topo.E, len(V))
     seam = np.zeros(topo.n_edges, dtype=bool)
     info = {"components": 0, "crease_edges": 0, "opening_cuts": 0, "relief_cuts": 0, "islands_over_target": 0}
-    deadline = t0 + opt.time_budget_s + opt.time_per_kface_s * m / 1000.0
+    budget = _Budget(opt.work_faces + opt.work_per_face * m)
     n_comp, comp = face_components(m, links, np.ones(topo.n_edges, dtype=bool))
     info["components"] = int(n_comp)
     # hard creases are where an artist cuts a hard-surface model: cut them from the start --
@@ -130,18 +132,32 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     active = _over_target(V, F, st, opt.target_distortion)
     info["islands_over_target"] = len(active)
     for faces, _dist in sorted(active, key=lambda a: -len(a[0])):
-        if time.perf_counter() > deadline:
-            info["stopped_at_time_budget"] = True
+        if budget.exhausted:
+            info["stopped_at_work_budget"] = True
             break
         sub = _Sub(V, F, faces, topo, seam, cost)
-        info["relief_cuts"] += sub.relieve(opt, uopt, deadline)
+        info["relief_cuts"] += sub.relieve(opt, uopt, budget)
         seam[sub.global_edges[sub.seam]] = True
 
     # 3. merge neighbouring islands across creases while the union still flattens well
     if opt.merge:
-        info["merges"] = _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, deadline)
+        info["merges"] = _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget)
     info["seconds"] = time.perf_counter() - t0
     return topo.E[seam], info
+
+
+class _Budget:
+    """Work left, in faces flattened."""
+
+    def __init__(self, total: float):
+        self.left = total
+
+    def spend(self, faces: int) -> None:
+        self.left -= faces
+
+    @property
+    def exhausted(self) -> bool:
+        return self.left <= 0
 
 
 class _Sub:
@@ -167,7 +183,7 @@ class _Sub:
         total = float((d * w).sum() / w.sum()) if w.sum() > 0 else 0.0
         return total, d, st
 
-    def relieve(self, opt, uopt, deadline=float("inf")) -> int:
+    def relieve(self, opt, uopt, budget=None) -> int:
         """Add relief cuts until under target; returns how many cuts were made.
 
         Each round flattens once and then cuts from up to ``cuts_per_round`` worst-stretched
@@ -179,7 +195,8 @@ class _Sub:
         radius = opt.cut_spacing * np.sqrt(area.sum())
         # big islands take several cuts per flattening: a flattening is what costs
         per_round = max(opt.cuts_per_round, len(self.F) // opt.faces_per_cut)
-        while cuts < opt.max_cuts and time.perf_counter() < deadline:
+        budget = budget or _Budget(float("inf"))
+        while cuts < opt.max_cuts and not budget.exhausted:
             if dist <= opt.target_distortion or misses >= opt.patience:
                 break
             made = 0
@@ -196,6 +213,7 @@ class _Sub:
             if not made:
                 break
             cuts += made
+            budget.spend(len(self.F))
             dist, d, st = self.flatten(uopt)
             if dist < best * (1 - opt.min_gain):
                 best, misses = dist, 0
@@ -247,7 +265,7 @@ def _relief_path(V, F, d, topo, seam, cost, taken=None):
     return edge_lookup(topo.E, n)(np.stack([p[:-1], p[1:]], axis=1)), worst
 
 
-def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, deadline) -> int:
+def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> int:
     """Greedily glue neighbouring islands back together along the creases between them, longest
     shared crease first, keeping a merge only if the union flattens under the target with no
     flipped face and no self-overlap. Updates ``seam``; returns the number of merges."""
@@ -278,7 +296,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, deadline) -
     faces_of = {i: x[0] for i, x in enumerate(st.pieces)}
     merges = 0
     for k in np.argsort(-shared):
-        if time.perf_counter() > deadline:
+        if budget.exhausted:
             break
         ia, ib = root(int(keys[k] // (len(st.pieces) + 1))), root(int(keys[k] % (len(st.pieces) + 1)))
         if ia == ib:
@@ -290,6 +308,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, deadline) -
         trial = seam.copy()
         trial[glue] = False
         sub = _Sub(V, F, faces, topo, trial, cost)
+        budget.spend(len(faces))
         dist, _, sst = sub.flatten(uopt)
         if dist > opt.target_distortion or any(x[4] for x in sst.pieces) or len(sst.pieces) != 1:
             continue

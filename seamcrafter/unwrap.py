@@ -449,7 +449,8 @@ def _overlap_in_group(group, area, opt, centroids):
     faces_all = np.concatenate([x[0] for x in group])
     corner_uv = np.concatenate([uv_p[x[1]] for x, uv_p in zip(group, placed)])
     sub = [(np.arange(len(x[0])) + off,) for x, off in zip(group, np.cumsum([0] + [len(x[0]) for x in group])[:-1])]
-    found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution)
+    # a coarser grid while splitting; the final layout is checked on the full one
+    found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution // 2)
     bad = {}
     for i, (pairs, allf) in found.items():
         fa = fb = None
