@@ -21,8 +21,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from seamcrafter import __version__
 from seamcrafter.isolate import run_isolated
 from seamcrafter.jobs import find_meshes

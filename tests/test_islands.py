@@ -111,8 +111,7 @@ def test_minus_zero_and_zero_uv_are_the_same_uv():
 
 def test_non_manifold_edge_joins_only_the_faces_that_agree():
     # three triangles on edge 0-1: faces 0 and 1 agree on its UVs, face 2 does not
-    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], dtype=float)
-    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])  # vertices 0, 1 and one more per face
     uv = np.array([
         [[0, 0], [1, 0], [0, 1]],
         [[1, 0], [0, 0], [0, -1]],
