@@ -51,6 +51,7 @@ from . import __version__
 from .errors import MeshError, SeamcraftError
 from .io_util import atomic_write_all, ensure_writable
 from .isolate import Outcome, run_isolated
+from .jobs import meshes_in_folder
 from .mesh import MESH_EXTENSIONS, Mesh, load_mesh
 from .metrics import evaluate
 
@@ -472,10 +473,7 @@ def find_bench_meshes(inputs) -> list[MeshEntry]:
     for item in inputs:
         p = Path(item)
         if p.is_dir():
-            found = sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in MESH_EXTENSIONS)
-            if not found:
-                raise MeshError(p, f"folder holds no mesh files ({', '.join(MESH_EXTENSIONS)})")
-            pairs = [(str(q.relative_to(p)), q) for q in found]
+            pairs = [(str(q.relative_to(p)), q) for q in meshes_in_folder(p)]
         elif p.is_file():
             if p.suffix.lower() not in MESH_EXTENSIONS:
                 raise MeshError(p, f"unsupported mesh format '{p.suffix or p.name}' (supported: {', '.join(MESH_EXTENSIONS)})")

@@ -21,18 +21,21 @@ from .topology import uv_seam_edges
 from .unwrap import UnwrapOptions, unwrap
 
 
+def meshes_in_folder(folder) -> list[Path]:
+    """Mesh files under ``folder``, recursively, sorted. Raises MeshError if there are none."""
+    p = Path(folder)
+    found = sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in MESH_EXTENSIONS)
+    if not found:
+        raise MeshError(p, f"folder holds no mesh files ({', '.join(MESH_EXTENSIONS)})")
+    return found
+
+
 def find_meshes(inputs) -> list[Path]:
     """Mesh files named by ``inputs``: files as given, folders searched recursively (sorted)."""
     out = []
     for item in inputs:
         p = Path(item)
-        if p.is_dir():
-            found = sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in MESH_EXTENSIONS)
-            if not found:
-                raise MeshError(p, f"folder holds no mesh files ({', '.join(MESH_EXTENSIONS)})")
-            out.extend(found)
-        else:
-            out.append(p)
+        out.extend(meshes_in_folder(p) if p.is_dir() else [p])
     return out
 
 

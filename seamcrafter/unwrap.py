@@ -178,7 +178,8 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     unchecked = list(range(len(flat)))
     centroids = V[F].mean(axis=1)
     t_pack = 0.0
-    for attempt in range(3):
+    final_attempts = 6
+    for attempt in range(final_attempts):
         for _round in range(opt.max_split_rounds + 1):
             if not unchecked:
                 break
@@ -200,18 +201,24 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         for (faces, Fl, *_), uv_p in zip(flat, placed):
             corner_uv[faces] = uv_p[Fl]
         t_pack += time.perf_counter() - t0p
+        # two grids: one point grid can miss a sliver thinner than its spacing that the other,
+        # offset by a fraction of a pixel, catches (1024 is also score's default)
         found = _overlapping_pieces(corner_uv, flat, opt.overlap_resolution)
+        for i, rec in _overlapping_pieces(corner_uv, flat, 1024).items():
+            found.setdefault(i, rec)
         bad = {}
         for i, (pairs, allf) in found.items():
             if len(flat[i][0]) > 1:
                 fa, fb = (pairs[0] if pairs else (min(allf), None))
                 bad[i] = (int(fa), None if fb is None else int(fb), np.array(sorted(allf)))
-        if not bad or attempt == 2:
+        if not bad or attempt == final_attempts - 1:
             if bad:
                 rep.notes.append(f"{len(bad)} islands overlap themselves by less than a pixel of the check")
             break
+        # split in two first; if that keeps failing, cut the overlapping faces loose
         flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
-            V, F, flat, bad, opt.voronoi_split_rounds + 1, links, joined, degenerate, opt, rep, m, force_split=True)
+            V, F, flat, bad, opt.voronoi_split_rounds + 1, links, joined, degenerate, opt, rep, m, force_split=True,
+            isolate=attempt >= final_attempts // 2)
     rep.seconds["repair"] = time.perf_counter() - t - t_pack
     rep.seconds["pack"] = t_pack
     n_isl = len(flat)
@@ -220,12 +227,16 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     return corner_uv, rep, extra
 
 
-def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep, m, force_split=False):
+def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep, m, force_split=False,
+                  isolate=False):
     """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges)."""
     new_parts, retry = [], []
     for i, (fa, fb, offenders) in bad.items():
         level = flat[i][5]
-        if not force_split and flat[i][4] == 0 and level == 0 and opt.method == "arap":
+        if isolate:
+            new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
+            rep.split_islands += 1
+        elif not force_split and flat[i][4] == 0 and level == 0 and opt.method == "arap":
             # overlaps itself: try a conformal map first (Tutte's would not overlap but
             # stretches far too much to be worth it; splitting is better then)
             retry.append((flat[i][0], 1))
