@@ -24,7 +24,7 @@ from .common import EXIT_INPUT, fail, handle_errors
               help="Cut each island until its distortion is below this (lower: more seams, same islands).")
 @click.option("--crease-angle", default=89.0, show_default=True, type=click.FloatRange(0, 180),
               help="Edges bent more than this many degrees start as seams (then merged back where flat enough).")
-@click.option("--max-cuts", default=24, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
+@click.option("--max-cuts", default=48, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
 @click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="lscm", show_default=True,
               help="Final map: lscm (conformal, lowest |s1^2-s2^2|) or arap (keeps areas closer).")
 @click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
