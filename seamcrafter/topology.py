@@ -202,16 +202,6 @@ def uv_seam_mask(F, uv, topo: EdgeTopology) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 
 
-def orientation_consistent(F: np.ndarray, topo: EdgeTopology) -> np.ndarray:
-    """(k,) bool: True for two-face edges that the two faces traverse in opposite directions."""
-    two, c1, c2 = topo.manifold_pairs()
-    Ff = F.reshape(-1)
-    out = np.zeros(topo.n_edges, dtype=bool)
-    # corner c owns half-edge F[c] -> F[next(c)]; consistent iff the tails differ
-    out[two] = Ff[c1] != Ff[c2]
-    return out
-
-
 def _next_corner(c: np.ndarray) -> np.ndarray:
     return c - c % 3 + (c % 3 + 1) % 3
 
@@ -321,20 +311,3 @@ def face_components(m: int, links, joined: np.ndarray, F: np.ndarray | None = No
         L = Links(two, c1, c2)
     ok = joined[L.edge]
     return _components(m, L.a[ok] // 3, L.b[ok] // 3)
-
-
-def boundary_loops(Fw: np.ndarray) -> int:
-    """Number of boundary loops of a manifold, consistently oriented triangle mesh Fw (m, 3)."""
-    topo = edge_topology(Fw)
-    bnd = topo.E[topo.face_count == 1]
-    if len(bnd) == 0:
-        return 0
-    verts = np.unique(bnd)
-    remap = np.searchsorted(verts, bnd)
-    n, _ = _components(len(verts), remap[:, 0], remap[:, 1])
-    return int(n)
-
-
-def euler_characteristic(Fw: np.ndarray) -> int:
-    topo = edge_topology(Fw)
-    return int(len(np.unique(Fw)) - topo.n_edges + len(Fw))
