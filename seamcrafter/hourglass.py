@@ -1,0 +1,351 @@
+"""Hourglass transformer decoder over seam tokens (paper sec. 3.1.3), with a KV cache.
+
+Sequence layout (seamcrafter.tokenizer): position 0 is BOS, then 6 coordinate tokens per segment
+(a_y a_z a_x b_y b_z b_x), then EOS, then PAD. logits[:, t] predicts the token at t + 1.
+
+Levels (shortening factors (3, 2), as in the paper):
+
+    level 0  coordinates   T tokens       pre0 --shorten x3--+                  +--up x3 (+res)-- post0
+    level 1  vertices      ceil(T/3)          pre1 --shorten x2--+        +--up x2 (+res)-- post1
+    level 2  segments      ceil(T/6)                           mid
+
+Causality-preserving shortening (Nawrot et al. 2021; lucidrains/hourglass-transformer): shift
+the stream right by k - 1 (zeros in front), then pool each group of k (linear on the concatenated
+group). Group j of a level therefore holds positions j*k - k + 1 .. j*k, and after upsampling
+(each shortened token repeated k times, or a per-slot linear map) it feeds positions
+j*k .. j*k + k - 1, each of which already has every input of the group. Nothing from position
+> t reaches logits[:, t].
+
+Group alignment: BOS is the token *preceding* group 0's real content. With the shift, level-1
+group 0 = (0, 0, BOS) and level-1 group j >= 1 = positions 3j-2, 3j-1, 3j = the y, z, x of
+vertex j-1 -- so every level-1 token is exactly one endpoint (or BOS). Likewise level-2 group
+0 = (0, BOS-group) and group i >= 1 = level-1 tokens 2i-1, 2i = the two endpoints of segment
+i-1. Each group becomes computable the moment its last token arrives (t = 3j, or level-1 index
+2i), which is exactly what the KV-cached step() exploits: it runs level 1 only when t % 3 == 0,
+level 2 only when additionally (t // 3) % 2 == 0, and otherwise reuses the cached upsampled
+output of the group.
+
+Cross-attention to the condition tokens sits in the first block of every stack and then every
+cross_every-th block (the paper: 24 layers, "3 self-attention + 1 cross-attention" repeating,
+condition injected at the first layer of each level).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from seamcrafter.vecset import MLP
+
+SEGMENT = 6  # tokens per segment (2 endpoints x yzx)
+N_SLOTS = SEGMENT + 3  # position-in-segment slots 0..5, then BOS, EOS, PAD
+
+
+@dataclass
+class DecoderConfig:
+    d_model: int = 256
+    n_heads: int = 4
+    # Blocks per stack: [pre level 0, pre level 1, ..., middle, ..., post level 1, post level 0].
+    depths: list[int] = field(default_factory=lambda: [1, 1, 2, 1, 1])
+    shorten: list[int] = field(default_factory=lambda: [3, 2])  # factor per level boundary
+    cross_every: int = 4  # cross-attention in blocks 0, cross_every, 2*cross_every ... of a stack
+    mlp_ratio: int = 4
+    max_len: int = 2048  # longest token sequence (learned absolute positions)
+    dropout: float = 0.0
+    upsample: str = "repeat"  # "repeat" (each shortened token k times) or "linear" (per slot)
+
+    def __post_init__(self):
+        self.depths = list(self.depths)
+        self.shorten = list(self.shorten)
+        if len(self.depths) != 2 * len(self.shorten) + 1:
+            raise ValueError("depths needs 2 * len(shorten) + 1 entries (pre stacks, middle, post stacks)")
+        if self.upsample not in ("repeat", "linear"):
+            raise ValueError("upsample must be 'repeat' or 'linear'")
+        if self.d_model % self.n_heads:
+            raise ValueError("d_model must be a multiple of n_heads")
+        if self.cross_every < 1:
+            raise ValueError("cross_every must be >= 1")
+
+    @property
+    def n_layers(self) -> int:
+        return sum(self.depths)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DecoderConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown [model.decoder] keys: {sorted(unknown)}")
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# ----------------------------------------------------------------------------------------------
+# attention with a KV cache
+# ----------------------------------------------------------------------------------------------
+
+
+class LayerCache:
+    """Per-block generation cache: self-attention K/V (B, H, capacity, hd) filled up to n, plus
+    the cross-attention K/V of the condition tokens, computed once."""
+
+    def __init__(self, capacity: int):
+        self.capacity = capacity
+        self.k = self.v = None
+        self.n = 0
+        self.cross = None
+
+
+class CausalSelfAttention(nn.Module):
+    def __init__(self, d: int, n_heads: int, dropout: float):
+        super().__init__()
+        self.h = n_heads
+        self.qkv = nn.Linear(d, 3 * d)
+        self.proj = nn.Linear(d, d)
+        self.proj.is_residual_proj = True
+        self.dropout = dropout
+
+    def forward(self, x: torch.Tensor, cache: LayerCache | None = None) -> torch.Tensor:
+        B, T, d = x.shape
+        q, k, v = self.qkv(x).view(B, T, 3, self.h, d // self.h).permute(2, 0, 3, 1, 4)
+        if cache is None:
+            p = self.dropout if self.training else 0.0
+            y = F.scaled_dot_product_attention(q, k, v, is_causal=True, dropout_p=p)
+        else:
+            # One new token per call (generation): it may see every cached position, no mask.
+            assert T == 1, "cached attention takes one token at a time"
+            if cache.k is None:
+                shape = (B, self.h, cache.capacity, d // self.h)
+                cache.k = k.new_empty(shape)
+                cache.v = v.new_empty(shape)
+            if cache.n >= cache.capacity:
+                raise RuntimeError("KV cache full: sequence longer than the cache was sized for")
+            cache.k[:, :, cache.n] = k[:, :, 0]
+            cache.v[:, :, cache.n] = v[:, :, 0]
+            cache.n += 1
+            y = F.scaled_dot_product_attention(q, cache.k[:, :, : cache.n], cache.v[:, :, : cache.n])
+        return self.proj(y.transpose(1, 2).reshape(B, T, d))
+
+
+class CrossAttention(nn.Module):
+    """Decoder stream (B, T, d) attends to the condition tokens (B, S, d) -- no mask needed."""
+
+    def __init__(self, d: int, n_heads: int, dropout: float):
+        super().__init__()
+        self.h = n_heads
+        self.ln_cond = nn.LayerNorm(d)
+        self.q = nn.Linear(d, d)
+        self.kv = nn.Linear(d, 2 * d)
+        self.proj = nn.Linear(d, d)
+        self.proj.is_residual_proj = True
+        self.dropout = dropout
+
+    def cond_kv(self, cond: torch.Tensor):
+        B, S, d = cond.shape
+        return self.kv(self.ln_cond(cond)).view(B, S, 2, self.h, d // self.h).permute(2, 0, 3, 1, 4)
+
+    def forward(self, x, cond, cache: LayerCache | None = None):
+        B, T, d = x.shape
+        if cache is None:
+            k, v = self.cond_kv(cond)
+        else:
+            if cache.cross is None:
+                cache.cross = self.cond_kv(cond)
+            k, v = cache.cross
+        q = self.q(x).view(B, T, self.h, d // self.h).transpose(1, 2)
+        p = self.dropout if (self.training and cache is None) else 0.0
+        y = F.scaled_dot_product_attention(q, k, v, dropout_p=p)
+        return self.proj(y.transpose(1, 2).reshape(B, T, d))
+
+
+class Block(nn.Module):
+    """Pre-LN block: causal self-attention, optional cross-attention to the condition, MLP."""
+
+    def __init__(self, cfg: DecoderConfig, cross: bool):
+        super().__init__()
+        d = cfg.d_model
+        self.ln_attn = nn.LayerNorm(d)
+        self.attn = CausalSelfAttention(d, cfg.n_heads, cfg.dropout)
+        self.ln_cross = nn.LayerNorm(d) if cross else None
+        self.cross = CrossAttention(d, cfg.n_heads, cfg.dropout) if cross else None
+        self.ln_mlp = nn.LayerNorm(d)
+        self.mlp = MLP(d, cfg.mlp_ratio, cfg.dropout)
+
+    def forward(self, x, cond, cache: LayerCache | None = None):
+        x = x + self.attn(self.ln_attn(x), cache)
+        if self.cross is not None:
+            x = x + self.cross(self.ln_cross(x), cond, cache)
+        return x + self.mlp(self.ln_mlp(x))
+
+
+class Stack(nn.Module):
+    """depth blocks at one hourglass level; cross-attention in blocks 0, e, 2e, ..."""
+
+    def __init__(self, cfg: DecoderConfig, depth: int):
+        super().__init__()
+        self.blocks = nn.ModuleList(Block(cfg, cross=(i % cfg.cross_every == 0)) for i in range(depth))
+
+    def forward(self, x, cond, caches: list[LayerCache] | None = None):
+        for i, block in enumerate(self.blocks):
+            x = block(x, cond, None if caches is None else caches[i])
+        return x
+
+
+# ----------------------------------------------------------------------------------------------
+# shortening and upsampling
+# ----------------------------------------------------------------------------------------------
+
+
+class Shorten(nn.Module):
+    """(B, T, d) -> (B, ceil(T/k), d): shift right by k-1, then a linear map of each group of k.
+
+    Group j = positions j*k-k+1 .. j*k (zeros before position 0)."""
+
+    def __init__(self, d: int, k: int):
+        super().__init__()
+        self.k = k
+        self.proj = nn.Linear(k * d, d)
+
+    def forward(self, x):
+        B, T, d = x.shape
+        n = -(-T // self.k)
+        x = F.pad(x, (0, 0, self.k - 1, 0))[:, : n * self.k]
+        return self.pool(x.reshape(B, n, self.k, d))
+
+    def pool(self, groups):
+        """groups (B, n, k, d) -> (B, n, d)."""
+        return self.proj(groups.flatten(-2))
+
+
+class Upsample(nn.Module):
+    """(B, n, d) -> (B, n*k, d): group j feeds positions j*k .. j*k+k-1."""
+
+    def __init__(self, d: int, k: int, mode: str):
+        super().__init__()
+        self.k = k
+        self.proj = nn.Linear(d, k * d) if mode == "linear" else None
+
+    def forward(self, x):
+        B, n, d = x.shape
+        if self.proj is None:
+            return x.repeat_interleave(self.k, dim=1)
+        return self.proj(x).view(B, n * self.k, d)
+
+
+# ----------------------------------------------------------------------------------------------
+# the decoder
+# ----------------------------------------------------------------------------------------------
+
+
+class DecodeState:
+    """Everything step() carries between tokens: KV caches per block and level, the last k
+    pre-shortening outputs of each level (the group being filled) and each level's cached
+    upsampled inner output (the group's k slots)."""
+
+    def __init__(self, decoder: "HourglassDecoder", cond: torch.Tensor, max_tokens: int):
+        self.cond = cond
+        self.t = 0
+        caps = [max_tokens]
+        for k in decoder.cfg.shorten:
+            caps.append(-(-caps[-1] // k))
+        self.pre = [[LayerCache(caps[i]) for _ in s.blocks] for i, s in enumerate(decoder.pre)]
+        self.mid = [LayerCache(caps[-1]) for _ in decoder.mid.blocks]
+        self.post = [[LayerCache(caps[i]) for _ in s.blocks] for i, s in enumerate(decoder.post)]
+        B, d = cond.size(0), decoder.cfg.d_model
+        self.group = [cond.new_zeros(B, k, d) for k in decoder.cfg.shorten]
+        self.up = [None for _ in decoder.cfg.shorten]
+
+
+class HourglassDecoder(nn.Module):
+    """tokens (B, T) + condition (B, S, d) -> logits (B, T, vocab_size)."""
+
+    def __init__(self, cfg: DecoderConfig, vocab_size: int, bos: int, eos: int, pad: int):
+        super().__init__()
+        self.cfg = cfg
+        self.bos, self.eos, self.pad = bos, eos, pad
+        d, L = cfg.d_model, len(cfg.shorten)
+        self.tok_emb = nn.Embedding(vocab_size, d)
+        self.slot_emb = nn.Embedding(N_SLOTS, d)
+        self.pos_emb = nn.Embedding(cfg.max_len, d)
+        self.drop = nn.Dropout(cfg.dropout)
+        self.pre = nn.ModuleList(Stack(cfg, cfg.depths[i]) for i in range(L))
+        self.mid = Stack(cfg, cfg.depths[L])
+        self.post = nn.ModuleList(Stack(cfg, cfg.depths[2 * L - i]) for i in range(L))  # post[i]: level i
+        self.down = nn.ModuleList(Shorten(d, k) for k in cfg.shorten)
+        self.up = nn.ModuleList(Upsample(d, k, cfg.upsample) for k in cfg.shorten)
+        self.ln_f = nn.LayerNorm(d)
+        self.head = nn.Linear(d, vocab_size, bias=False)
+
+    def slots(self, tokens: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+        """Position-in-segment slot: (t-1) % 6 for coordinates, 6/7/8 for BOS/EOS/PAD."""
+        s = (pos - 1) % SEGMENT
+        s = torch.where(tokens == self.bos, SEGMENT, s)
+        s = torch.where(tokens == self.eos, SEGMENT + 1, s)
+        return torch.where(tokens == self.pad, SEGMENT + 2, s)
+
+    def embed(self, tokens: torch.Tensor, start: int = 0) -> torch.Tensor:
+        T = tokens.size(1)
+        if start + T > self.cfg.max_len:
+            raise ValueError(f"sequence of {start + T} tokens exceeds max_len {self.cfg.max_len}")
+        pos = torch.arange(start, start + T, device=tokens.device)
+        x = self.tok_emb(tokens) + self.slot_emb(self.slots(tokens, pos)) + self.pos_emb(pos)
+        return self.drop(x)
+
+    def forward(self, tokens: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        x = self.embed(tokens)
+        residuals = []
+        for lvl in range(len(self.cfg.shorten)):  # down the hourglass
+            x = self.pre[lvl](x, cond)
+            residuals.append(x)
+            x = self.down[lvl](x)
+        x = self.mid(x, cond)
+        for lvl in reversed(range(len(self.cfg.shorten))):  # and back up
+            res = residuals[lvl]
+            x = self.up[lvl](x)[:, : res.size(1)] + res
+            x = self.post[lvl](x, cond)
+        return self.head(self.ln_f(x))
+
+    # ------------------------------------------------------------------------------------------
+    # incremental decoding
+    # ------------------------------------------------------------------------------------------
+
+    def init_state(self, cond: torch.Tensor, max_tokens: int) -> DecodeState:
+        if max_tokens > self.cfg.max_len:
+            raise ValueError(f"max_tokens {max_tokens} exceeds max_len {self.cfg.max_len}")
+        return DecodeState(self, cond, max_tokens)
+
+    def step(self, token: torch.Tensor, state: DecodeState) -> torch.Tensor:
+        """Feed the token (B,) at position state.t; return logits (B, vocab) for position t+1.
+
+        Equal (up to float rounding) to forward(tokens[:, :t+1], cond)[:, t]."""
+        cond, pos = state.cond, state.t
+        x = self.embed(token[:, None], pos)  # (B, 1, d)
+        visited = []  # (residual, position) per level this token reaches
+        fresh = True  # does x hold a new inner output for the level we climb back to?
+        for lvl, k in enumerate(self.cfg.shorten):
+            x = self.pre[lvl](x, cond, state.pre[lvl])
+            state.group[lvl] = torch.cat([state.group[lvl][:, 1:], x], dim=1)
+            visited.append((x, pos))
+            if pos % k:  # group not complete: the levels below have nothing new
+                fresh = False
+                break
+            x = self.down[lvl].pool(state.group[lvl][:, None])  # (B, 1, d)
+            pos //= k
+        else:
+            x = self.mid(x, cond, state.mid)
+        for lvl in reversed(range(len(visited))):
+            res, p = visited[lvl]
+            k = self.cfg.shorten[lvl]
+            if fresh:  # a new group at level lvl+1: upsample it once, reuse for its k slots
+                state.up[lvl] = self.up[lvl](x)  # (B, k, d)
+            x = state.up[lvl][:, p % k : p % k + 1] + res
+            x = self.post[lvl](x, cond, state.post[lvl])
+            fresh = True
+        state.t += 1
+        return self.head(self.ln_f(x))[:, 0]
