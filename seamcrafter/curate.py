@@ -71,7 +71,7 @@ REASONS = {
     "unreadable": "not a readable mesh file (junk, unsupported format, no faces, bad indices)",
     "duplicate": "same file content as an earlier input (kept once, under the first path)",
     "too_many_faces": "more faces than max_faces (found before parsing where the format allows)",
-    "no_uv": "no face carries a UV",
+    "no_uv": "no face carries a UV, or every UV is the same point",
     "degenerate": "nothing left after repair (every face degenerate) or a zero-size bounding box",
     "too_few_faces": "fewer faces than min_faces after repair",
     "low_uv_coverage": "faces with UVs are a smaller share than min_uv_coverage",
@@ -279,6 +279,9 @@ def curate_mesh(path, options: CurateOptions) -> dict:
         raise Rejected("too_many_faces", f"{mesh.n_faces} faces > max_faces {o.max_faces}")
     if not mesh.has_uv():
         raise Rejected("no_uv", "no face has UV coordinates")
+    finite = mesh.uv[np.isfinite(mesh.uv).all(axis=(1, 2))]
+    if not (np.ptp(finite.reshape(-1, 2), axis=0) > 0).any():
+        raise Rejected("no_uv", f"every UV is the same point {tuple(finite[0, 0].tolist())} (UVs lost in conversion)")
     faces_in, vertices_in = mesh.n_faces + mesh.dropped_faces, mesh.n_vertices
     V, F, uv, rep = repair(mesh.V, mesh.F, mesh.uv)
     rep.collapsed_faces += mesh.dropped_faces  # load_mesh dropped these already
