@@ -11,6 +11,7 @@ import click
 from seamcrafter import __version__
 
 from .bench import bench_cmd
+from .curate import curate_cmd
 from .predict import predict_cmd
 from .score import score_cmd
 from .unwrap import unwrap_cmd
@@ -26,6 +27,7 @@ def main():
     unwrap   cut a mesh along seams, flatten and pack its UV islands
     score    the seam evaluation system: distortion, islands, overlap, ...
     bench    every method on every mesh, the paper's Table 1
+    curate   artist-UV meshes -> repaired, validated, normalised Parquet shards
     """
     # numeric warnings from numpy/scipy on degenerate input are handled by the library; a user
     # should see results and one-line errors, not library chatter (SEAMCRAFT_DEBUG shows it)
@@ -37,3 +39,4 @@ main.add_command(unwrap_cmd)
 main.add_command(predict_cmd)
 main.add_command(score_cmd)
 main.add_command(bench_cmd)
+main.add_command(curate_cmd)
