@@ -13,6 +13,8 @@ from seamcrafter import __version__
 from .bench import bench_cmd
 from .curate import curate_cmd
 from .predict import predict_cmd
+from .pretrain import pretrain_cmd
+from .sample import sample_cmd
 from .score import score_cmd
 from .unwrap import unwrap_cmd
 
@@ -28,6 +30,8 @@ def main():
     score    the seam evaluation system: distortion, islands, overlap, ...
     bench    every method on every mesh, the paper's Table 1
     curate   artist-UV meshes -> repaired, validated, normalised Parquet shards
+    pretrain train the seam model on tokenised seams (also under torchrun)
+    sample   candidate seams for meshes from a trained checkpoint
     """
     # numeric warnings from numpy/scipy on degenerate input are handled by the library; a user
     # should see results and one-line errors, not library chatter (SEAMCRAFT_DEBUG shows it)
@@ -40,3 +44,5 @@ main.add_command(predict_cmd)
 main.add_command(score_cmd)
 main.add_command(bench_cmd)
 main.add_command(curate_cmd)
+main.add_command(pretrain_cmd)
+main.add_command(sample_cmd)

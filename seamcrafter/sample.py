@@ -1,0 +1,282 @@
+"""Sampling seams from a trained checkpoint: point clouds -> tokens -> segments -> mesh edges.
+
+For each mesh: normalise it into [-1, 1]^3 the way ``seamcraft curate`` does
+(:func:`seamcrafter.curate.normalise`), sample its geometry and topology point clouds (seeded),
+let the model generate ``k`` token sequences (temperature / top-p / seed), decode them to 3D
+segments, map them back to the mesh's own coordinates, and project them onto its edges
+(:func:`seamcrafter.seams.project_segments`: nearest vertices + shortest edge path).
+
+The model is rebuilt from the checkpoint alone (``config.json`` + ``model.safetensors``,
+:func:`seamcrafter.train.load_model`). Entry points:
+
+- :func:`sample_seams` ``(mesh, checkpoint, k, seed)`` -> k edge arrays (predict's best-of-K);
+- :func:`sample_uv` ``(mesh, checkpoint, seed)`` -> (uv, info) through :func:`seamcrafter.unwrap.unwrap`
+  (bench's ``model:CKPT`` method);
+- :func:`sample_to_folder`: what ``seamcraft sample`` runs -- one seams file per mesh per
+  candidate plus ``index.jsonl``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .errors import SeamcraftError
+from .io_util import atomic_write_text, ensure_writable
+from .mesh import Mesh, load_mesh
+from .pointcloud import sample_surface, sample_topology
+from .seams import SeamSet, project_segments, write_seams
+from .topology import edge_topology, uv_seam_mask
+
+
+@dataclass
+class SampleOptions:
+    """How candidates are drawn."""
+
+    k: int = 5  # candidates per mesh
+    seed: int = 0  # point clouds and token sampling; the same seed gives the same candidates
+    temperature: float = 1.0  # 0: greedy
+    top_p: float = 0.95  # nucleus sampling (1: off)
+    max_tokens: int | None = None  # None: the model's max_len
+    device: str = "auto"
+
+
+class Sampler:
+    """A checkpoint's model, ready to generate seams for meshes."""
+
+    def __init__(self, checkpoint, device: str = "auto"):
+        from .train import load_model, resolve_device
+
+        self.device = resolve_device(device)
+        self.model, self.cfg, self.checkpoint = load_model(checkpoint, device=self.device)
+        from .tokenizer import Vocab
+
+        self.vocab = Vocab(bins=self.cfg.model.bins)
+
+    def point_clouds(self, Vn: np.ndarray, F: np.ndarray, seed: int):
+        """Geometry (N_g, 6) and topology (N_t, 6) float32 tensors for normalised V (n, 3), F (m, 3)."""
+        rng = np.random.default_rng([int(seed), 0x5EA])
+        d = self.cfg.data
+        geo = sample_surface(Vn, F, d.geometry_points, rng)
+        topo = sample_topology(Vn, F, d.topology_points, rng)
+        return torch.from_numpy(geo), torch.from_numpy(topo)
+
+    def generate(self, Vn: np.ndarray, F: np.ndarray, opts: SampleOptions) -> tuple[list[np.ndarray], float]:
+        """``opts.k`` token sequences (each [BOS, ..., EOS]) for one normalised mesh, and the seconds
+        the model took."""
+        geo, topo = self.point_clouds(Vn, F, opts.seed)
+        gen = torch.Generator().manual_seed(int(opts.seed))
+        t0 = time.perf_counter()
+        seqs = self.model.generate(geo[None].to(self.device), topo[None].to(self.device), max_tokens=opts.max_tokens,
+                                   temperature=opts.temperature, top_p=opts.top_p, generator=gen, num_samples=opts.k)
+        return [np.asarray(s, dtype=np.int64) for s in seqs], time.perf_counter() - t0
+
+    def segments(self, tokens: np.ndarray) -> np.ndarray:
+        """Token sequence -> segments (s, 2, 3) in normalised coordinates (bin centres)."""
+        from .tokenizer import decode_tokens
+
+        return decode_tokens(tokens, self.vocab)
+
+
+_SAMPLERS: dict = {}
+
+
+def get_sampler(checkpoint, device: str = "auto") -> Sampler:
+    """A Sampler per (checkpoint, device), loaded once per process (bench calls per mesh)."""
+    from .train import resolve_checkpoint
+
+    key = (str(resolve_checkpoint(checkpoint).resolve()), device)
+    if key not in _SAMPLERS:
+        _SAMPLERS[key] = Sampler(checkpoint, device)
+    return _SAMPLERS[key]
+
+
+def normalised(mesh: Mesh):
+    """(Vn (n, 3) in [-1, 1]^3, centre (3,), scale) as curate normalises; original = Vn * scale + centre."""
+    from .curate import Rejected, normalise
+
+    try:
+        return normalise(mesh.V)
+    except Rejected as err:
+        raise SeamcraftError(mesh.source, f"can't sample seams: {err.detail}") from None
+
+
+def candidates_for_mesh(sampler: Sampler, mesh: Mesh, opts: SampleOptions, Vn=None, F_model=None, centre=None,
+                        scale=None) -> list[dict]:
+    """k candidates for ``mesh``: dicts of tokens, segments (s, 2, 3) in the mesh's coordinates,
+    edges (e, 2) of ``mesh``, and the model's seconds. The model sees ``Vn``/``F_model`` (a curated
+    mesh's own normalised arrays) when given, else ``mesh`` normalised as curate does."""
+    if Vn is None:
+        Vn, centre, scale = normalised(mesh)
+        F_model = mesh.F
+    seqs, seconds = sampler.generate(Vn, F_model, opts)
+    topo = edge_topology(mesh.F)
+    out = []
+    for tokens in seqs:
+        seg = sampler.segments(tokens) * scale + np.asarray(centre, dtype=np.float64)
+        edges = project_segments(mesh.V, mesh.F, seg, topo=topo)
+        out.append({"tokens": tokens, "segments": seg, "edges": edges, "seconds": seconds / max(len(seqs), 1)})
+    return out
+
+
+def sample_seams(mesh: Mesh, checkpoint, k: int = 5, seed: int = 0, **options) -> list[np.ndarray]:
+    """k candidate seam edge sets (each (e, 2) int64, vertex pairs of ``mesh``) from a checkpoint."""
+    opts = SampleOptions(k=k, seed=seed, **options)
+    sampler = get_sampler(checkpoint, opts.device)
+    return [c["edges"] for c in candidates_for_mesh(sampler, mesh, opts)]
+
+
+def sample_uv(mesh: Mesh, checkpoint, seed: int = 0, **options):
+    """One sampled seam set, unwrapped: (uv (m, 3, 2) per-corner UVs, info dict). bench's model:CKPT."""
+    from .unwrap import unwrap
+
+    t0 = time.perf_counter()
+    opts = SampleOptions(k=1, seed=seed, **options)
+    cand = candidates_for_mesh(get_sampler(checkpoint, opts.device), mesh, opts)[0]
+    t1 = time.perf_counter()
+    uv, rep, _ = unwrap(mesh.V, mesh.F, cand["edges"])
+    return uv, {"segments": int(len(cand["segments"])), "seam_edges": int(len(cand["edges"])),
+                "tokens": int(len(cand["tokens"])), "islands": int(rep.islands),
+                "seconds": {"sample": t1 - t0, "unwrap": time.perf_counter() - t1}}
+
+
+def artist_seams(mesh: Mesh) -> np.ndarray | None:
+    """The mesh's interior artist seams (k, 2) (UV discontinuities, open boundary excluded: what
+    curate and the tokenizer train on), or None without UVs."""
+    if not mesh.has_uv():
+        return None
+    topo = edge_topology(mesh.F)
+    return topo.E[uv_seam_mask(mesh.F, mesh.uv, topo) & (topo.face_count != 1)]
+
+
+def edge_recall_precision(got: np.ndarray, want: np.ndarray) -> tuple[float, float]:
+    """(recall, precision) of edge set ``got`` against ``want`` (both (k, 2)); 1.0 for an empty set."""
+    g = {tuple(e) for e in np.sort(np.asarray(got, dtype=np.int64).reshape(-1, 2), axis=1).tolist()}
+    w = {tuple(e) for e in np.sort(np.asarray(want, dtype=np.int64).reshape(-1, 2), axis=1).tolist()}
+    hit = len(g & w)
+    return (hit / len(w) if w else 1.0), (hit / len(g) if g else 1.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# seamcraft sample
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Item:
+    name: str  # output stem
+    mesh: Mesh  # what the seams file belongs to (the source mesh file as load_mesh reads it)
+    mesh_path: str
+    id: str | None = None
+    Vn: np.ndarray | None = None  # curated: the model's normalised view of the mesh
+    F: np.ndarray | None = None
+    centre: np.ndarray | None = None
+    scale: float | None = None
+
+
+def is_curated_folder(path) -> bool:
+    p = Path(path)
+    return p.is_dir() and ((p / "manifest.json").exists() or any(p.glob("*.parquet")))
+
+
+def _ids_of_split(tokens_dir, split: str) -> set[str]:
+    from .tokenizer import iter_tokens
+
+    return {row.id for row in iter_tokens(tokens_dir) if row.split == split}
+
+
+def iter_inputs(data, out_dir, split_ids: set | None = None, limit: int = 0):
+    """Items to sample: the meshes of a curated folder (``split_ids``: only those ids), or mesh
+    files / folders of meshes. A curated mesh whose source file is gone is written into
+    ``out_dir`` (de-normalised) so its seams files have a mesh to belong to."""
+    from .jobs import find_meshes
+
+    data = list(data) if isinstance(data, (list, tuple)) else [data]
+    count = 0
+    if len(data) == 1 and is_curated_folder(data[0]):
+        from .curate import iter_curated
+
+        for m in iter_curated(data[0]):
+            if split_ids is not None and m.id not in split_ids:
+                continue
+            src = Path(m.source)
+            V = np.asarray(m.V, dtype=np.float64) * m.scale + m.centre
+            mesh = None
+            if src.is_file():
+                try:
+                    mesh = load_mesh(src)
+                except SeamcraftError:
+                    mesh = None
+            if mesh is None:
+                from .mesh import write_mesh
+
+                path = Path(out_dir) / f"{src.stem}-{m.id}.obj"
+                mesh = Mesh(V=V, F=np.asarray(m.F, dtype=np.int64), uv=np.asarray(m.uv, dtype=np.float64), source=str(path))
+                write_mesh(mesh, path)
+                src = path
+            yield _Item(src.stem, mesh, str(src), m.id, np.asarray(m.V, dtype=np.float64), np.asarray(m.F, dtype=np.int64),
+                        m.centre, m.scale)
+            count += 1
+            if limit and count >= limit:
+                return
+        return
+    if split_ids is not None:
+        raise SeamcraftError(data[0], "--split needs a curated folder as --data")
+    for p in find_meshes(data):
+        yield _Item(p.stem, load_mesh(p), str(p))
+        count += 1
+        if limit and count >= limit:
+            return
+
+
+def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=None, split: str | None = None,
+                     limit: int = 0, reporter=None) -> dict:
+    """``seamcraft sample``: CANDIDATES/<name>.c<j>.seams.json for each mesh and candidate j, and
+    CANDIDATES/index.jsonl with one record per candidate (mesh, candidate, seed, n_segments,
+    n_edges, path, tokens, and recall/precision against the artist seams where the mesh has UVs).
+    ``reporter(record)`` sees each record. Returns a summary with sampling throughput."""
+    out = Path(out_dir)
+    ensure_writable(out / "index.jsonl")
+    sampler = get_sampler(checkpoint, opts.device)
+    split_ids = None
+    if split is not None:
+        if tokens_dir is None:
+            raise SeamcraftError(None, "--split needs --tokens TOKENS (the folder that defines the split)")
+        split_ids = _ids_of_split(tokens_dir, split)
+    records, names = [], {}
+    tokens_total, model_seconds = 0, 0.0
+    t0 = time.perf_counter()
+    for item in iter_inputs(data, out, split_ids, limit):
+        name = item.name if item.name not in names else f"{item.name}-{item.id or len(names)}"
+        names[name] = True
+        cands = candidates_for_mesh(sampler, item.mesh, opts, item.Vn, item.F, item.centre, item.scale)
+        want = artist_seams(item.mesh)
+        for j, c in enumerate(cands):
+            path = out / f"{name}.c{j}.seams.json"
+            write_seams(path, SeamSet.for_mesh(item.mesh, edges=c["edges"], segments=c["segments"],
+                                               source="model", checkpoint=str(sampler.checkpoint), candidate=j,
+                                               seed=opts.seed))
+            rec = {"mesh": item.mesh_path, "id": item.id, "candidate": j, "seed": opts.seed,
+                   "n_segments": int(len(c["segments"])), "n_edges": int(len(c["edges"])), "path": str(path),
+                   "tokens": int(len(c["tokens"]))}
+            if want is not None:
+                r, p = edge_recall_precision(c["edges"], want)
+                rec.update({"artist_edges": int(len(want)), "recall": r, "precision": p})
+            records.append(rec)
+            tokens_total += len(c["tokens"])
+            model_seconds += c["seconds"]
+            if reporter is not None:
+                reporter(rec)
+        atomic_write_text(out / "index.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+    if not records:
+        raise SeamcraftError(data if not isinstance(data, (list, tuple)) else data[0], "no meshes to sample")
+    return {"candidates": len(records), "meshes": len(names), "checkpoint": str(sampler.checkpoint),
+            "tokens": tokens_total, "model_seconds": model_seconds,
+            "tokens_per_s": tokens_total / model_seconds if model_seconds > 0 else math.nan,
+            "seconds": time.perf_counter() - t0, "index": str(out / "index.jsonl")}

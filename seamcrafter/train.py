@@ -1,0 +1,522 @@
+"""Supervised pretraining of SeamCrafter (paper section 3.1): next-token cross-entropy on seam tokens.
+
+nanoGPT-shaped: one loop, AdamW (weight decay on matrices only), linear warmup then cosine decay
+to ``min_lr``, gradient clipping, gradient accumulation, bf16 autocast on CUDA (fp32 on CPU).
+Under ``torchrun`` it runs DistributedDataParallel (gloo on CPU, nccl on CUDA; rank, world size and
+rendezvous come from the environment torchrun sets); only rank 0 writes files.
+
+A run folder holds::
+
+    RUN/config.json            the fully resolved config (also in every checkpoint)
+    RUN/metrics.jsonl          one line per log step: step, loss, lr, tokens_per_s, [val_loss]
+    RUN/ckpt-<step>/           model.safetensors, config.json, state.json, optimizer.pt
+    RUN/latest                 the name of the newest checkpoint folder
+
+A checkpoint is written into a temporary folder beside its final name and renamed into place,
+so a crash never leaves a half checkpoint under a ``ckpt-*`` name; ``latest`` is rewritten
+atomically after the rename. ``state.json`` holds the step, the data position (a global batch
+counter, see :class:`seamcrafter.data.EpochBatches`) and every rank's torch RNG state: resuming
+reproduces the loss trajectory of an uninterrupted run exactly.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .config import CheckpointError, ConfigError, RunConfig
+from .io_util import atomic_write_text, ensure_writable
+
+
+# ----------------------------------------------------------------------------------------------
+# devices, processes
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Dist:
+    """This process's place in the job: rank, world size and device."""
+
+    rank: int = 0
+    world: int = 1
+    local_rank: int = 0
+    device: torch.device = torch.device("cpu")
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def active(self) -> bool:
+        return self.world > 1
+
+
+def resolve_device(pref: str = "auto", local_rank: int = 0) -> torch.device:
+    if pref == "cpu" or (pref == "auto" and not torch.cuda.is_available()):
+        return torch.device("cpu")
+    if not torch.cuda.is_available():
+        raise ConfigError(None, "train.device=cuda but no CUDA device is available")
+    return torch.device("cuda", local_rank)
+
+
+def setup_distributed(device_pref: str = "auto") -> Dist:
+    """Join the torchrun job if there is one (WORLD_SIZE > 1 in the environment), else run alone."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    device = resolve_device(device_pref, local_rank)
+    if world > 1 and not torch.distributed.is_initialized():
+        backend = "nccl" if device.type == "cuda" else "gloo"
+        if device.type == "cuda":
+            torch.cuda.set_device(device)
+        torch.distributed.init_process_group(backend=backend)  # env:// rendezvous from torchrun
+    return Dist(rank, world, local_rank, device)
+
+
+def autocast_for(device: torch.device, dtype: str):
+    """bf16 autocast on CUDA ("auto" or "bf16"), on CPU only when asked ("bf16"); else fp32."""
+    if dtype == "bf16" or (dtype == "auto" and device.type == "cuda"):
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+# ----------------------------------------------------------------------------------------------
+# optimisation
+# ----------------------------------------------------------------------------------------------
+
+
+def param_groups(model: torch.nn.Module, weight_decay: float) -> list[dict]:
+    """AdamW groups: decay on weight matrices; none on biases, norm gains and embedding tables
+    (shrinking an embedding row toward 0 only penalises rare tokens; norms and biases are
+    offsets and scales, not capacity)."""
+    decay, no_decay, seen = [], [], set()
+    for module in model.modules():
+        for name, p in module.named_parameters(recurse=False):
+            if not p.requires_grad or id(p) in seen:
+                continue
+            seen.add(id(p))
+            if p.ndim < 2 or isinstance(module, torch.nn.Embedding) or "norm" in type(module).__name__.lower():
+                no_decay.append(p)
+            else:
+                decay.append(p)
+    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+
+def lr_at(step: int, t) -> float:
+    """Learning rate for optimiser step ``step`` (0-based): linear warmup over ``warmup_steps``,
+    then cosine from ``lr`` down to ``min_lr`` at ``max_steps``."""
+    if t.warmup_steps > 0 and step < t.warmup_steps:
+        return t.lr * (step + 1) / t.warmup_steps
+    span = max(t.max_steps - t.warmup_steps, 1)
+    progress = min(max(step - t.warmup_steps, 0) / span, 1.0)
+    return t.min_lr + 0.5 * (1.0 + math.cos(math.pi * progress)) * (t.lr - t.min_lr)
+
+
+def model_max_len(model_cfg) -> int:
+    """The longest token sequence the model takes (its decoder's max_len)."""
+    dec = getattr(model_cfg, "decoder", None)
+    for obj in (dec, model_cfg):
+        v = getattr(obj, "max_len", None) if obj is not None else None
+        if v:
+            return int(v)
+    raise ConfigError(None, "the model config has no decoder.max_len")
+
+
+# ----------------------------------------------------------------------------------------------
+# checkpoints
+# ----------------------------------------------------------------------------------------------
+
+CKPT_PREFIX = "ckpt-"
+
+
+def checkpoints_in(run_dir) -> list[Path]:
+    """Checkpoint folders of a run, oldest first (by step)."""
+    p = Path(run_dir)
+    if not p.is_dir():
+        return []
+    found = []
+    for q in p.iterdir():
+        if q.is_dir() and q.name.startswith(CKPT_PREFIX) and q.name[len(CKPT_PREFIX):].isdigit():
+            found.append((int(q.name[len(CKPT_PREFIX):]), q))
+    return [q for _, q in sorted(found)]
+
+
+def resolve_checkpoint(path) -> Path:
+    """A checkpoint folder from a checkpoint folder or a run folder (its ``latest``, else its
+    newest ``ckpt-*``). Raises CheckpointError naming what is missing."""
+    p = Path(path)
+    if not p.exists():
+        raise CheckpointError(path, "no such checkpoint or run folder")
+    if not p.is_dir():
+        raise CheckpointError(path, "is a file; give a checkpoint folder (RUN/ckpt-<step>) or a run folder")
+    if (p / "model.safetensors").exists() or (p / "config.json").exists() and not (p / "latest").exists() and not checkpoints_in(p):
+        ckpt = p
+    else:
+        ckpt = None
+        latest = p / "latest"
+        if latest.exists():
+            name = latest.read_text(encoding="utf-8").strip()
+            if name and (p / name).is_dir():
+                ckpt = p / name
+        if ckpt is None:
+            found = checkpoints_in(p)
+            if not found:
+                raise CheckpointError(path, "holds no checkpoint (no model.safetensors, no ckpt-* folder)")
+            ckpt = found[-1]
+    for name in ("config.json", "model.safetensors"):
+        if not (ckpt / name).is_file():
+            raise CheckpointError(ckpt, f"incomplete checkpoint: no {name}")
+    return ckpt
+
+
+def read_checkpoint_config(ckpt) -> RunConfig:
+    ckpt = Path(ckpt)
+    try:
+        d = json.loads((ckpt / "config.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CheckpointError(ckpt / "config.json", f"can't read the checkpoint's config ({exc})") from None
+    try:
+        return RunConfig.from_dict(d, source=ckpt / "config.json")
+    except ConfigError as err:
+        raise CheckpointError(ckpt / "config.json", err.problem) from None
+
+
+def load_model(path, device="cpu"):
+    """Rebuild a model from a checkpoint alone (config.json + model.safetensors).
+
+    ``path``: a checkpoint folder or a run folder. Returns (model in eval mode, RunConfig, ckpt folder).
+    """
+    from safetensors.torch import load_model as st_load
+
+    from .model import SeamCrafter
+
+    ckpt = resolve_checkpoint(path)
+    cfg = read_checkpoint_config(ckpt)
+    model = SeamCrafter(cfg.model)
+    try:
+        missing, unexpected = st_load(model, str(ckpt / "model.safetensors"), strict=False, device=str(device))
+    except Exception as exc:  # safetensors raises its own error types for damaged files
+        raise CheckpointError(ckpt / "model.safetensors", f"can't load the weights ({type(exc).__name__}: {exc})") from None
+    if missing or unexpected:
+        what = f"missing {sorted(missing)[:3]}" if missing else f"unexpected {sorted(unexpected)[:3]}"
+        raise CheckpointError(ckpt / "model.safetensors", f"weights don't fit the config's model ({what})")
+    model.to(device).eval()
+    return model, cfg, ckpt
+
+
+def _b64(t: torch.Tensor) -> str:
+    return base64.b64encode(t.cpu().numpy().tobytes()).decode("ascii")
+
+
+def _unb64(s: str) -> torch.Tensor:
+    return torch.from_numpy(np.frombuffer(base64.b64decode(s), dtype=np.uint8).copy())
+
+
+def rng_state(device: torch.device) -> dict:
+    st = {"torch": _b64(torch.get_rng_state())}
+    if device.type == "cuda":
+        st["cuda"] = _b64(torch.cuda.get_rng_state(device))
+    return st
+
+
+def set_rng_state(st: dict, device: torch.device) -> None:
+    torch.set_rng_state(_unb64(st["torch"]))
+    if device.type == "cuda" and "cuda" in st:
+        torch.cuda.set_rng_state(_unb64(st["cuda"]), device)
+
+
+def save_checkpoint(run_dir, step: int, model, optimizer, cfg: RunConfig, state: dict, keep: int = 0) -> Path:
+    """Write RUN/ckpt-<step>/ atomically (temp folder, then rename), then RUN/latest; prune to
+    the ``keep`` newest checkpoints (0: keep all). Returns the checkpoint folder."""
+    from safetensors.torch import save_model
+
+    run = Path(run_dir)
+    final = run / f"{CKPT_PREFIX}{step}"
+    tmp = run / f".{final.name}.tmp-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        save_model(model, str(tmp / "model.safetensors"))  # handles tied weights
+        (tmp / "config.json").write_text(cfg.to_json(), encoding="utf-8")
+        (tmp / "state.json").write_text(json.dumps(state, indent=1) + "\n", encoding="utf-8")
+        torch.save(optimizer.state_dict(), tmp / "optimizer.pt")
+        for f in tmp.iterdir():
+            with open(f, "rb") as fh:
+                os.fsync(fh.fileno())
+        if final.exists():  # the same step written again (a rerun from an older checkpoint)
+            old = run / f".{final.name}.old-{os.getpid()}"
+            os.replace(final, old)
+            os.replace(tmp, final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    atomic_write_text(run / "latest", final.name + "\n")
+    if keep > 0:
+        for old in checkpoints_in(run)[:-keep]:
+            if old != final:
+                shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+# ----------------------------------------------------------------------------------------------
+# the loop
+# ----------------------------------------------------------------------------------------------
+
+
+def _reduce_sum(dist: Dist, values: list[float]) -> list[float]:
+    if not dist.active:
+        return values
+    t = torch.tensor(values, dtype=torch.float64, device=dist.device)
+    torch.distributed.all_reduce(t)
+    return t.tolist()
+
+
+def _to(batch: dict, device) -> dict:
+    return {k: (v.to(device, non_blocking=True) if torch.is_tensor(v) else v) for k, v in batch.items()}
+
+
+@torch.no_grad()
+def evaluate_loss(model, dataset, cfg: RunConfig, dist: Dist, pad: int) -> float:
+    """Token-weighted mean loss over (up to eval_batches per rank of) the val split, all ranks."""
+    from .data import collate, shard_batches
+    from .model import loss as loss_fn
+
+    was = model.training
+    model.eval()
+    total, count = 0.0, 0.0
+    for keys in shard_batches(len(dataset), cfg.train.batch_size, dist.rank, dist.world, cfg.train.eval_batches):
+        b = _to(collate([dataset[k] for k in keys], pad), dist.device)
+        with autocast_for(dist.device, cfg.train.dtype):
+            logits = model(b["tokens"], b["geometry"], b["topology"])
+        n = b["n_tokens"]
+        total += float(loss_fn(logits.float(), b["targets"], pad)) * n
+        count += n
+    model.train(was)
+    total, count = _reduce_sum(dist, [total, count])
+    return total / max(count, 1.0)
+
+
+def prepare_run_dir(run_dir, resume: bool) -> Path | None:
+    """Check the run folder fits the request; returns the checkpoint to resume from (or None)."""
+    run = Path(run_dir)
+    if run.exists() and not run.is_dir():
+        raise CheckpointError(run_dir, "is a file, not a run folder")
+    existing = checkpoints_in(run)
+    if resume:
+        if not existing:
+            raise CheckpointError(run_dir, "has no checkpoint to resume from")
+        return resolve_checkpoint(run)
+    if existing or (run / "metrics.jsonl").exists():
+        raise CheckpointError(run_dir, "already holds a run; use --resume to continue it, or another -o folder")
+    ensure_writable(run / "config.json")
+    return None
+
+
+def _check_resumable(given: RunConfig, saved: RunConfig, ckpt) -> RunConfig:
+    """Resuming keeps the checkpoint's model and data config (the weights and the data stream
+    depend on them); the [train] section may change (e.g. a longer max_steps)."""
+    g, s = given.to_dict(), saved.to_dict()
+    for section in ("model", "data"):
+        if g[section] != s[section]:
+            key = next(k for k in sorted(set(g[section]) | set(s[section])) if g[section].get(k) != s[section].get(k))
+            raise ConfigError(ckpt, f"was trained with another {section}.{key} ({s[section].get(key)!r}, "
+                                    f"the config says {g[section].get(key)!r}); resume with the same [{section}]")
+    return RunConfig(model=saved.model, data=saved.data, train=given.train)
+
+
+def train(cfg: RunConfig, tokens_dir, run_dir, resume: bool = False, until_step: int | None = None,
+          reporter=None) -> dict:
+    """Train (or, with ``resume``, continue training) into ``run_dir``; returns a summary.
+
+    ``until_step``: stop after that many optimiser steps (checkpointing there) even if
+    ``train.max_steps`` is further; the schedule still runs to max_steps, so a later ``resume``
+    continues exactly. ``reporter(record)`` is called on rank 0 with every metrics record (and
+    ``{"event": ...}`` notes) so a CLI can show progress; the library itself prints nothing.
+    """
+    owns_group = not torch.distributed.is_initialized()
+    dist = setup_distributed(cfg.train.device)
+    try:
+        return _train(cfg, dist, tokens_dir, Path(run_dir), resume, until_step, reporter)
+    finally:
+        if dist.active and owns_group and torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
+
+
+def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, until_step, reporter) -> dict:
+    from torch.nn.parallel import DistributedDataParallel as DDP
+
+    from .data import EpochBatches, SeamDataset, collate, load_split
+    from .model import SeamCrafter
+    from .model import loss as loss_fn
+    from .tokenizer import Vocab
+
+    run_dir = run
+    report = reporter if (reporter is not None and dist.main) else (lambda rec: None)
+    resume_from = prepare_run_dir(run, resume) if dist.main else None
+    if dist.active:  # every rank needs the same answer
+        box = [str(resume_from) if resume_from else None]
+        torch.distributed.broadcast_object_list(box, src=0)
+        resume_from = Path(box[0]) if box[0] else None
+        if resume and resume_from is None:
+            raise CheckpointError(run_dir, "has no checkpoint to resume from")
+    state = None
+    if resume_from is not None:
+        cfg = _check_resumable(cfg, read_checkpoint_config(resume_from), resume_from)
+        state = json.loads((resume_from / "state.json").read_text(encoding="utf-8"))
+    t = cfg.train
+    stop = t.max_steps if until_step is None else min(until_step, t.max_steps)
+
+    vocab = Vocab(bins=_vocab_bins(cfg))
+    max_len = model_max_len(cfg.model)
+    train_ds = SeamDataset(load_split(tokens_dir, "train"), vocab, cfg.data, max_len, seed=t.seed, train=True)
+    val_ds = SeamDataset(load_split(tokens_dir, "val"), vocab, cfg.data, max_len, seed=t.seed, train=False)
+
+    torch.manual_seed(t.seed)  # identical initial weights on every rank
+    model = SeamCrafter(cfg.model).to(dist.device)
+    optimizer = torch.optim.AdamW(param_groups(model, t.weight_decay), lr=t.lr, betas=(t.beta1, t.beta2),
+                                  **({"fused": True} if dist.device.type == "cuda" else {}))
+    step, batches = 0, 0
+    if state is not None:
+        from safetensors.torch import load_model as st_load
+
+        st_load(model, str(resume_from / "model.safetensors"), device=str(dist.device))
+        optimizer.load_state_dict(torch.load(resume_from / "optimizer.pt", map_location=dist.device, weights_only=True))
+        step, batches = int(state["step"]), int(state["batches"])
+        rngs = state["rng"]
+        set_rng_state(rngs[dist.rank] if dist.rank < len(rngs) else rngs[0], dist.device)
+        if int(state.get("world", 1)) != dist.world:
+            report({"event": f"resuming a {state.get('world')}-process run on {dist.world}: the data order differs from an uninterrupted run"})
+    else:
+        torch.manual_seed(t.seed + dist.rank)  # dropout etc. differ per rank
+    raw_model = model
+    if dist.active:
+        model = DDP(model, device_ids=[dist.device.index] if dist.device.type == "cuda" else None)
+
+    if dist.main:
+        run.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(run / "config.json", cfg.to_json())
+        _truncate_metrics(run / "metrics.jsonl", step)
+    sampler = EpochBatches(len(train_ds), t.batch_size, seed=t.seed, rank=dist.rank, world=dist.world, start=batches)
+    loader = torch.utils.data.DataLoader(train_ds, batch_sampler=sampler, collate_fn=lambda it: collate(it, vocab.pad),
+                                         num_workers=cfg.data.num_workers, pin_memory=dist.device.type == "cuda")
+    stream = iter(loader)
+    n_params = sum(p.numel() for p in raw_model.parameters())
+    report({"event": "start", "step": step, "stop": stop, "max_steps": t.max_steps, "params": n_params,
+            "train_meshes": len(train_ds), "val_meshes": len(val_ds), "world": dist.world, "device": str(dist.device)})
+
+    last_ckpt = None
+    val_loss = None
+    window_tokens, window_t0, window_losses = 0, time.perf_counter(), []
+    model.train()
+    while step < stop:
+        lr = lr_at(step, t)
+        for g in optimizer.param_groups:
+            g["lr"] = lr
+        step_loss, step_tokens = 0.0, 0
+        for micro in range(t.grad_accum):
+            b = _to(next(stream), dist.device)
+            batches += 1
+            sync = micro == t.grad_accum - 1
+            ctx = model.no_sync() if (dist.active and not sync) else contextlib.nullcontext()
+            with ctx:
+                with autocast_for(dist.device, t.dtype):
+                    logits = model(b["tokens"], b["geometry"], b["topology"])
+                loss = loss_fn(logits.float(), b["targets"], vocab.pad)
+                (loss / t.grad_accum).backward()
+            step_loss += float(loss.detach()) / t.grad_accum
+            step_tokens += b["n_tokens"]
+        if t.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
+        optimizer.step()
+        optimizer.zero_grad(set_to_none=True)
+        step += 1
+        window_losses.append(step_loss)
+        window_tokens += step_tokens
+
+        do_eval = (t.eval_interval > 0 and step % t.eval_interval == 0) or step == stop
+        do_log = step % t.log_interval == 0 or do_eval or step == stop
+        if do_eval:
+            val_loss = evaluate_loss(model, val_ds, cfg, dist, vocab.pad)
+        if do_log:
+            elapsed = time.perf_counter() - window_t0
+            loss_sum, tok_sum = _reduce_sum(dist, [sum(window_losses), float(window_tokens)])
+            rec = {"step": step, "loss": loss_sum / (len(window_losses) * dist.world), "lr": lr,
+                   "tokens_per_s": tok_sum / max(elapsed, 1e-9), "time": time.time()}
+            if do_eval:
+                rec["val_loss"] = val_loss
+            if dist.main:
+                with open(run / "metrics.jsonl", "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps(rec) + "\n")
+            report(rec)
+            window_tokens, window_t0, window_losses = 0, time.perf_counter(), []
+        if step % t.ckpt_interval == 0 or step == stop:
+            rngs = [rng_state(dist.device)]
+            if dist.active:
+                rngs = [None] * dist.world
+                torch.distributed.all_gather_object(rngs, rng_state(dist.device))
+            if dist.main:
+                st = {"step": step, "batches": batches, "world": dist.world, "rng": rngs, "val_loss": val_loss,
+                      "tokens_dir": str(tokens_dir), "time": time.time()}
+                last_ckpt = save_checkpoint(run, step, raw_model, optimizer, cfg, st, keep=t.keep_checkpoints)
+                report({"event": "checkpoint", "step": step, "path": str(last_ckpt)})
+            if dist.active:
+                torch.distributed.barrier()
+    summary = {"step": step, "max_steps": t.max_steps, "val_loss": val_loss,
+               "checkpoint": str(last_ckpt) if last_ckpt else None, "params": n_params, "world": dist.world}
+    if dist.active:
+        torch.distributed.barrier()
+    return summary
+
+
+def _vocab_bins(cfg: RunConfig) -> int:
+    """The coordinate bins the model's vocabulary was built for (vocab_size = bins + 3)."""
+    for obj in (cfg.model, getattr(cfg.model, "decoder", None)):
+        for name in ("bins", "n_bins"):
+            v = getattr(obj, name, None) if obj is not None else None
+            if v:
+                return int(v)
+        v = getattr(obj, "vocab_size", None) if obj is not None else None
+        if v:
+            return int(v) - 3
+    return 1024
+
+
+def _truncate_metrics(path: Path, step: int) -> None:
+    """Drop metrics lines after ``step`` (a resumed run rewrites them from there)."""
+    if not path.exists():
+        return
+    keep = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            if json.loads(line).get("step", 0) <= step:
+                keep.append(line)
+        except json.JSONDecodeError:
+            continue  # a line cut short by a crash
+    atomic_write_text(path, "".join(k + "\n" for k in keep))
+
+
+def read_metrics(run_dir) -> list[dict]:
+    """The records of RUN/metrics.jsonl."""
+    p = Path(run_dir) / "metrics.jsonl"
+    out = []
+    if p.exists():
+        for line in p.read_text(encoding="utf-8").splitlines():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return out
