@@ -16,6 +16,7 @@ from .predict import predict_cmd
 from .pretrain import pretrain_cmd
 from .sample import sample_cmd
 from .score import score_cmd
+from .tokenize import tokenize_cmd
 from .unwrap import unwrap_cmd
 
 
@@ -30,6 +31,7 @@ def main():
     score    the seam evaluation system: distortion, islands, overlap, ...
     bench    every method on every mesh, the paper's Table 1
     curate   artist-UV meshes -> repaired, validated, normalised Parquet shards
+    tokenize curated seams -> token shards for training (--decode: tokens -> seams files)
     pretrain train the seam model on tokenised seams (also under torchrun)
     sample   candidate seams for meshes from a trained checkpoint
     """
@@ -44,5 +46,6 @@ main.add_command(predict_cmd)
 main.add_command(score_cmd)
 main.add_command(bench_cmd)
 main.add_command(curate_cmd)
+main.add_command(tokenize_cmd)
 main.add_command(pretrain_cmd)
 main.add_command(sample_cmd)

@@ -923,3 +923,114 @@ def rebuild_tokens_manifest(folder, cfg: TokenizerConfig, val_fraction: float, c
     atomic_write_all([(folder / TOKENS_MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode("utf-8")),
                       (folder / TOKENS_REJECTED, buf.getvalue().encode("utf-8"))])
     return manifest
+
+
+# ----------------------------------------------------------------------------------------------
+# decoding to seams files
+# ----------------------------------------------------------------------------------------------
+
+
+def read_token_file(path) -> np.ndarray:
+    """One token sequence from a file: ``.npy`` (1-D integers), ``.json`` (a list of integers,
+    or an object with a ``"tokens"`` list), or text (integers separated by spaces, commas or
+    newlines). Raises TokenError. The grammar is checked when it is decoded."""
+    p = Path(path)
+    if not p.exists():
+        raise TokenError(path, "no such file")
+    if p.is_dir():
+        raise TokenError(path, "is a folder, not a token sequence file")
+    try:
+        if p.suffix.lower() == ".npy":
+            try:
+                t = np.load(p, allow_pickle=False)
+            except ValueError as exc:
+                raise TokenError(path, f"not a readable .npy array ({exc})") from None
+        else:
+            text = p.read_text(encoding="utf-8")
+            if p.suffix.lower() == ".json":
+                try:
+                    doc = json.loads(text)
+                except json.JSONDecodeError as exc:
+                    raise TokenError(path, f"not JSON (line {exc.lineno}: {exc.msg})") from None
+                if isinstance(doc, dict):
+                    doc = doc.get("tokens")
+                if not isinstance(doc, list) or not all(isinstance(x, int) and not isinstance(x, bool) for x in doc):
+                    raise TokenError(path, "expected a JSON list of integer tokens (or {\"tokens\": [...]})")
+                t = np.asarray(doc, dtype=np.int64)
+            else:
+                parts = text.replace(",", " ").split()
+                try:
+                    t = np.asarray([int(x) for x in parts], dtype=np.int64)
+                except ValueError:
+                    bad = next(x for x in parts if not x.lstrip("-").isdigit())
+                    raise TokenError(path, f"not a list of integer tokens ({bad[:20]!r})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TokenError(path, f"can't read ({getattr(exc, 'strerror', None) or exc})") from None
+    if t.ndim != 1:
+        raise TokenError(path, f"expected one 1-D token sequence, got shape {t.shape}")
+    return t
+
+
+def seams_from_tokens(mesh, tokens, vocab: Vocab = Vocab(), centre=None, scale=None, **extra):
+    """A :class:`~seamcrafter.seams.SeamSet` for ``mesh`` from a token sequence.
+
+    The tokens are in the mesh's normalised frame: ``centre``/``scale`` (positions =
+    normalised * scale + centre) default to the bounding box of the mesh's used vertices, as
+    curate normalises. Segments are stored in the mesh's own coordinates, together with their
+    projected edges. Raises TokenError on bad grammar.
+    """
+    from .seams import SeamSet
+
+    V = np.asarray(mesh.V, dtype=np.float64)
+    F = np.asarray(mesh.F, dtype=np.int64)
+    if centre is None or scale is None:
+        _, centre, scale = normalise_vertices(V[np.unique(F)])
+    centre = np.asarray(centre, dtype=np.float64)
+    segs = decode_tokens(tokens, vocab)
+    # nearest vertices and shortest paths are unchanged by a uniform scale and a translation
+    edges = project_segments((V - centre) / scale, F, segs)
+    return SeamSet.for_mesh(mesh, edges=edges, segments=segs * scale + centre, source="tokens", **extra)
+
+
+def decode_tokens_folder(folder, out_dir, split: str | None = None, onto: str = "source", reporter=None) -> list[dict]:
+    """Seams files for the rows of a tokens folder: ``out_dir/<stem>-<id>.seams.json`` + index.jsonl.
+
+    onto "source": project onto the source mesh file (seams usable with ``seamcraft unwrap`` on
+    it), falling back to the curated copy when the source can't be loaded; "curated": always the
+    curated copy (positions V * scale + centre, its vertex numbering). Returns index records.
+    """
+    from .errors import MeshError
+    from .io_util import atomic_write_text, ensure_writable
+    from .mesh import Mesh, load_mesh
+    from .seams import write_seams
+
+    if onto not in ("source", "curated"):
+        raise ValueError(f"onto must be 'source' or 'curated', not {onto!r}")
+    manifest = read_tokens_manifest(folder)
+    vocab = Vocab(int(manifest["vocab"]["bins"]))
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise TokenError(out, "is a file, not a folder (-o takes the seams folder)")
+    ensure_writable(out / "index.jsonl")
+    records = []
+    reporter = reporter or TokenizeReporter()
+    reporter.start(int(manifest["counts"]["val" if split == "val" else "train"]) if split else int(manifest["counts"]["rows"]))
+    for row in iter_tokens(folder, split=split):
+        mesh, used = None, "curated"
+        if onto == "source":
+            try:
+                mesh, used = load_mesh(row.source), "source"
+            except MeshError:
+                mesh = None
+        if mesh is None:
+            mesh = Mesh(V=row.V.astype(np.float64) * row.scale + row.centre, F=row.F.astype(np.int64),
+                        source=row.source)
+        seams = seams_from_tokens(mesh, row.tokens, vocab, centre=row.centre, scale=row.scale,
+                                  token_row=row.id, projected_onto=used)
+        name = f"{Path(row.source).stem}-{row.id}.seams.json"
+        write_seams(out / name, seams)
+        records.append({"id": row.id, "source": row.source, "split": row.split, "file": name, "onto": used,
+                        "segments": int(len(seams.segments)), "edges": int(len(seams.edges))})
+        reporter.advance(row.source, used)
+    atomic_write_text(out / "index.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+    return records
