@@ -8,11 +8,12 @@ Parquet shards with one row per accepted mesh (``docs/curated-format.md`` docume
    (``too_many_faces``) before it is parsed;
 2. **load**     -- :func:`seamcrafter.mesh.load_mesh` (positions welded by value, per-corner UVs);
 3. **repair**   -- :func:`repair`: merge duplicate vertices, drop faces with a repeated vertex,
-   degenerate (zero-area) faces, duplicate faces and unreferenced vertices. Done in numpy, on
-   the per-corner (wedge) UVs directly: pymeshlab's filters do the same and keep wedge UVs, but
-   round them to float32 (measured: bevy__fox's UVs come back up to 3e-8 off), and two UV
-   corners that differ only in float64 would then merge and erase a seam. The counts match
-   pymeshlab's filters (tests/test_curate.py checks it);
+   duplicate faces, degenerate (zero-area) faces and unreferenced vertices, never splitting an
+   artist UV island. Done in numpy, on the per-corner (wedge) UVs directly: pymeshlab's filters
+   keep wedge UVs but round them to float32 (measured: bevy__fox's come back up to 3e-8 off, so
+   two corners differing only in float64 would merge and erase a seam), and they drop every
+   degenerate/duplicate face, which splits islands on 11 corpus meshes (see :func:`repair`).
+   Where no island is at stake the result equals pymeshlab's (tests/test_curate.py checks it);
 4. **validate** -- :class:`CurateOptions` thresholds, checked in a fixed order; the first that
    fails is the rejection's reason code (:data:`REASONS`);
 5. **seams**    -- the artist seams (:func:`seamcrafter.topology.uv_seam_mask`): interior edges
@@ -144,51 +145,93 @@ class Rejected(Exception):
 class RepairReport:
     merged_vertices: int = 0  # vertices welded into another with the same position
     collapsed_faces: int = 0  # faces with a repeated vertex (after welding)
-    degenerate_faces: int = 0  # zero 3D area (TOL.face_degenerate_rel, the scorer's definition)
-    duplicate_faces: int = 0  # same vertex set as an earlier face
+    duplicate_faces: int = 0  # same vertex set as an earlier face (same UVs, or dropped safely)
+    degenerate_faces: int = 0  # zero 3D area (TOL.face_degenerate_rel, the scorer's definition), dropped
+    kept_faces: int = 0  # degenerate or UV-different duplicate faces kept: dropping them splits an island
     unreferenced_vertices: int = 0
+    face_index: np.ndarray | None = None  # (m',) the input face each output face is
 
 
 def repair(V: np.ndarray, F: np.ndarray, uv: np.ndarray | None):
-    """Clean a triangle mesh without touching its per-corner UVs.
+    """Clean a triangle mesh without changing its artist UV islands.
 
     V (n, 3) float, F (m, 3) int, uv (m, 3, 2) or None. Faces are only ever dropped, never
-    re-wound or re-indexed in UV, so every surviving corner keeps its exact UV and the artist's
-    seams and islands survive (except where a dropped face itself carried them).
-    Returns V' (n', 3) float64, F' (m', 3) int64, uv' (m', 3, 2) or None, :class:`RepairReport`;
-    surviving faces and vertices keep their order.
+    re-wound or re-indexed, so every surviving corner keeps its exact UV. In order:
+
+    1. merge vertices with identical positions; drop faces with a repeated vertex;
+    2. drop exact duplicates: the vertex set and the UV at each vertex of an earlier face
+       (they join the island of the face they copy through the same edges, so no island or
+       seam between surviving faces changes);
+    3. drop degenerate faces (zero 3D area) and duplicates whose UVs differ (a second UV
+       sheet on the same triangle) -- except in an island that dropping them would split
+       (a zero-area sliver can be the only UV-continuous link between two halves of an island:
+       on the corpus, dropping every one turns homedecor_wine_rack's 509 islands into 569).
+       Those islands keep their faces (``kept_faces``). An edge a dropped face shared with a
+       surviving one becomes open boundary;
+    4. drop unreferenced vertices.
+
+    An island disappears only when all its faces go (a zero-area island; a duplicate sheet).
+    Returns V' (n', 3) float64, F' (m', 3) int64, uv' (m', 3, 2) or None, :class:`RepairReport`
+    (its ``face_index`` maps output faces to input faces); faces and vertices keep their order.
     """
+    from .topology import uv_islands
+
     rep = RepairReport()
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    uv = None if uv is None else np.asarray(uv, dtype=np.float64)
     n0 = len(V)
-    # 1. merge duplicate vertices (exact positions; load_mesh already did, other callers may not)
     V, F = weld(V, F)
     rep.merged_vertices = n0 - len(V)
-    keep = np.ones(len(F), dtype=bool)
-    # 2. faces with a repeated vertex have no area and no edges of their own
     collapsed = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
     rep.collapsed_faces = int(collapsed.sum())
-    keep &= ~collapsed
-    # 3. degenerate faces: the scorer's definition (double area below 1e-8 of longest edge^2)
-    if len(F):
-        p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-        dbl = np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1)
-        longest2 = np.maximum.reduce([((p1 - p0) ** 2).sum(1), ((p2 - p0) ** 2).sum(1), ((p2 - p1) ** 2).sum(1)])
-        degenerate = ~(dbl > TOL.face_degenerate_rel * longest2) & keep
-        rep.degenerate_faces = int(degenerate.sum())
-        keep &= ~degenerate
-    # 4. duplicate faces: the same three vertices in any order or orientation; the first stays
-    idx = np.flatnonzero(keep)
-    if len(idx):
-        _, first = np.unique(np.sort(F[idx], axis=1), axis=0, return_index=True)
-        dup = np.ones(len(idx), dtype=bool)
-        dup[first] = False
-        rep.duplicate_faces = int(dup.sum())
-        keep[idx[dup]] = False
+    F = F[~collapsed]
+    uv = None if uv is None else uv[~collapsed]
+    index = np.flatnonzero(~collapsed)
+    m = len(F)
+    if m == 0:
+        rep.face_index = index
+        return V[:0], F, uv, rep
+
+    # duplicates: faces grouped by vertex set; within a group, exact = same UV at each vertex
+    order = np.argsort(F, axis=1)
+    Fs = np.take_along_axis(F, order, axis=1)
+    _, first_of_set, set_id = np.unique(Fs, axis=0, return_index=True, return_inverse=True)
+    set_id = set_id.reshape(-1)
+    dup_set = first_of_set[set_id] != np.arange(m)  # not the first face with its vertex set
+    if uv is not None:
+        uvs = np.take_along_axis(uv, order[:, :, None], axis=1).reshape(m, 6) + 0.0
+        key = np.concatenate([Fs, np.ascontiguousarray(uvs).view(np.int64)], axis=1)
+        _, first_of_key, key_id = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        exact = first_of_key[key_id.reshape(-1)] != np.arange(m)
+    else:
+        exact = dup_set
+    keep = ~exact
+    p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    dbl = np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1)
+    longest2 = np.maximum.reduce([((p1 - p0) ** 2).sum(1), ((p2 - p0) ** 2).sum(1), ((p2 - p1) ** 2).sum(1)])
+    degenerate = ~(dbl > TOL.face_degenerate_rel * longest2) & keep
+    candidate = (degenerate | dup_set) & keep
+    if candidate.any() and uv is not None:
+        # restore the candidates of every island that dropping them would split
+        base = np.flatnonzero(keep)
+        _, lab0 = uv_islands(F[base], uv[base])
+        trial = ~candidate[base]
+        _, lab1 = uv_islands(F[base][trial], uv[base][trial])
+        sub = lab0[trial]
+        has = sub >= 0
+        pairs = np.unique(np.stack([sub[has], lab1[has]], axis=1), axis=0)
+        split = np.flatnonzero(np.bincount(pairs[:, 0], minlength=int(lab0.max()) + 1) > 1)
+        restore = np.zeros(m, dtype=bool)
+        restore[base] = np.isin(lab0, split) & candidate[base]
+        rep.kept_faces = int(restore.sum())
+        candidate &= ~restore
+    rep.duplicate_faces = int((exact | (candidate & dup_set)).sum())
+    rep.degenerate_faces = int((candidate & ~dup_set).sum())
+    keep &= ~candidate
     F = F[keep]
-    uv = None if uv is None else np.asarray(uv, dtype=np.float64)[keep]
-    # 5. unreferenced vertices, renumbered in order
+    uv = None if uv is None else uv[keep]
+    rep.face_index = index[keep]
     used = np.zeros(len(V), dtype=bool)
     used[F.reshape(-1)] = True
     rep.unreferenced_vertices = int((~used).sum())
@@ -283,6 +326,7 @@ def curate_mesh(path, options: CurateOptions) -> dict:
     if not (np.ptp(finite.reshape(-1, 2), axis=0) > 0).any():
         raise Rejected("no_uv", f"every UV is the same point {tuple(finite[0, 0].tolist())} (UVs lost in conversion)")
     faces_in, vertices_in = mesh.n_faces + mesh.dropped_faces, mesh.n_vertices
+    islands_in = uv_islands(mesh.F, mesh.uv)[0]
     V, F, uv, rep = repair(mesh.V, mesh.F, mesh.uv)
     rep.collapsed_faces += mesh.dropped_faces  # load_mesh dropped these already
     m = len(F)
@@ -329,6 +373,7 @@ def curate_mesh(path, options: CurateOptions) -> dict:
         "faces_in": int(faces_in),
         "vertices_in": int(vertices_in),
         "islands": int(n_islands),
+        "islands_in": int(islands_in),
         "components": _face_components(F, topo),
         "seam_edges": int(len(seam_edges)),
         "boundary_edges": int(len(boundary_edges)),
@@ -345,6 +390,7 @@ def curate_mesh(path, options: CurateOptions) -> dict:
         "collapsed_faces": rep.collapsed_faces,
         "degenerate_faces": rep.degenerate_faces,
         "duplicate_faces": rep.duplicate_faces,
+        "kept_faces": rep.kept_faces,
         "unreferenced_vertices": rep.unreferenced_vertices,
     }
     return {
@@ -507,12 +553,12 @@ def plan_chunks(entries: list[InputEntry], shard_index: int, num_shards: int, ch
 
 STAT_FIELDS = (  # (name, type) of the stats struct; docs/curated-format.md says what each is
     ("faces", "int64"), ("vertices", "int64"), ("faces_in", "int64"), ("vertices_in", "int64"),
-    ("islands", "int64"), ("components", "int64"), ("seam_edges", "int64"), ("boundary_edges", "int64"),
+    ("islands", "int64"), ("islands_in", "int64"), ("components", "int64"), ("seam_edges", "int64"), ("boundary_edges", "int64"),
     ("nonmanifold_edges", "int64"), ("artist_distortion", "float64"), ("symmetric_dirichlet", "float64"),
     ("flipped_fraction", "float64"), ("uv_coverage", "float64"), ("overlap_fraction", "float64"),
     ("zero_area_uv_share", "float64"), ("islands_per_face", "float64"), ("seam_length", "float64"),
     ("merged_vertices", "int64"), ("collapsed_faces", "int64"), ("degenerate_faces", "int64"),
-    ("duplicate_faces", "int64"), ("unreferenced_vertices", "int64"),
+    ("duplicate_faces", "int64"), ("kept_faces", "int64"), ("unreferenced_vertices", "int64"),
 )
 
 
@@ -821,8 +867,8 @@ def curate(inputs, out_dir, options: CurateOptions | None = None, shard_index: i
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputError(out, "is a file, not a folder (-o takes the curated folder)")
+    entries = find_inputs(inputs)  # bad inputs fail before anything is created
     ensure_writable(out / MANIFEST)
-    entries = find_inputs(inputs)
     _check_compatible(out, options, num_shards)
     t0 = time.perf_counter()
     chunks = plan_chunks(entries, shard_index, num_shards, options.chunk_size)
