@@ -23,7 +23,8 @@ _D = TokenizerConfig()
 @click.option("--split", type=click.Choice(["train", "val"]), help="With --decode TOKENS: only this split.")
 @click.option("--onto", type=click.Choice(["source", "curated"]), default="source", show_default=True,
               help="With --decode TOKENS: project onto the source mesh file (else the curated copy).")
-@click.option("--bins", default=_D.bins, show_default=True, type=click.IntRange(2, 65536), help="Quantisation bins per axis over [-1, 1].")
+@click.option("--bins", default=_D.bins, show_default=True, type=click.IntRange(2, 65536),
+              help="Quantisation bins per axis over [-1, 1] (--decode SEQ: the sequence's; a tokens folder records its own).")
 @click.option("--tolerance", default=_D.tolerance, show_default=True, type=click.FloatRange(min=0, min_open=True),
               help="Simplification tolerance, normalised units (one bin = 2/bins).")
 @click.option("--max-tolerance", default=_D.max_tolerance, show_default=True, type=click.FloatRange(min=0, min_open=True),
@@ -57,7 +58,7 @@ def tokenize_cmd(input_path, out, decode, mesh_path, split, onto, bins, toleranc
       seamcraft tokenize --decode sample.json --mesh chair.obj -o chair.seams.json
     """
     if decode:
-        _decode(input_path, out, mesh_path, split, onto, as_json)
+        _decode(input_path, out, mesh_path, split, onto, bins, as_json)
         return
     if mesh_path or split:
         fail("--mesh and --split go with --decode", EXIT_USAGE)
@@ -90,11 +91,11 @@ def _check_curated(path):
         raise TokenError(path, "no curated shards (part-*.parquet) in it: not a `seamcraft curate` output")
 
 
-def _decode(input_path, out, mesh_path, split, onto, as_json):
+def _decode(input_path, out, mesh_path, split, onto, bins, as_json):
     from seamcrafter.io_util import ensure_writable
     from seamcrafter.mesh import load_mesh
     from seamcrafter.seams import write_seams
-    from seamcrafter.tokenizer import decode_tokens_folder, read_token_file, seams_from_tokens
+    from seamcrafter.tokenizer import TokenError, Vocab, check_tokens, decode_tokens_folder, read_token_file, seams_from_tokens
 
     if Path(input_path).is_dir():
         if mesh_path:
@@ -111,17 +112,14 @@ def _decode(input_path, out, mesh_path, split, onto, as_json):
         fail("--decode of a sequence file needs --mesh MESH (the mesh it is for)", EXIT_USAGE)
     if split:
         fail("--split goes with a tokens folder", EXIT_USAGE)
-    ensure_writable(out)
     tokens = read_token_file(input_path)
-    mesh = load_mesh(mesh_path)
     try:
-        seams = seams_from_tokens(mesh, tokens, tokens_file=str(input_path))
-    except Exception as err:
-        from seamcrafter.tokenizer import TokenError
-
-        if isinstance(err, TokenError) and err.path is None:
-            raise TokenError(input_path, err.problem) from None
-        raise
+        check_tokens(tokens, Vocab(bins))
+    except TokenError as err:  # name the file: the library's message has no path
+        raise TokenError(input_path, err.problem) from None
+    ensure_writable(out)
+    mesh = load_mesh(mesh_path)
+    seams = seams_from_tokens(mesh, tokens, Vocab(bins), tokens_file=str(input_path))
     write_seams(out, seams)
     summary = {"output": str(out), "segments": int(len(seams.segments)), "edges": int(len(seams.edges))}
     if as_json:

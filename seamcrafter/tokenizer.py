@@ -788,6 +788,8 @@ def tokenize_curated(curated, out_dir, cfg: TokenizerConfig | None = None, val_f
     curated = Path(curated)
     if not curated.is_dir():
         raise TokenError(curated, "no such curated folder")
+    # reads every chunk's metadata: a broken curated folder fails here, before anything is written
+    total = int(read_manifest(curated)["counts"]["accepted"])
     ensure_writable(out / TOKENS_MANIFEST)
     fp = _cfg_fingerprint(cfg, val_fraction)
     for p in _chunk_files(out):
@@ -805,10 +807,6 @@ def tokenize_curated(curated, out_dir, cfg: TokenizerConfig | None = None, val_f
     expected, written, resumed = set(), 0, 0
     pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
     try:
-        try:
-            total = int(read_manifest(curated)["counts"]["accepted"])
-        except (SeamcraftError, KeyError, TypeError):
-            total = 0
         reporter.start(total)
         for c in range(1 << 62):
             members = list(islice(meshes, chunk_size))

@@ -322,3 +322,221 @@ def test_corpus_mesh_round_trip(name, shapes):
     assert hit / len(want) >= 0.9 and hit / max(len(got), 1) >= 0.9
     assert (info.recall, info.precision) == pytest.approx((hit / len(want), hit / len(got)))
     assert _grammar_ok(tokens, VOCAB) and info.n_segments < len(E)
+
+
+# ----------------------------------------------------------------------------------------------
+# token shards and the CLI
+# ----------------------------------------------------------------------------------------------
+
+
+def _l_grid_uv(shapes, n=8):
+    """The n x n grid with its xy layout, the cells x < 2, y >= 2 moved away in UV: an L-shaped
+    interior seam (0,2)-(2,2)-(2,8) whose two ends lie on the open boundary."""
+    V, F = shapes.grid(n)
+    uv = shapes.xy_uv(V, F)
+    c = V[F].mean(axis=1)
+    moved = (c[:, 0] < 2) & (c[:, 1] > 2)
+    uv[moved, :, 0] += 20.0
+    return V, F, uv
+
+
+@pytest.fixture(scope="module")
+def curated(tmp_path_factory):
+    """A curated folder of three hand-built meshes: the L grid, the cube's cross net (7 seams
+    meeting at junctions), and a cylinder cut along one line."""
+    import conftest as c
+    from seamcrafter.curate import curate
+
+    shapes = SimpleNamespace(**{k: getattr(c, k) for k in ("grid", "xy_uv", "cube", "cube_cross_net", "cylinder", "write_obj")})
+    d = tmp_path_factory.mktemp("tok")
+    src = d / "meshes"
+    V, F, uv = _l_grid_uv(shapes)
+    shapes.write_obj(src / "lgrid.obj", V, F, uv)
+    V, F, names = shapes.cube()
+    shapes.write_obj(src / "cube.obj", V * 3.0 - 1.0, F, shapes.cube_cross_net(V, F, names))
+    V, F, _ = shapes.cylinder(16, 4)
+    ang = np.arctan2(V[:, 1], V[:, 0]) % (2 * np.pi)
+    uv = np.stack([ang[F], V[F][:, :, 2]], axis=2)
+    wrap = uv[:, :, 0].max(axis=1) - uv[:, :, 0].min(axis=1) > np.pi
+    uv[wrap, :, 0] = np.where(uv[wrap, :, 0] < np.pi, uv[wrap, :, 0] + 2 * np.pi, uv[wrap, :, 0])
+    shapes.write_obj(src / "tube.obj", V, F, uv)
+    out = d / "curated"
+    curate([str(src)], out)
+    return SimpleNamespace(dir=out, src=src)
+
+
+def _interior_seams(path):
+    from seamcrafter.mesh import load_mesh
+    from seamcrafter.topology import edge_lookup, edge_topology, uv_seam_edges
+
+    m = load_mesh(path)
+    topo = edge_topology(m.F)
+    s = uv_seam_edges(m.F, m.uv, topo)
+    return m, s[topo.face_count[edge_lookup(topo.E, m.n_vertices)(s)] != 1]
+
+
+def _rows(folder):
+    from seamcrafter.tokenizer import iter_tokens
+
+    return {r.id: r for r in iter_tokens(folder)}
+
+
+def test_tokenize_cli_writes_rows_that_decode_to_the_artist_seams(cli, curated, tmp_path, shapes):
+    from seamcrafter.curate import iter_curated
+
+    out = tmp_path / "tokens"
+    result = cli("tokenize", curated.dir, "-o", out, "--json")
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert summary["counts"]["rows"] == 3 and summary["counts"]["rejected"] == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["vocab"] == {"bins": 1024, "bos": 1024, "eos": 1025, "pad": 1026, "size": 1027, "order": "yzx",
+                                 "range": [-1.0, 1.0], "tokens_per_segment": 6}
+    assert manifest["cfg"]["max_tokens"] == 8192 and manifest["tokens"]["max"] <= 8192
+    rows = _rows(out)
+    for m in iter_curated(curated.dir):
+        r = rows[m.id]
+        assert r.source == m.source and r.split == split_of(m.id, 0.05)
+        assert np.array_equal(r.V, m.V) and np.array_equal(r.F, m.F) and np.array_equal(r.seam_edges, m.seam_edges)
+        assert r.tokens.dtype == np.int32 and len(r.tokens) == 2 + 6 * r.n_segments
+        got = tokens_to_seam_edges(r.V, r.F, r.tokens, VOCAB)
+        assert shapes.edge_set(got) == shapes.edge_set(m.seam_edges), m.source
+        assert r.info["recall"] == 1.0 and r.info["precision"] == 1.0
+    by_name = {Path(r.source).name: r for r in rows.values()}
+    assert by_name["lgrid.obj"].n_segments == 2 and by_name["tube.obj"].n_segments == 1
+    assert by_name["cube.obj"].n_segments == 7  # 7 seam edges, each its own chain between junctions
+    # iter_tokens filters by split and can skip the meshes
+    from seamcrafter.tokenizer import iter_tokens
+
+    assert sorted(r.id for r in iter_tokens(out, split="train")) == sorted(i for i, r in rows.items() if r.split == "train")
+    light = list(iter_tokens(out, with_mesh=False))
+    assert len(light) == 3 and all(len(r.V) == 0 and len(r.tokens) for r in light)
+
+
+def _contents(folder):
+    """Every row as comparable plain data (all but the timing)."""
+    return {r.id: (r.source, r.split, r.tokens.tobytes(), r.V.tobytes(), r.F.tobytes(), r.seam_edges.tobytes(),
+                   r.centre.tobytes(), r.scale, json.dumps({k: v for k, v in r.info.items() if k != "seconds"}))
+            for r in _rows(folder).values()}
+
+
+def test_tokenize_resumes_and_recomputes_a_lost_chunk_identically(cli, curated, tmp_path):
+    out = tmp_path / "tokens"
+    assert cli("tokenize", curated.dir, "-o", out, "--chunk-size", "1", "--workers", "2").exit_code == 0
+    files = sorted(out.glob("tokens-*.parquet"))
+    assert len(files) == 3
+    before = _contents(out)
+    again = cli("tokenize", curated.dir, "-o", out, "--chunk-size", "1", "--json")
+    assert again.exit_code == 0, again.output
+    assert json.loads(again.stdout)["run"]["chunks_resumed"] == 3
+    files[1].unlink()
+    (out / ".tokens-00001-dead.parquet.x.part").write_bytes(b"junk")  # a killed run's temp file
+    assert cli("tokenize", curated.dir, "-o", out, "--chunk-size", "1").exit_code == 0
+    assert sorted(p.name for p in out.glob("tokens-*.parquet")) == [p.name for p in files]
+    assert _contents(out) == before
+    assert not list(out.glob(".*.part"))
+
+
+def test_validation_split_is_by_mesh_id(cli, curated, tmp_path):
+    out = tmp_path / "tokens"
+    assert cli("tokenize", curated.dir, "-o", out, "--val-fraction", "0.5").exit_code == 0
+    rows = _rows(out)
+    assert {r.split for r in rows.values()} <= {"train", "val"}
+    assert all(r.split == split_of(r.id, 0.5) for r in rows.values())
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["counts"]["train"] + m["counts"]["val"] == 3 and m["val_fraction"] == 0.5
+
+
+def test_too_long_meshes_are_rejected_with_the_reason(cli, curated, tmp_path):
+    out = tmp_path / "tokens"
+    result = cli("tokenize", curated.dir, "-o", out, "--max-tokens", "8")
+    assert result.exit_code == 0, result.output
+    import csv
+
+    with open(out / "rejected.csv", newline="") as fh:
+        rej = {Path(r["source"]).name: r for r in csv.DictReader(fh)}
+    assert set(rej) == {"lgrid.obj", "cube.obj"}  # the tube's straight cut is one segment: 8 tokens
+    assert rej["cube.obj"]["reason"] == "too_long" and "over max_tokens 8" in rej["cube.obj"]["detail"]
+    assert "rejected" in result.output and "too_long" in result.output
+
+
+def test_decode_folder_writes_seams_files_for_the_source_meshes(cli, curated, tmp_path, shapes):
+    from seamcrafter.seams import read_seams, seam_edges_for_mesh
+
+    tokens, seams_dir = tmp_path / "tokens", tmp_path / "seams"
+    assert cli("tokenize", curated.dir, "-o", tokens).exit_code == 0
+    result = cli("tokenize", "--decode", tokens, "-o", seams_dir)
+    assert result.exit_code == 0, result.output
+    index = [json.loads(line) for line in (seams_dir / "index.jsonl").read_text().splitlines()]
+    assert len(index) == 3 and all(r["onto"] == "source" for r in index)
+    for r in index:
+        mesh, want = _interior_seams(r["source"])
+        s = read_seams(seams_dir / r["file"])
+        assert shapes.edge_set(seam_edges_for_mesh(s, mesh, r["file"])) == shapes.edge_set(want)
+        # segments are stored in the source mesh's own coordinates
+        assert np.abs(s.segments).max() <= np.abs(mesh.V).max() + 0.01
+
+
+@pytest.mark.parametrize("fmt", ["json", "txt", "npy"])
+def test_decode_one_sequence_file_onto_a_mesh(cli, curated, tmp_path, shapes, fmt):
+    from seamcrafter.seams import read_seams, seam_edges_for_mesh
+
+    tokens = tmp_path / "tokens"
+    assert cli("tokenize", curated.dir, "-o", tokens).exit_code == 0
+    row = next(r for r in _rows(tokens).values() if Path(r.source).name == "cube.obj")
+    seq = tmp_path / f"seq.{fmt}"
+    if fmt == "json":
+        seq.write_text(json.dumps({"tokens": row.tokens.tolist()}))
+    elif fmt == "txt":
+        seq.write_text(" ".join(map(str, row.tokens.tolist())) + "\n")
+    else:
+        np.save(seq, row.tokens)
+    out = tmp_path / "cube.seams.json"
+    result = cli("tokenize", "--decode", seq, "--mesh", row.source, "-o", out)
+    assert result.exit_code == 0, result.output
+    mesh, want = _interior_seams(row.source)
+    assert shapes.edge_set(seam_edges_for_mesh(read_seams(out), mesh, out)) == shapes.edge_set(want)
+
+
+def _one_line_error(result, name, code=1):
+    assert result.exit_code == code, result.output
+    assert "Traceback" not in result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and name in lines[0], result.output
+    return lines[0]
+
+
+def test_cli_errors_are_one_line_and_write_nothing(cli, curated, tmp_path):
+    out = tmp_path / "out"
+    line = _one_line_error(cli("tokenize", tmp_path / "nope", "-o", out), "nope")
+    assert "no such curated folder" in line
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert "no curated shards" in _one_line_error(cli("tokenize", empty, "-o", out), "empty")
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    assert "is a file" in _one_line_error(cli("tokenize", f, "-o", out), "file.txt")
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "part-0000-of-0001-00000-deadbeef.parquet").write_bytes(b"not parquet")
+    assert "Parquet" in _one_line_error(cli("tokenize", bad, "-o", out), "part-0000")
+    assert not out.exists()
+    # decoding: not a tokens folder, bad sequences, missing --mesh
+    assert "no manifest.json" in _one_line_error(cli("tokenize", "--decode", empty, "-o", out), "empty")
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps([BOS, 1, 2, 3, EOS]))
+    mesh = curated.src / "cube.obj"
+    assert "multiple of 6" in _one_line_error(cli("tokenize", "--decode", seq, "--mesh", mesh, "-o", out / "s.json"), "seq.json")
+    seq.write_text("[1, 2")
+    assert "not JSON" in _one_line_error(cli("tokenize", "--decode", seq, "--mesh", mesh, "-o", out / "s.json"), "seq.json")
+    assert not out.exists() and not list(tmp_path.rglob("*.part"))
+    assert "--mesh" in _one_line_error(cli("tokenize", "--decode", seq, "-o", out), "--mesh", code=2)
+    assert "--max-tolerance" in _one_line_error(cli("tokenize", curated.dir, "-o", out, "--tolerance", "0.5"), "tolerance", code=2)
+    assert cli("tokenize", curated.dir, "-o", out, "--bins", "1").exit_code == 2
+
+
+def test_a_folder_holds_one_setting(cli, curated, tmp_path):
+    out = tmp_path / "tokens"
+    assert cli("tokenize", curated.dir, "-o", out).exit_code == 0
+    line = _one_line_error(cli("tokenize", curated.dir, "-o", out, "--bins", "512"), "tokens")
+    assert "other settings" in line
