@@ -322,6 +322,7 @@ class TokenizeInfo:
     tolerance: float = 0.0        # the Douglas-Peucker tolerance that fit
     tries: int = 0                # tolerances tried
     moved_vertices: int = 0       # chain vertices whose quantised position snaps to another vertex
+    lost_vertices: int = 0        # of those, how many no nearby bin snaps back to (unrepresentable)
     inexact_segments: int = 0     # segments accepted although they don't project exactly
     dropped_segments: int = 0     # degenerate or duplicate after quantisation
     recall: float = 1.0           # of the seam edges, share the decoded sequence recovers
@@ -350,12 +351,50 @@ class _Projector:
         w = np.maximum(w, 1e-12 * max(float(w.max()) if len(w) else 0.0, 1e-300))
         self.G = weighted_graph(len(self.V), E[:, 0], E[:, 1], w)
         self.cache: dict = {}
+        self._home: dict = {}
+        grid = np.stack(np.meshgrid(*[np.arange(-2, 3)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+        ring = np.abs(grid).max(axis=1)
+        self._offsets = {1: grid[ring == 1], 2: grid[ring == 2]}
 
     def snap(self, vertices: np.ndarray) -> np.ndarray:
-        """Vertex ids -> the vertex their quantised position snaps to."""
+        """Vertex ids -> the vertex their plainly quantised position snaps to."""
         p = dequantise(quantise(self.V[vertices], self.bins), self.bins)
         _, i = self.tree.query(p)
         return self.used[np.asarray(i)]
+
+    def homes(self, vertices: np.ndarray):
+        """The bins to write for vertices (k,): (bins (k, 3) int64 xyz, good (k,) bool, snapped (k,)).
+
+        A vertex's home is its quantised position when that snaps back to it. On dense meshes it
+        may snap onto a neighbour instead; then the nearest bin within 2 bins per axis whose
+        centre does snap to the vertex is used (the point moves by at most 2.5 bins, and the
+        projection stays exact). ``good`` is False where no bin works -- the vertex is closer to
+        others than the bins resolve -- and ``snapped`` is where such a vertex's plain bin lands.
+        """
+        vertices = np.asarray(vertices, dtype=np.int64)
+        q = quantise(self.V[vertices], self.bins)
+        snapped = self.snap(vertices)
+        good = snapped == vertices
+        for k in np.flatnonzero(~good).tolist():
+            v = int(vertices[k])
+            if v not in self._home:
+                self._home[v] = self._nudge(v, q[k])
+            if self._home[v] is not None:
+                q[k] = self._home[v]
+                snapped[k] = v
+                good[k] = True
+        return q, good, snapped
+
+    def _nudge(self, v: int, q0: np.ndarray):
+        for r in (1, 2):
+            cand = np.clip(q0 + self._offsets[r], 0, self.bins - 1)
+            centres = dequantise(cand, self.bins)
+            _, i = self.tree.query(centres)
+            hit = np.flatnonzero(self.used[i] == v)
+            if len(hit):
+                d = np.linalg.norm(centres[hit] - self.V[v], axis=1)
+                return cand[hit[int(np.argmin(d))]]  # offsets are in a fixed order: ties break the same way
+        return None
 
     def path(self, u: int, v: int, limit: float) -> frozenset | None:
         """Edges of the shortest path between vertices u and v as a frozenset of (lo, hi), None if none."""
@@ -390,11 +429,12 @@ def _point_segment_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     return np.linalg.norm(P - (a + t[:, None] * d), axis=1)
 
 
-def simplify_chain(path: np.ndarray, proj: _Projector, good: np.ndarray, tol: float, exact: bool = True):
+def simplify_chain(path: np.ndarray, proj: _Projector, tol: float, exact: bool = True):
     """Cut a chain (vertex path (n,)) into as few straight pieces as it greedily can.
 
     Returns (list of (i, j) index pairs into ``path``, covering it in order; n inexact pieces).
-    good (n,) bool: the vertex snaps back to itself after quantisation. A piece i..j is accepted
+    Endpoints are written at the vertices' home bins (:meth:`_Projector.homes`); a vertex is
+    good when its home snaps back to it. A piece i..j is accepted
     when every vertex between lies within ``tol`` of the chord a-b and (if ``exact``) the chord,
     quantised, projects onto exactly the piece's edges -- allowing 2 edges of slack per end vertex
     that is not good (it snaps onto a neighbour, which no choice of piece can avoid). A one-edge
@@ -411,8 +451,7 @@ def simplify_chain(path: np.ndarray, proj: _Projector, good: np.ndarray, tol: fl
     lo = np.minimum(path[:-1], path[1:])
     hi = np.maximum(path[:-1], path[1:])
     cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(P[1:] - P[:-1], axis=1))])
-    q = quantise(P, proj.bins)
-    snapped = proj.snap(path)
+    q, good, snapped = proj.homes(path)
     memo: dict = {}
 
     def accept(i: int, j: int):
@@ -471,22 +510,20 @@ def simplify_chain(path: np.ndarray, proj: _Projector, good: np.ndarray, tol: fl
             inexact += 1
         pieces.append((i, j))
         i = j
-    return pieces, inexact
+    return pieces, inexact, q
 
 
 def chains_to_segments(V, chains, proj: _Projector, tol: float, exact: bool = True):
-    """Chains -> segments (s, 2, 3) xyz float (the chain vertices' positions) and n inexact."""
+    """Chains -> segments (s, 2, 3) xyz float at the endpoints' home bin centres, and n inexact."""
     segs, inexact = [], 0
     for path in chains:
-        good = proj.snap(path) == path
-        pieces, bad = simplify_chain(path, proj, good, tol, exact)
+        pieces, bad, q = simplify_chain(path, proj, tol, exact)
         inexact += bad
         for i, j in pieces:
-            segs.append((path[i], path[j]))
+            segs.append((q[i], q[j]))
     if not segs:
         return np.zeros((0, 2, 3)), inexact
-    ends = np.asarray(segs, dtype=np.int64)
-    return np.asarray(V, dtype=np.float64)[ends], inexact
+    return dequantise(np.asarray(segs, dtype=np.int64), proj.bins), inexact
 
 
 def tokenize_mesh(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, cfg: TokenizerConfig | None = None,
@@ -513,7 +550,9 @@ def tokenize_mesh(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, cfg: Tok
     proj = _Projector(V, F, cfg.bins, topo=topo)
     if chains:
         on_chain = np.unique(np.concatenate(chains))
+        _, good, _ = proj.homes(on_chain)
         info.moved_vertices = int((proj.snap(on_chain) != on_chain).sum())
+        info.lost_vertices = int((~good).sum())
     tokens = None
     for k, tol in enumerate(cfg.tolerances()):
         segs, inexact = chains_to_segments(V, chains, proj, tol, cfg.exact)
@@ -565,6 +604,8 @@ def split_of(mesh_id: str, val_fraction: float) -> str:
 
 TOKENS_FORMAT = "seamcraft-tokens"
 TOKENS_SCHEMA_VERSION = 1
+# bumped whenever the same settings would produce different tokens (part of each chunk's fingerprint)
+TOKENIZER_VERSION = 2
 TOKENS_META_KEY = b"seamcraft.tokens"
 TOKENS_MANIFEST = "manifest.json"
 TOKENS_REJECTED = "rejected.csv"
@@ -577,7 +618,7 @@ REJECT_REASONS = {
 }
 
 INFO_FIELDS = (("n_seam_edges", "int32"), ("n_chains", "int32"), ("tolerance", "float64"), ("tries", "int32"),
-               ("moved_vertices", "int32"), ("inexact_segments", "int32"), ("dropped_segments", "int32"),
+               ("moved_vertices", "int32"), ("lost_vertices", "int32"), ("inexact_segments", "int32"), ("dropped_segments", "int32"),
                ("recall", "float64"), ("precision", "float64"), ("seconds", "float64"))
 
 
@@ -758,7 +799,8 @@ class TokenizeReporter:
 
 
 def _cfg_fingerprint(cfg: TokenizerConfig, val_fraction: float) -> str:
-    doc = json.dumps({"cfg": cfg.to_dict(), "val_fraction": val_fraction, "schema": TOKENS_SCHEMA_VERSION}, sort_keys=True)
+    doc = json.dumps({"cfg": cfg.to_dict(), "val_fraction": val_fraction, "schema": TOKENS_SCHEMA_VERSION,
+                      "tokenizer": TOKENIZER_VERSION}, sort_keys=True)
     return hashlib.sha256(doc.encode()).hexdigest()[:12]
 
 
@@ -898,6 +940,7 @@ def rebuild_tokens_manifest(folder, cfg: TokenizerConfig, val_fraction: float, c
         "format": TOKENS_FORMAT,
         "schema_version": TOKENS_SCHEMA_VERSION,
         "seamcraft_version": __version__,
+        "tokenizer_version": TOKENIZER_VERSION,
         "vocab": vocab.to_dict(),
         "cfg": cfg.to_dict(),
         "val_fraction": val_fraction,

@@ -256,7 +256,7 @@ def test_curved_seam_on_a_sphere_round_trips_exactly(shapes):
     assert info.n_segments < len(E)  # simplified: fewer segments than edges
 
 
-def test_quantisation_collision_is_counted(shapes):
+def test_quantisation_collision_is_nudged_to_a_bin_that_snaps_home(shapes):
     V, F = grid_mesh(shapes)
     # move vertex (3,1) onto the bin centre of (3,0): (3,0)'s quantised position now snaps to (3,1)
     a, b = vid(3, 0), vid(3, 1)
@@ -264,11 +264,29 @@ def test_quantisation_collision_is_counted(shapes):
     V[b] = dequantise(quantise(V[a], B), B)
     E = path_edges([(0, 0), (3, 0)])  # ends at the colliding vertex
     tokens, info = tokenize_mesh(V, F, E)
-    assert info.moved_vertices == 1
-    assert info.inexact_segments >= 1
+    assert info.moved_vertices == 1 and info.lost_vertices == 0 and info.inexact_segments == 0
+    # the end is written one or two bins off its plain quantisation, and decodes onto (3,0) again
+    plain = quantise(V[a], B)[[1, 2, 0]]
+    ends = tokens[1:-1].reshape(2, 3)
+    written = next(e for e in ends if not np.array_equal(e, quantise(V[vid(0, 0)], B)[[1, 2, 0]]))
+    assert 1 <= np.abs(written - plain).max() <= 2
+    assert shapes.edge_set(tokens_to_seam_edges(V, F, tokens, VOCAB)) == shapes.edge_set(E)
+
+
+def test_unrepresentable_vertices_are_counted(shapes):
+    V, F = grid_mesh(shapes)
+    # squeeze the 3 x 3 block around (4,4) into a 1e-4 patch: no bin centre lies nearer to
+    # (4,4) (or its row neighbours) than to the others, whatever bin is chosen
+    V = V.copy()
+    block = [vid(i, j) for i in (3, 4, 5) for j in (3, 4, 5)]
+    c = V[vid(4, 4)].copy()
+    V[block] = c + (V[block] - c) * 4e-4
+    E = path_edges([(0, 4), (8, 4)])
+    tokens, info = tokenize_mesh(V, F, E)
+    assert info.lost_vertices >= 1 and info.moved_vertices >= info.lost_vertices
+    assert info.inexact_segments >= 1 and info.recall < 1.0
     got = shapes.edge_set(tokens_to_seam_edges(V, F, tokens, VOCAB))
-    assert len(got ^ shapes.edge_set(E)) <= 2  # off by the collision, nothing more
-    assert info.recall < 1.0 or info.precision < 1.0
+    assert len(got & shapes.edge_set(E)) >= len(E) - 4  # only the edges inside the patch are lost
 
 
 def test_too_long_raises_tolerance_then_rejects(shapes):
