@@ -6,7 +6,13 @@ import json
 
 import click
 
-from seamcrafter.curate import REASONS, CurateOptions, Reporter, curate, rebuild_manifest
+from seamcrafter.curate import (
+    REASONS,
+    CurateOptions,
+    Reporter,
+    curate,
+    rebuild_manifest,
+)
 
 from .common import EXIT_USAGE, fail, handle_errors
 
@@ -146,7 +152,14 @@ class _ProgressReporter(Reporter):
 
     def start(self, total, done):
         from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         if total == 0:
             return

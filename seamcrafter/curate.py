@@ -12,7 +12,7 @@ Parquet shards with one row per accepted mesh (``docs/curated-format.md`` docume
    artist UV island. Done in numpy, on the per-corner (wedge) UVs directly: pymeshlab's filters
    keep wedge UVs but round them to float32 (measured: bevy__fox's come back up to 3e-8 off, so
    two corners differing only in float64 would merge and erase a seam), and they drop every
-   degenerate/duplicate face, which splits islands on 11 corpus meshes (see :func:`repair`).
+   degenerate/duplicate face, which splits islands on 8 corpus meshes (see :func:`repair`).
    Where no island is at stake the result equals pymeshlab's (tests/test_curate.py checks it);
 4. **validate** -- :class:`CurateOptions` thresholds, checked in a fixed order; the first that
    fails is the rejection's reason code (:data:`REASONS`);
@@ -45,10 +45,10 @@ import json
 import math
 import os
 import time
+from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -294,7 +294,7 @@ def prescan_faces(path) -> int | None:
         if ext == ".stl":
             with open(p, "rb") as fh:
                 head = fh.read(84)
-            if len(head) == 84 and not head[:5].lower() == b"solid":
+            if len(head) == 84 and head[:5].lower() != b"solid":
                 n = int.from_bytes(head[80:84], "little")
                 if p.stat().st_size == 84 + 50 * n:
                     return n
@@ -306,8 +306,8 @@ def prescan_faces(path) -> int | None:
 def curate_mesh(path, options: CurateOptions) -> dict:
     """Curate one mesh file. Returns the row (see docs/curated-format.md) without id/source/
     sha256, which the caller adds. Raises :class:`Rejected` with a reason code."""
-    from .metrics import evaluate
     from .mesh import load_mesh
+    from .metrics import evaluate
     from .topology import edge_topology, uv_islands, uv_seam_mask
 
     o = options
@@ -369,14 +369,14 @@ def curate_mesh(path, options: CurateOptions) -> dict:
     Vn, centre, scale = normalise(V)
     stats = {
         "faces": m,
-        "vertices": int(len(V)),
+        "vertices": len(V),
         "faces_in": int(faces_in),
         "vertices_in": int(vertices_in),
         "islands": int(n_islands),
         "islands_in": int(islands_in),
         "components": _face_components(F, topo),
-        "seam_edges": int(len(seam_edges)),
-        "boundary_edges": int(len(boundary_edges)),
+        "seam_edges": len(seam_edges),
+        "boundary_edges": len(boundary_edges),
         "nonmanifold_edges": nonmanifold,
         "artist_distortion": _finite_or_none(s.distortion),
         "symmetric_dirichlet": _finite_or_none(s.symmetric_dirichlet),
@@ -438,8 +438,8 @@ def _die_with_parent():
         import signal
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except Exception:
-        pass
+    except (OSError, AttributeError):  # not Linux/glibc: the timeout still bounds a stall
+        return
 
 
 # ----------------------------------------------------------------------------------------------
@@ -633,11 +633,12 @@ def write_chunk(path: Path, rows: list[dict], meta: dict) -> None:
 
 def chunk_meta(path) -> dict:
     """The seamcraft metadata of a chunk file (members, rejections, shard, options)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     try:
         kv = pq.read_metadata(str(path)).metadata or {}
-    except Exception as exc:
+    except (OSError, pa.ArrowException) as exc:
         raise SeamcraftError(path, f"not a readable Parquet chunk ({exc})") from None
     if META_KEY not in kv:
         raise SeamcraftError(path, "not a seamcraft curated chunk (no seamcraft.curated metadata)")
@@ -707,25 +708,27 @@ def iter_curated(folder, batch_size: int = 32) -> Iterator[CuratedMesh]:
                     continue
                 seen.add(ids[i])
 
-                def part(k, shape):
-                    values, offsets = flat[k]
-                    return values[offsets[i] : offsets[i + 1]].reshape(shape)
-
                 yield CuratedMesh(
                     id=ids[i], source=sources[i],
-                    V=part("V", (-1, 3)), F=part("F", (-1, 3)),
-                    seam_edges=part("seam_edges", (-1, 2)), boundary_edges=part("boundary_edges", (-1, 2)),
-                    uv=part("uv", (-1, 3, 2)),
+                    V=_row(flat["V"], i, (-1, 3)), F=_row(flat["F"], i, (-1, 3)),
+                    seam_edges=_row(flat["seam_edges"], i, (-1, 2)),
+                    boundary_edges=_row(flat["boundary_edges"], i, (-1, 2)),
+                    uv=_row(flat["uv"], i, (-1, 3, 2)),
                     centre=np.asarray(centres[i], dtype=np.float64), scale=float(scales[i]),
                     stats=stats[i], sha256=shas[i],
                 )
 
 
+def _row(flat, i: int, shape) -> np.ndarray:
+    """Row i of a flattened list column, reshaped; a copy (writable, its own memory)."""
+    values, offsets = flat
+    return values[offsets[i] : offsets[i + 1]].reshape(shape).copy()
+
+
 def _flat(arr):
-    """(values, offsets) numpy views of a ListArray (copied once per batch, not per row)."""
-    offsets = arr.offsets.to_numpy()
-    values = arr.values.to_numpy(zero_copy_only=False)
-    return values, offsets - offsets[0] if len(offsets) else offsets
+    """(values, offsets) of a ListArray as numpy: row i is values[offsets[i]:offsets[i + 1]]
+    (``.values`` ignores a slice's offset and ``.offsets`` index into it, so they agree)."""
+    return arr.values.to_numpy(zero_copy_only=False), arr.offsets.to_numpy()
 
 
 def read_manifest(folder) -> dict:
@@ -1002,4 +1005,4 @@ def _warm_imports():
 def _now() -> str:
     import datetime as _dt
 
-    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")

@@ -200,7 +200,6 @@ def test_repair_never_splits_or_merges_corpus_islands(name, shapes):
     alien 85 -> 90, wine rack 509 -> 569, knight 432 -> 441): the surviving faces keep exactly
     their islands, and the seams between surviving faces are the file's."""
     from seamcrafter.mesh import load_mesh
-    from seamcrafter.topology import edge_topology
 
     mesh = load_mesh(CORPUS / name)
     Vr, Fr, uvr, rep = repair(mesh.V, mesh.F, mesh.uv)
