@@ -270,7 +270,8 @@ def prescan_faces(path) -> int | None:
     """A lower bound on the triangle count read without parsing the mesh, or None if unknown.
 
     OBJ: the number of ``f`` lines (polygons become >= 1 triangle each); PLY: the header's
-    ``element face N``; binary STL: the count in its header."""
+    ``element face N``; binary STL: the count in its header; GLB/glTF: the triangles of each
+    mesh some node uses, counted once (instances only add)."""
     p = Path(path)
     ext = p.suffix.lower()
     try:
@@ -291,6 +292,8 @@ def prescan_faces(path) -> int | None:
                     return int(parts[2])
                 if line.strip() == b"end_header":
                     break
+        if ext in (".glb", ".gltf"):
+            return _gltf_triangles(p)
         if ext == ".stl":
             with open(p, "rb") as fh:
                 head = fh.read(84)
@@ -298,9 +301,31 @@ def prescan_faces(path) -> int | None:
                 n = int.from_bytes(head[80:84], "little")
                 if p.stat().st_size == 84 + 50 * n:
                     return n
-    except (OSError, ValueError):
+    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
         return None
     return None
+
+
+def _gltf_triangles(p: Path) -> int | None:
+    """Triangles of the meshes a glTF's nodes use, from its JSON (no buffers read)."""
+    with open(p, "rb") as fh:
+        if p.suffix.lower() == ".glb":
+            head = fh.read(20)
+            if len(head) < 20 or head[:4] != b"glTF" or head[16:20] != b"JSON":
+                return None
+            doc = json.loads(fh.read(int.from_bytes(head[12:16], "little")))
+        else:
+            doc = json.loads(fh.read())
+    accessors = doc.get("accessors", [])
+    used = {n["mesh"] for n in doc.get("nodes", []) if "mesh" in n}
+    n = 0
+    for k in used:
+        for prim in doc["meshes"][k].get("primitives", []):
+            if prim.get("mode", 4) != 4:  # points, lines, strips and fans: leave them to the loader
+                continue
+            acc = prim["indices"] if "indices" in prim else prim["attributes"]["POSITION"]
+            n += int(accessors[acc]["count"]) // 3
+    return n
 
 
 def curate_mesh(path, options: CurateOptions) -> dict:
@@ -820,6 +845,12 @@ def rebuild_manifest(folder) -> dict:
     --rebuild-manifest -o DIR``) once all jobs are done if two finished at the same moment."""
     folder = Path(folder)
     manifest, rejected = _manifest(folder)
+    for p in [*folder.glob(f".{MANIFEST}.*.part"), *folder.glob(f".{REJECTED}.*.part")]:
+        try:  # a killed job's temp files; another job's write in flight is seconds old
+            if time.time() - p.stat().st_mtime > 600:
+                p.unlink()
+        except OSError:
+            pass
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["file", "reason", "detail", "sha256"])
@@ -878,7 +909,8 @@ def curate(inputs, out_dir, options: CurateOptions | None = None, shard_index: i
     expected = {c.name for c in chunks}
     prefix = shard_prefix(shard_index, num_shards)
     # leftovers of this shard: temp files of a killed run, chunks of an older input list
-    for p in out.glob(f".{prefix}*"):
+    part_name = _part_name(shard_index, num_shards)
+    for p in [*out.glob(f".{prefix}*"), *out.glob(f".{part_name}.*.part")]:
         p.unlink(missing_ok=True)
     for p in out.glob(f"{prefix}*.parquet"):
         if p.name not in expected:
@@ -887,7 +919,7 @@ def curate(inputs, out_dir, options: CurateOptions | None = None, shard_index: i
             "shard_index": shard_index, "num_shards": num_shards, "options": options.validation_dict(),
             "options_fingerprint": options.fingerprint(), "inputs": sum(len(c.members) for c in chunks),
             "chunks": [c.name for c in chunks], "started_at": _now(), "finished_at": None, "seconds": None}
-    atomic_write_all([(out / _part_name(shard_index, num_shards), json.dumps(part, indent=1).encode("utf-8"))])
+    atomic_write_all([(out / part_name, json.dumps(part, indent=1).encode("utf-8"))])
 
     todo = [c for c in chunks if not (out / c.name).exists()]
     result = CurateResult(manifest={}, shard_inputs=part["inputs"], chunks=len(chunks),
@@ -973,7 +1005,7 @@ def curate(inputs, out_dir, options: CurateOptions | None = None, shard_index: i
 
     result.seconds = time.perf_counter() - t0
     part.update(finished_at=_now(), seconds=round(result.seconds, 3), processed=result.processed)
-    atomic_write_all([(out / _part_name(shard_index, num_shards), json.dumps(part, indent=1).encode("utf-8"))])
+    atomic_write_all([(out / part_name, json.dumps(part, indent=1).encode("utf-8"))])
     result.manifest = rebuild_manifest(out)
     return result
 

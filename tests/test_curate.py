@@ -246,6 +246,9 @@ def test_bad_inputs_are_rejected_with_reasons_and_the_run_goes_on(cli, meshes, t
     shapes.write_obj(d / "soup.obj", Vs, Fs, np.tile([[0, 0], [1, 0], [0.5, 1]], (k, 1, 1)) + 0.0)
     V, F = shapes.grid(10)  # 200 faces
     shapes.write_obj(d / "big.obj", V, F, shapes.xy_uv(V, F))
+    from seamcrafter.mesh import Mesh, write_mesh
+
+    write_mesh(Mesh(V, F, shapes.xy_uv(V, F)), d / "big.glb")
     V, F = shapes.grid(1)  # 2 faces
     shapes.write_obj(d / "tiny.obj", V, F, shapes.xy_uv(V, F))
     V, F = shapes.grid(4)
@@ -258,13 +261,14 @@ def test_bad_inputs_are_rejected_with_reasons_and_the_run_goes_on(cli, meshes, t
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert reasons(out) == {"junk.obj": "unreadable", "empty.obj": "unreadable", "no_uv.obj": "no_uv",
-                            "soup.obj": "non_manifold", "big.obj": "too_many_faces", "tiny.obj": "too_few_faces",
+                            "soup.obj": "non_manifold", "big.obj": "too_many_faces", "big.glb": "too_many_faces",
+                            "tiny.obj": "too_few_faces",
                             "flat_uv.obj": "no_uv", "zero_uv.obj": "zero_area_uv"}
-    big = next(r for r in rejected_rows(out) if r["file"].endswith("big.obj"))
-    assert "not parsed" in big["detail"]  # rejected from the prescan, before loading
-    assert summary["counts"]["accepted"] == 3 and summary["counts"]["rejected"] == 8
+    for big in [r for r in rejected_rows(out) if "big." in r["file"]]:
+        assert big["detail"] == "at least 200 faces > max_faces 150 (not parsed)"  # prescan, before loading
+    assert summary["counts"]["accepted"] == 3 and summary["counts"]["rejected"] == 9
     assert summary["counts"]["rejected_by_reason"] == {"no_uv": 2, "non_manifold": 1, "too_few_faces": 1,
-                                                       "too_many_faces": 1, "unreadable": 2, "zero_area_uv": 1}
+                                                       "too_many_faces": 2, "unreadable": 2, "zero_area_uv": 1}
     assert {Path(m.source).name for m in iter_curated(out)} == {"cube.obj", "grid.obj", "tube.obj"}
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["schema_version"] == cur.SCHEMA_VERSION and manifest["complete"]
@@ -457,3 +461,19 @@ def test_bad_command_lines(cli, meshes, tmp_path):
     result = cli("curate", "-o", out, "--rebuild-manifest", "--json")
     assert result.exit_code == 0 and '"accepted": 3' in result.stdout
     assert_one_line(cli("curate", "-o", tmp_path / "nothing", "--rebuild-manifest"), 1, "no such curated folder")
+
+
+@pytest.mark.parametrize("ext", [".obj", ".ply", ".stl", ".glb", ".gltf", ".off"])
+def test_prescan_counts_faces_without_parsing(tmp_path, shapes, ext):
+    import trimesh
+
+    V, F = shapes.grid(10)  # 200 triangles
+    tm = trimesh.Trimesh(V, F, process=False)
+    p = tmp_path / f"m{ext}"
+    if ext == ".obj":
+        shapes.write_obj(p, V, F)
+    else:
+        tm.export(str(p))
+    expected = None if ext == ".off" else 200  # OFF: unknown until parsed (the loader's check)
+    assert cur.prescan_faces(p) == expected
+    assert cur.prescan_faces(tmp_path / "absent.obj") is None
