@@ -13,7 +13,7 @@ from .common import EXIT_USAGE, fail, handle_errors
 @click.option("--checkpoint", required=True, type=click.Path(),
               help="A checkpoint folder (RUN/ckpt-<step>) or a run folder (its latest checkpoint).")
 @click.option("--data", "inputs", required=True, multiple=True, type=click.Path(),
-              help="A curated folder (seamcraft curate), or mesh files / folders of meshes (repeatable).")
+              help="A TOKENS folder, a curated folder, or mesh files / folders of meshes (repeatable).")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
               help="CANDIDATES folder: <name>.c<j>.seams.json per mesh and candidate, index.jsonl.")
 @click.option("-k", "k", default=5, show_default=True, type=click.IntRange(1, 1000), help="Candidates per mesh.")
@@ -24,8 +24,8 @@ from .common import EXIT_USAGE, fail, handle_errors
               help="Nucleus sampling: draw from the smallest token set with this much probability.")
 @click.option("--max-tokens", default=None, type=click.IntRange(8, None), help="Longest sequence (default: the model's max_len).")
 @click.option("--split", type=click.Choice(["train", "val"]), default=None,
-              help="Only the curated meshes in this split of --tokens (e.g. held-out val meshes).")
-@click.option("--tokens", "tokens_dir", type=click.Path(), default=None, help="The TOKENS folder that defines --split.")
+              help="Only the meshes of this split (of a TOKENS --data, or of --tokens for a curated --data).")
+@click.option("--tokens", "tokens_dir", type=click.Path(), default=None, help="The TOKENS folder that defines --split for a curated --data.")
 @click.option("--limit", default=0, type=click.IntRange(0, None), help="At most this many meshes (0: all).")
 @click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print each index record as JSON.")
@@ -41,13 +41,13 @@ def sample_cmd(checkpoint, inputs, out_dir, k, seed, temperature, top_p, max_tok
 
     \b
     Examples:
-      seamcraft sample --checkpoint runs/small --data data/curated --split val --tokens data/tokens -o cands/
+      seamcraft sample --checkpoint runs/small --data data/tokens --split val -o cands/
       seamcraft sample --checkpoint runs/small/ckpt-2000 --data chair.obj -k 8 --temperature 0.8 -o cands/
     """
-    from seamcrafter.sample import SampleOptions, sample_to_folder
+    from seamcrafter.sample import SampleOptions, is_tokens_folder, sample_to_folder
 
-    if split is not None and tokens_dir is None:
-        fail("--split needs --tokens TOKENS (the folder that defines the split)", EXIT_USAGE)
+    if split is not None and tokens_dir is None and not (len(inputs) == 1 and is_tokens_folder(inputs[0])):
+        fail("--split needs a TOKENS folder as --data, or --tokens TOKENS for a curated --data", EXIT_USAGE)
     opts = SampleOptions(k=k, seed=seed, temperature=temperature, top_p=top_p, max_tokens=max_tokens, device=device)
 
     def report(rec):

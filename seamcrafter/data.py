@@ -47,8 +47,11 @@ class Example:
     F: np.ndarray
 
 
-def load_split(tokens_dir, split: str) -> list[Example]:
-    """The rows of ``split`` in a TOKENS folder, in the folder's deterministic order."""
+def load_split(tokens_dir, split: str, required: bool = True) -> list[Example]:
+    """The rows of ``split`` in a TOKENS folder, in the folder's deterministic order.
+
+    An empty split raises DataError when ``required`` (training needs a train split; a missing
+    val split only means no validation loss)."""
     from pathlib import Path
 
     from .tokenizer import iter_tokens
@@ -58,12 +61,9 @@ def load_split(tokens_dir, split: str) -> list[Example]:
         raise DataError(tokens_dir, "no such TOKENS folder (make one with seamcraft tokenize)")
     if not p.is_dir():
         raise DataError(tokens_dir, "is a file, not a TOKENS folder")
-    out = []
-    for row in iter_tokens(p):
-        if row.split == split:
-            out.append(Example(row.id, np.asarray(row.tokens, dtype=np.int64), np.asarray(row.V, dtype=np.float64),
-                               np.asarray(row.F, dtype=np.int64)))
-    if not out:
+    out = [Example(row.id, np.asarray(row.tokens, dtype=np.int64), np.asarray(row.V, dtype=np.float64),
+                   np.asarray(row.F, dtype=np.int64)) for row in iter_tokens(p, split=split)]
+    if required and not out:
         raise DataError(tokens_dir, f"holds no '{split}' rows")
     return out
 

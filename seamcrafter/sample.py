@@ -182,57 +182,81 @@ class _Item:
 
 def is_curated_folder(path) -> bool:
     p = Path(path)
-    return p.is_dir() and ((p / "manifest.json").exists() or any(p.glob("*.parquet")))
+    return p.is_dir() and not is_tokens_folder(p) and ((p / "manifest.json").exists() or any(p.glob("*.parquet")))
+
+
+def is_tokens_folder(path) -> bool:
+    p = Path(path) / "manifest.json"
+    if not p.is_file():
+        return False
+    try:
+        return json.loads(p.read_text(encoding="utf-8")).get("format") == "seamcraft-tokens"
+    except (OSError, ValueError):
+        return False
 
 
 def _ids_of_split(tokens_dir, split: str) -> set[str]:
     from .tokenizer import iter_tokens
 
-    return {row.id for row in iter_tokens(tokens_dir) if row.split == split}
+    return {row.id for row in iter_tokens(tokens_dir, split=split, with_mesh=False)}
 
 
-def iter_inputs(data, out_dir, split_ids: set | None = None, limit: int = 0):
-    """Items to sample: the meshes of a curated folder (``split_ids``: only those ids), or mesh
-    files / folders of meshes. A curated mesh whose source file is gone is written into
-    ``out_dir`` (de-normalised) so its seams files have a mesh to belong to."""
+def _normalised_item(mid, source, Vn, F, centre, scale, uv, out_dir) -> _Item:
+    """An item for a mesh stored normalised (curated or tokens row): the seams go onto the source
+    file as load_mesh reads it; if that file is gone, onto a de-normalised copy written into
+    ``out_dir`` (so the seams files still have a mesh to belong to)."""
+    src = Path(source)
+    mesh = None
+    if src.is_file():
+        try:
+            mesh = load_mesh(src)
+        except SeamcraftError:
+            mesh = None
+    if mesh is None:
+        from .mesh import write_mesh
+
+        src = Path(out_dir) / f"{src.stem}-{mid}.obj"
+        V = np.asarray(Vn, dtype=np.float64) * scale + np.asarray(centre, dtype=np.float64)
+        mesh = Mesh(V=V, F=np.asarray(F, dtype=np.int64), uv=None if uv is None else np.asarray(uv, dtype=np.float64),
+                    source=str(src))
+        write_mesh(mesh, src)
+    return _Item(src.stem, mesh, str(src), mid, np.asarray(Vn, dtype=np.float64), np.asarray(F, dtype=np.int64),
+                 np.asarray(centre, dtype=np.float64), float(scale))
+
+
+def iter_inputs(data, out_dir, split: str | None = None, split_ids: set | None = None, limit: int = 0):
+    """Items to sample, from one of:
+
+    - a TOKENS folder (``split``: only that split's rows) -- the model sees exactly what it was
+      trained or validated on;
+    - a curated folder (``split_ids``: only those ids);
+    - mesh files / folders of meshes, normalised as curate does.
+    """
     from .jobs import find_meshes
 
     data = list(data) if isinstance(data, (list, tuple)) else [data]
-    count = 0
+
+    def capped(items):
+        for count, item in enumerate(items, 1):
+            yield item
+            if limit and count >= limit:
+                return
+
+    if len(data) == 1 and is_tokens_folder(data[0]):
+        from .tokenizer import iter_tokens
+
+        rows = iter_tokens(data[0], split=split)
+        yield from capped(_normalised_item(r.id, r.source, r.V, r.F, r.centre, r.scale, None, out_dir) for r in rows)
+        return
     if len(data) == 1 and is_curated_folder(data[0]):
         from .curate import iter_curated
 
-        for m in iter_curated(data[0]):
-            if split_ids is not None and m.id not in split_ids:
-                continue
-            src = Path(m.source)
-            V = np.asarray(m.V, dtype=np.float64) * m.scale + m.centre
-            mesh = None
-            if src.is_file():
-                try:
-                    mesh = load_mesh(src)
-                except SeamcraftError:
-                    mesh = None
-            if mesh is None:
-                from .mesh import write_mesh
-
-                path = Path(out_dir) / f"{src.stem}-{m.id}.obj"
-                mesh = Mesh(V=V, F=np.asarray(m.F, dtype=np.int64), uv=np.asarray(m.uv, dtype=np.float64), source=str(path))
-                write_mesh(mesh, path)
-                src = path
-            yield _Item(src.stem, mesh, str(src), m.id, np.asarray(m.V, dtype=np.float64), np.asarray(m.F, dtype=np.int64),
-                        m.centre, m.scale)
-            count += 1
-            if limit and count >= limit:
-                return
+        rows = (m for m in iter_curated(data[0]) if split_ids is None or m.id in split_ids)
+        yield from capped(_normalised_item(m.id, m.source, m.V, m.F, m.centre, m.scale, m.uv, out_dir) for m in rows)
         return
-    if split_ids is not None:
-        raise SeamcraftError(data[0], "--split needs a curated folder as --data")
-    for p in find_meshes(data):
-        yield _Item(p.stem, load_mesh(p), str(p))
-        count += 1
-        if limit and count >= limit:
-            return
+    if split is not None or split_ids is not None:
+        raise SeamcraftError(data[0], "--split needs a TOKENS or curated folder as --data")
+    yield from capped(_Item(p.stem, load_mesh(p), str(p)) for p in find_meshes(data))
 
 
 def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=None, split: str | None = None,
@@ -245,14 +269,15 @@ def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=
     ensure_writable(out / "index.jsonl")
     sampler = get_sampler(checkpoint, opts.device)
     split_ids = None
-    if split is not None:
+    one = data if not isinstance(data, (list, tuple)) else (data[0] if len(data) == 1 else None)
+    if split is not None and not (one is not None and is_tokens_folder(one)):
         if tokens_dir is None:
-            raise SeamcraftError(None, "--split needs --tokens TOKENS (the folder that defines the split)")
+            raise SeamcraftError(None, "--split with a curated --data needs --tokens TOKENS (the folder that defines the split)")
         split_ids = _ids_of_split(tokens_dir, split)
     records, names = [], {}
     tokens_total, model_seconds = 0, 0.0
     t0 = time.perf_counter()
-    for item in iter_inputs(data, out, split_ids, limit):
+    for item in iter_inputs(data, out, split, split_ids, limit):
         name = item.name if item.name not in names else f"{item.name}-{item.id or len(names)}"
         names[name] = True
         cands = candidates_for_mesh(sampler, item.mesh, opts, item.Vn, item.F, item.centre, item.scale)

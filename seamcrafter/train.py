@@ -383,7 +383,7 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
     vocab = Vocab(bins=_vocab_bins(cfg))
     max_len = model_max_len(cfg.model)
     train_ds = SeamDataset(load_split(tokens_dir, "train"), vocab, cfg.data, max_len, seed=t.seed, train=True)
-    val_ds = SeamDataset(load_split(tokens_dir, "val"), vocab, cfg.data, max_len, seed=t.seed, train=False)
+    val_ds = SeamDataset(load_split(tokens_dir, "val", required=False), vocab, cfg.data, max_len, seed=t.seed, train=False)
 
     torch.manual_seed(t.seed)  # identical initial weights on every rank
     model = SeamCrafter(cfg.model).to(dist.device)
@@ -415,6 +415,8 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
                                          num_workers=cfg.data.num_workers, pin_memory=dist.device.type == "cuda")
     stream = iter(loader)
     n_params = sum(p.numel() for p in raw_model.parameters())
+    if not len(val_ds):
+        report({"event": f"{tokens_dir} has no val split: no validation loss"})
     report({"event": "start", "step": step, "stop": stop, "max_steps": t.max_steps, "params": n_params,
             "train_meshes": len(train_ds), "val_meshes": len(val_ds), "world": dist.world, "device": str(dist.device)})
 
@@ -449,14 +451,14 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
 
         do_eval = (t.eval_interval > 0 and step % t.eval_interval == 0) or step == stop
         do_log = step % t.log_interval == 0 or do_eval or step == stop
-        if do_eval:
+        if do_eval and len(val_ds):
             val_loss = evaluate_loss(model, val_ds, cfg, dist, vocab.pad)
         if do_log:
             elapsed = time.perf_counter() - window_t0
             loss_sum, tok_sum = _reduce_sum(dist, [sum(window_losses), float(window_tokens)])
             rec = {"step": step, "loss": loss_sum / (len(window_losses) * dist.world), "lr": lr,
                    "tokens_per_s": tok_sum / max(elapsed, 1e-9), "time": time.time()}
-            if do_eval:
+            if do_eval and len(val_ds):
                 rec["val_loss"] = val_loss
             if dist.main:
                 with open(run / "metrics.jsonl", "a", encoding="utf-8") as fh:
