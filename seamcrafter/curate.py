@@ -166,7 +166,8 @@ def repair(V: np.ndarray, F: np.ndarray, uv: np.ndarray | None):
        sheet on the same triangle) -- except in an island that dropping them would split
        (a zero-area sliver can be the only UV-continuous link between two halves of an island:
        on the corpus, dropping every one turns homedecor_wine_rack's 509 islands into 569).
-       Those islands keep their faces (``kept_faces``). An edge a dropped face shared with a
+       In such an island, candidates are dropped one by one (face order) only while it stays
+       in one piece; the others stay (``kept_faces``). An edge a dropped face shared with a
        surviving one becomes open boundary;
     4. drop unreferenced vertices.
 
@@ -223,7 +224,8 @@ def repair(V: np.ndarray, F: np.ndarray, uv: np.ndarray | None):
         pairs = np.unique(np.stack([sub[has], lab1[has]], axis=1), axis=0)
         split = np.flatnonzero(np.bincount(pairs[:, 0], minlength=int(lab0.max()) + 1) > 1)
         restore = np.zeros(m, dtype=bool)
-        restore[base] = np.isin(lab0, split) & candidate[base]
+        for x in split.tolist():
+            restore[_needed(F, uv, base[lab0 == x], candidate)] = True
         rep.kept_faces = int(restore.sum())
         candidate &= ~restore
     rep.duplicate_faces = int((exact | (candidate & dup_set)).sum())
@@ -239,6 +241,26 @@ def repair(V: np.ndarray, F: np.ndarray, uv: np.ndarray | None):
         new_id = np.cumsum(used) - 1
         V, F = V[used], new_id[F]
     return V, F, uv, rep
+
+
+_GREEDY_LIMIT = 256  # candidates in one island beyond which all of them simply stay
+
+
+def _needed(F, uv, faces: np.ndarray, candidate: np.ndarray) -> np.ndarray:
+    """The candidate faces of one island (``faces``, indices into F) that keep it in one piece:
+    greedily, in face order, each candidate is dropped if the island stays connected without it."""
+    from .topology import uv_islands
+
+    cand = np.flatnonzero(candidate[faces])
+    if len(cand) > _GREEDY_LIMIT:
+        return faces[cand]
+    present = np.ones(len(faces), dtype=bool)
+    for j in cand.tolist():
+        present[j] = False
+        sub = faces[present]
+        if uv_islands(F[sub], uv[sub])[0] != 1:
+            present[j] = True
+    return faces[present & candidate[faces]]
 
 
 # ----------------------------------------------------------------------------------------------

@@ -477,3 +477,35 @@ def test_prescan_counts_faces_without_parsing(tmp_path, shapes, ext):
     expected = None if ext == ".off" else 200  # OFF: unknown until parsed (the loader's check)
     assert cur.prescan_faces(p) == expected
     assert cur.prescan_faces(tmp_path / "absent.obj") is None
+
+
+def test_a_degenerate_face_bridging_an_island_stays_and_a_loose_one_goes(shapes):
+    """Squares A = [0,1]^2 and B = [1,2]x[1,2] meet at one vertex; the zero-area face D along
+    x = 1 glues them into one UV island through its edges. A second zero-area face E along y = 0
+    hangs off A alone. Dropping D would split the island: D stays; E goes."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 1, 0], [2, 2, 0], [1, 2, 0], [2, 0, 0]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3], [2, 4, 5], [2, 5, 6],  # A, B
+                  [1, 6, 2],  # D: (1,0) (1,2) (1,1), collinear
+                  [1, 0, 7]])  # E: (1,0) (0,0) (2,0), collinear
+    uv = V[:, :2][F]
+    assert uv_islands(F, uv)[0] == 1
+    Vr, Fr, uvr, rep = repair(V, F, uv)
+    assert (rep.degenerate_faces, rep.kept_faces, rep.unreferenced_vertices) == (1, 1, 1)
+    assert rep.face_index.tolist() == [0, 1, 2, 3, 4]
+    assert uv_islands(Fr, uvr)[0] == 1
+    # without the bridge the squares are two islands: what repair must not do
+    assert uv_islands(F[:4], uv[:4])[0] == 2
+
+
+def test_a_duplicate_sheet_with_its_own_uvs_goes_whole(shapes):
+    """A copy of a cube face mapped to its own UV square (a second island on the same
+    triangle): dropped, and with it that island; the cube's island is untouched."""
+    V, F, names = shapes.cube()
+    uv = shapes.cube_cross_net(V, F, names)
+    F2 = np.vstack([F, F[0][[0, 2, 1]]])  # the copy, wound the other way (a back face)
+    uv2 = np.concatenate([uv, [[[10, 10], [11, 11], [11, 10]]]])
+    assert uv_islands(F2, uv2)[0] == 2
+    Vr, Fr, uvr, rep = repair(V, F2, uv2)
+    assert (rep.duplicate_faces, rep.kept_faces, len(Fr)) == (1, 0, 12)
+    np.testing.assert_array_equal(uvr, uv)
+    assert uv_islands(Fr, uvr)[0] == 1
