@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from seamcrafter.hourglass import DecoderConfig, Shorten
-from seamcrafter.model import ModelConfig, SeamCrafter, SeamGrammar, loss
+from seamcrafter.model import ModelConfig, SeamCrafter, SeamGrammar, loss, sample_next
 from seamcrafter.vecset import EncoderConfig, farthest_point_sample
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -275,6 +275,32 @@ def test_generation_is_seeded():
     a, b, c = run(3), run(3), run(4)
     assert np.array_equal(a[0], b[0])
     assert not np.array_equal(a[0], c[0])
+
+
+def test_sample_next_nucleus_and_greedy():
+    logits = torch.tensor([[0.5, 0.3, 0.15, 0.05]]).log().repeat(4000, 1)
+    assert sample_next(logits[:3], 0.0, 1.0).tolist() == [0, 0, 0]
+    got = sample_next(logits, 1.0, 0.7, torch.Generator().manual_seed(0))
+    # top_p 0.7 keeps {0: 0.5, 1: 0.3} (0.5 < 0.7, then 0.8 >= 0.7), renormalised to 5/8, 3/8
+    assert set(got.tolist()) == {0, 1}
+    assert abs((got == 0).float().mean().item() - 5 / 8) < 0.03
+    # a forbidden (-inf) token is never drawn, at any temperature
+    masked = logits.clone()
+    masked[:, 0] = float("-inf")
+    assert 0 not in sample_next(masked, 2.0, 1.0, torch.Generator().manual_seed(1)).tolist()
+
+
+def test_generate_respects_min_segments_and_limits():
+    torch.manual_seed(0)
+    m = SeamCrafter(tiny()).eval()
+    g, t = clouds(1)
+    seqs = m.generate(g, t, max_tokens=14, min_segments=2, num_samples=4,
+                      generator=torch.Generator().manual_seed(0))
+    assert all(len(s) == 14 for s in seqs)  # exactly 2 segments: at least 2, and no room for 3
+    with pytest.raises(ValueError, match="max_len"):
+        m.generate(g, t, max_tokens=m.cfg.decoder.max_len + 1)
+    with pytest.raises(ValueError, match="no room"):
+        m.generate(g, t, max_tokens=10, min_segments=2)
 
 
 def drive(grammar, tokens):
