@@ -34,8 +34,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from seamcrafter import __version__  # noqa: E402
-from seamcrafter.tokenizer import (  # noqa: E402
+from seamcrafter import __version__
+from seamcrafter.tokenizer import (
     SequenceTooLong,
     TokenizerConfig,
     edge_recall_precision,
@@ -43,7 +43,13 @@ from seamcrafter.tokenizer import (  # noqa: E402
     tokenize_mesh,
     tokens_to_seam_edges,
 )
-from seamcrafter.topology import edge_lookup, edge_topology, face_components, uv_islands, uv_seam_edges  # noqa: E402
+from seamcrafter.topology import (
+    edge_lookup,
+    edge_topology,
+    face_components,
+    uv_islands,
+    uv_seam_edges,
+)
 
 CORPUS = Path(__file__).resolve().parents[2] / "shared" / "corpus"
 
@@ -75,7 +81,7 @@ def measure(item, cfg: TokenizerConfig) -> dict:
     name, V, F, seams, uv_isl = item
     F = np.asarray(F, dtype=np.int64)
     topo = edge_topology(F)
-    row = {"mesh": name, "faces": int(len(F)), "seam_edges": int(len(seams)), "uv_islands": int(uv_isl)}
+    row = {"mesh": name, "faces": len(F), "seam_edges": len(seams), "uv_islands": int(uv_isl)}
     t = time.perf_counter()
     try:
         tokens, info = tokenize_mesh(V, F, seams, cfg, topo=topo)
@@ -87,7 +93,7 @@ def measure(item, cfg: TokenizerConfig) -> dict:
     recall, precision = edge_recall_precision(got, seams)
     art = islands_cut_along(F, topo, seams)
     rec = islands_cut_along(F, topo, got)
-    row.update(tokens=int(len(tokens)), segments=info.n_segments, chains=info.n_chains, tolerance=info.tolerance,
+    row.update(tokens=len(tokens), segments=info.n_segments, chains=info.n_chains, tolerance=info.tolerance,
                lost_vertices=info.lost_vertices,
                moved_vertices=info.moved_vertices, inexact_segments=info.inexact_segments, recall=recall,
                precision=precision, islands_artist_cut=art, islands_recovered=rec, islands_match=art == rec,

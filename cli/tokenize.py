@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from seamcrafter.tokenizer import REJECT_REASONS, TokenizeReporter, TokenizerConfig
+from seamcrafter.tokenizer import REJECT_REASONS, TokenizerConfig, TokenizeReporter
 
 from .common import EXIT_USAGE, fail, handle_errors
 
@@ -95,7 +95,14 @@ def _decode(input_path, out, mesh_path, split, onto, bins, as_json):
     from seamcrafter.io_util import ensure_writable
     from seamcrafter.mesh import load_mesh
     from seamcrafter.seams import write_seams
-    from seamcrafter.tokenizer import TokenError, Vocab, check_tokens, decode_tokens_folder, read_token_file, seams_from_tokens
+    from seamcrafter.tokenizer import (
+        TokenError,
+        Vocab,
+        check_tokens,
+        decode_tokens_folder,
+        read_token_file,
+        seams_from_tokens,
+    )
 
     if Path(input_path).is_dir():
         if mesh_path:
@@ -121,7 +128,7 @@ def _decode(input_path, out, mesh_path, split, onto, bins, as_json):
     mesh = load_mesh(mesh_path)
     seams = seams_from_tokens(mesh, tokens, Vocab(bins), tokens_file=str(input_path))
     write_seams(out, seams)
-    summary = {"output": str(out), "segments": int(len(seams.segments)), "edges": int(len(seams.edges))}
+    summary = {"output": str(out), "segments": len(seams.segments), "edges": len(seams.edges)}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     click.echo(f"{summary['segments']} segments -> {summary['edges']} seam edges: {out}", err=True)
@@ -158,7 +165,14 @@ class _ProgressReporter(TokenizeReporter):
 
     def start(self, total):
         from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self.prog = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                              TimeRemainingColumn(), TextColumn("{task.description}"), transient=True,

@@ -151,9 +151,9 @@ def check_tokens(tokens, vocab: Vocab = Vocab()) -> np.ndarray:
     t = np.asarray(tokens)
     if t.ndim != 1:
         raise TokenError(None, f"token sequence must be 1-D, got shape {t.shape}")
-    if t.size and not np.issubdtype(t.dtype, np.integer):
-        if not np.issubdtype(t.dtype, np.floating) or not np.isfinite(t).all() or (t != np.round(t)).any():
-            raise TokenError(None, "tokens must be integers")
+    if t.size and not np.issubdtype(t.dtype, np.integer) and (
+            not np.issubdtype(t.dtype, np.floating) or not np.isfinite(t).all() or (t != np.round(t)).any()):
+        raise TokenError(None, "tokens must be integers")
     t = t.astype(np.int64)
     if len(t) < 2:
         raise TokenError(None, f"token sequence too short ({len(t)} tokens; at least BOS, EOS)")
@@ -306,7 +306,7 @@ class TokenizerConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TokenizerConfig":
+    def from_dict(cls, d: dict) -> TokenizerConfig:
         known = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
         return cls(**known)
 
@@ -544,7 +544,7 @@ def tokenize_mesh(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, cfg: Tok
     topo = topo or edge_topology(F)
     E = np.unique(np.sort(np.asarray(seam_edges, dtype=np.int64).reshape(-1, 2), axis=1), axis=0)
     E = E[E[:, 0] != E[:, 1]]
-    info = TokenizeInfo(n_seam_edges=int(len(E)))
+    info = TokenizeInfo(n_seam_edges=len(E))
     chains = seam_chains(V, E, cfg.bins)
     info.n_chains = len(chains)
     proj = _Projector(V, F, cfg.bins, topo=topo)
@@ -565,7 +565,7 @@ def tokenize_mesh(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, cfg: Tok
         raise SequenceTooLong(None, f"{(len(tokens) - 2) // 6} segments = {len(tokens)} tokens at tolerance "
                                     f"{cfg.tolerances()[-1]:g}, over max_tokens {cfg.max_tokens}")
     info.n_segments = (len(tokens) - 2) // 6
-    info.n_tokens = int(len(tokens))
+    info.n_tokens = len(tokens)
     if verify:
         got = tokens_to_seam_edges(V, F, tokens, vocab, topo=topo)
         info.recall, info.precision = edge_recall_precision(got, E)
@@ -675,7 +675,7 @@ def _chunk_meta(path) -> dict:
 
     try:
         kv = pq.read_metadata(str(path)).metadata or {}
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 -- pyarrow raises several types on a damaged file
         raise TokenError(path, f"not a readable Parquet file ({str(exc).splitlines()[0][:200]})") from None
     if TOKENS_META_KEY not in kv:
         raise TokenError(path, "not a seamcraft tokens shard (no seamcraft.tokens metadata)")
@@ -759,18 +759,21 @@ def iter_tokens(folder, split: str | None = None, with_mesh: bool = True, batch_
                 if split is not None and splits[i] != split:
                     continue
 
-                def part(k, shape, dtype):
-                    if k not in flat:
-                        return np.zeros((0,) + shape[1:], dtype=dtype)
-                    values, offsets = flat[k]
-                    return values[offsets[i]:offsets[i + 1]].reshape(shape)
-
                 yield TokenRow(id=ids[i], source=sources[i], split=splits[i],
-                               tokens=part("tokens", (-1,), np.int32),
-                               V=part("V", (-1, 3), np.float32), F=part("F", (-1, 3), np.int32),
-                               n_segments=int(nseg[i]), seam_edges=part("seam_edges", (-1, 2), np.int32),
+                               tokens=_row_part(flat, "tokens", i, (-1,), np.int32),
+                               V=_row_part(flat, "V", i, (-1, 3), np.float32),
+                               F=_row_part(flat, "F", i, (-1, 3), np.int32),
+                               n_segments=int(nseg[i]), seam_edges=_row_part(flat, "seam_edges", i, (-1, 2), np.int32),
                                centre=np.asarray(centres[i], dtype=np.float64), scale=float(scales[i]),
                                info=infos[i])
+
+
+def _row_part(flat: dict, key: str, i: int, shape, dtype) -> np.ndarray:
+    """Row i of a flattened list column, reshaped, as a writable copy (empty if not read)."""
+    if key not in flat:
+        return np.zeros((0,) + tuple(shape[1:]), dtype=dtype)
+    values, offsets = flat[key]
+    return values[offsets[i]:offsets[i + 1]].reshape(shape).copy()
 
 
 def _flat(arr):
@@ -786,7 +789,7 @@ def _tokenize_one(V, F, seam_edges, cfg: TokenizerConfig):
         return ("ok", tokens, info.to_dict())
     except SequenceTooLong as err:
         return ("rejected", "too_long", err.problem)
-    except Exception as err:  # a bug on one mesh must not lose the others: recorded, counted
+    except Exception as err:  # noqa: BLE001 -- a bug on one mesh must not lose the others: recorded, counted
         return ("rejected", "internal_error", f"{type(err).__name__}: {err}"[:300])
 
 
@@ -1071,7 +1074,7 @@ def decode_tokens_folder(folder, out_dir, split: str | None = None, onto: str = 
         name = f"{Path(row.source).stem}-{row.id}.seams.json"
         write_seams(out / name, seams)
         records.append({"id": row.id, "source": row.source, "split": row.split, "file": name, "onto": used,
-                        "segments": int(len(seams.segments)), "edges": int(len(seams.edges))})
+                        "segments": len(seams.segments), "edges": len(seams.edges)})
         reporter.advance(row.source, used)
     atomic_write_text(out / "index.jsonl", "".join(json.dumps(r) + "\n" for r in records))
     return records

@@ -6,6 +6,7 @@ mesh must give back the seam edges (exactly on hand-built grids, >= 0.9 recall/p
 corpus meshes). Token shards and the CLI are tested at the end.
 """
 
+import itertools
 import json
 import os
 from pathlib import Path
@@ -42,7 +43,7 @@ def grid_mesh(shapes, n=8):
     """The n x n-cell planar grid normalised into [-1, 1]^2 x {0}: vertex (i, j) at
     ((i - n/2) / (n/2), (j - n/2) / (n/2), 0), id j * (n + 1) + i."""
     V, F = shapes.grid(n)
-    Vn, centre, scale = normalise_vertices(V)
+    Vn, _, _ = normalise_vertices(V)
     return Vn, F
 
 
@@ -53,7 +54,7 @@ def vid(i, j, n=8):
 def path_edges(points, n=8):
     """Grid edges along a polyline of grid points (axis-aligned steps only)."""
     out = []
-    for (i0, j0), (i1, j1) in zip(points[:-1], points[1:]):
+    for (i0, j0), (i1, j1) in itertools.pairwise(points):
         steps = max(abs(i1 - i0), abs(j1 - j0))
         di, dj = np.sign(i1 - i0), np.sign(j1 - j0)
         for s in range(steps):
@@ -183,7 +184,7 @@ def test_decode_rejects_malformed_sequences_saying_why(tokens, says):
 
 
 def test_chains_split_at_junctions_and_ends(shapes):
-    V, F = grid_mesh(shapes)
+    V, _ = grid_mesh(shapes)
     # a T: a horizontal line (0,4)-(8,4) and a stem (4,4)-(4,0): one junction at (4,4)
     E = np.concatenate([path_edges([(0, 4), (8, 4)]), path_edges([(4, 4), (4, 0)])])
     chains = seam_chains(V, E)
@@ -197,7 +198,7 @@ def test_chains_split_at_junctions_and_ends(shapes):
 
 
 def test_closed_loop_opens_at_its_lowest_vertex(shapes):
-    V, F = grid_mesh(shapes)
+    V, _ = grid_mesh(shapes)
     E = path_edges([(2, 3), (6, 3), (6, 6), (2, 6), (2, 3)])
     rng = np.random.default_rng(0)
     for _ in range(3):
@@ -363,6 +364,7 @@ def curated(tmp_path_factory):
     """A curated folder of three hand-built meshes: the L grid, the cube's cross net (7 seams
     meeting at junctions), and a cylinder cut along one line."""
     import conftest as c
+
     from seamcrafter.curate import curate
 
     shapes = SimpleNamespace(**{k: getattr(c, k) for k in ("grid", "xy_uv", "cube", "cube_cross_net", "cylinder", "write_obj")})
