@@ -489,7 +489,7 @@ def test_a_degenerate_face_bridging_an_island_stays_and_a_loose_one_goes(shapes)
                   [1, 0, 7]])  # E: (1,0) (0,0) (2,0), collinear
     uv = V[:, :2][F]
     assert uv_islands(F, uv)[0] == 1
-    Vr, Fr, uvr, rep = repair(V, F, uv)
+    _, Fr, uvr, rep = repair(V, F, uv)
     assert (rep.degenerate_faces, rep.kept_faces, rep.unreferenced_vertices) == (1, 1, 1)
     assert rep.face_index.tolist() == [0, 1, 2, 3, 4]
     assert uv_islands(Fr, uvr)[0] == 1
@@ -505,7 +505,7 @@ def test_a_duplicate_sheet_with_its_own_uvs_goes_whole(shapes):
     F2 = np.vstack([F, F[0][[0, 2, 1]]])  # the copy, wound the other way (a back face)
     uv2 = np.concatenate([uv, [[[10, 10], [11, 11], [11, 10]]]])
     assert uv_islands(F2, uv2)[0] == 2
-    Vr, Fr, uvr, rep = repair(V, F2, uv2)
+    _, Fr, uvr, rep = repair(V, F2, uv2)
     assert (rep.duplicate_faces, rep.kept_faces, len(Fr)) == (1, 0, 12)
     np.testing.assert_array_equal(uvr, uv)
     assert uv_islands(Fr, uvr)[0] == 1
