@@ -782,6 +782,15 @@ def _flat(arr):
     return values, (offsets - offsets[0]) if len(offsets) else offsets
 
 
+def _content_hash(m) -> str:
+    """Hash of what a curated row contributes to its token row."""
+    h = hashlib.sha256()
+    for a in (m.V, m.F, m.seam_edges, np.asarray(m.centre, dtype=np.float64), np.float64(m.scale)):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(str(m.source).encode())
+    return h.hexdigest()[:16]
+
+
 def _tokenize_one(V, F, seam_edges, cfg: TokenizerConfig):
     """Worker body: ('ok', tokens, info dict) or ('rejected', reason, detail)."""
     try:
@@ -857,7 +866,9 @@ def tokenize_curated(curated, out_dir, cfg: TokenizerConfig | None = None, val_f
             members = list(islice(meshes, chunk_size))
             if not members:
                 break
-            h = hashlib.sha256(json.dumps([fp, [m.id for m in members]]).encode()).hexdigest()[:8]
+            # named after the settings and the members' content (not just ids): a re-curated
+            # folder with changed rows recomputes exactly the chunks whose rows changed
+            h = hashlib.sha256(json.dumps([fp, [[m.id, _content_hash(m)] for m in members]]).encode()).hexdigest()[:8]
             name = f"{CHUNK_PREFIX}{c:05d}-{h}.parquet"
             expected.add(name)
             if (out / name).exists():

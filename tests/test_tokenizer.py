@@ -560,3 +560,30 @@ def test_a_folder_holds_one_setting(cli, curated, tmp_path):
     assert cli("tokenize", curated.dir, "-o", out).exit_code == 0
     line = _one_line_error(cli("tokenize", curated.dir, "-o", out, "--bins", "512"), "tokens")
     assert "other settings" in line
+
+
+def test_a_recurated_row_is_retokenised(cli, curated, tmp_path):
+    """Chunk names hash the rows' content: changed curated rows under the same ids are redone."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cur = tmp_path / "curated"
+    shutil.copytree(curated.dir, cur)
+    out = tmp_path / "tokens"
+    assert cli("tokenize", cur, "-o", out, "--chunk-size", "1").exit_code == 0
+    before = _contents(out)
+    # move every vertex of one curated row a little (same id, same seams)
+    part = min(cur.glob("part-*.parquet"))
+    t = pq.read_table(part)
+    i = t.schema.get_field_index("V")
+    V = t.column("V").combine_chunks()
+    shifted = pa.ListArray.from_arrays(V.offsets, pa.array(V.values.to_numpy() * np.float32(0.5), type=pa.float32()))
+    pq.write_table(t.set_column(i, t.schema.field("V"), shifted), part)
+    again = cli("tokenize", cur, "-o", out, "--chunk-size", "1", "--json")
+    assert again.exit_code == 0, again.output
+    assert json.loads(again.stdout)["run"]["chunks_written"] >= 1
+    after = _contents(out)
+    assert after.keys() == before.keys() and after != before
+    assert len(list(out.glob("tokens-*.parquet"))) == 3
