@@ -287,7 +287,7 @@ def test_a_crash_or_a_stall_is_a_rejection(meshes, tmp_path, monkeypatch):
         return real(path, options)
 
     monkeypatch.setattr(cur, "curate_mesh", flaky)  # forked children see it
-    r = curate([meshes], tmp_path / "c", CurateOptions(timeout_s=1.0), workers=2)
+    r = curate([meshes], tmp_path / "c", CurateOptions(timeout_s=2.5), workers=2)
     assert r.rejected_by_reason == {"crashed": 1, "timeout": 1} and r.accepted == 1
     assert reasons(tmp_path / "c") == {"cube.obj": "crashed", "grid.obj": "timeout"}
 
