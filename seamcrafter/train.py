@@ -412,7 +412,10 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
         _truncate_metrics(run / "metrics.jsonl", step)
     sampler = EpochBatches(len(train_ds), t.batch_size, seed=t.seed, rank=dist.rank, world=dist.world, start=batches)
     loader = torch.utils.data.DataLoader(train_ds, batch_sampler=sampler, collate_fn=lambda it: collate(it, vocab.pad),
-                                         num_workers=cfg.data.num_workers, pin_memory=dist.device.type == "cuda")
+                                         num_workers=cfg.data.num_workers, pin_memory=dist.device.type == "cuda",
+                                         # its own generator: making an iterator would otherwise draw
+                                         # from the global RNG and shift dropout after a resume
+                                         generator=torch.Generator().manual_seed(t.seed))
     stream = iter(loader)
     n_params = sum(p.numel() for p in raw_model.parameters())
     if not len(val_ds):

@@ -1,0 +1,340 @@
+"""Training: config, data loader, schedule, checkpoints, exact resume, DDP, and overfitting one mesh.
+
+The TOKENS folders are built from a few small corpus meshes through the real curate and tokenize
+code, so the loader reads exactly what ``seamcraft tokenize`` writes.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from seamcrafter.config import ConfigError, RunConfig, load_config, parse_override
+from seamcrafter.data import EpochBatches, SeamDataset, collate, crop_tokens, load_split, shard_batches
+from seamcrafter.train import (checkpoints_in, load_model, lr_at, param_groups, read_metrics, resolve_checkpoint,
+                               train)
+
+ROOT = Path(__file__).resolve().parents[1]
+CORPUS = Path(os.environ.get("SEAMCRAFT_CORPUS", ROOT.parent / "shared" / "corpus"))
+TINY = ROOT / "configs" / "tiny.toml"
+# three small meshes (116-224 faces); with val_fraction 0.35 the id hashes put crystal2 in val
+MESHES = ["quaternius_showcase__crystal2", "quaternius_showcase__rock", "godot_4_3d_third_person_controller__grenade"]
+# a fast tiny run: few points, short batches; every step logged so trajectories can be compared
+FAST = ["data.geometry_points=128", "data.topology_points=128", "train.batch_size=2", "train.log_interval=1",
+        "train.warmup_steps=2", "train.eval_batches=1"]
+
+pytestmark = pytest.mark.skipif(not CORPUS.is_dir(), reason="corpus not available")
+
+
+def make_tokens(tmp: Path, names, val_fraction: float) -> Path:
+    from seamcrafter.curate import curate
+    from seamcrafter.tokenizer import tokenize_curated
+
+    curate([CORPUS / f"{n}.obj" for n in names], tmp / "curated")
+    tokenize_curated(tmp / "curated", tmp / "tokens", val_fraction=val_fraction)
+    return tmp / "tokens"
+
+
+@pytest.fixture(scope="module")
+def tokens_dir(tmp_path_factory):
+    return make_tokens(tmp_path_factory.mktemp("tok"), MESHES, 0.35)
+
+
+def tiny(*overrides):
+    return load_config(TINY, [*FAST, *overrides])
+
+
+# ----------------------------------------------------------------------------------------------
+# config
+# ----------------------------------------------------------------------------------------------
+
+
+def test_overrides_are_toml_values_on_dotted_keys():
+    assert parse_override("train.lr=1e-3") == (["train", "lr"], 1e-3)
+    assert parse_override("data.augment=false") == (["data", "augment"], False)
+    assert parse_override("model.decoder.depths=[1,2,1,1,1]") == (["model", "decoder", "depths"], [1, 2, 1, 1, 1])
+    assert parse_override("train.device=cpu") == (["train", "device"], "cpu")  # not TOML: a string
+    cfg = load_config(TINY, ["train.lr=2e-3", "model.decoder.dropout=0.1", "train.max_steps=7"])
+    assert cfg.train.lr == 2e-3 and cfg.model.decoder.dropout == 0.1 and cfg.train.max_steps == 7
+    assert cfg.model.decoder.d_model == 64  # the file's value where nothing overrides it
+
+
+@pytest.mark.parametrize("override, words", [
+    ("train.lrr=1", "unknown key train.lrr"),
+    ("train.lr=fast", "train.lr must be a number"),
+    ("train.batch_size=2.5", "train.batch_size must be an integer"),
+    ("data.augment=1", "data.augment must be true or false"),
+    ("model.decoder.nope=1", "model.decoder.nope"),
+    ("optim.lr=1", "unknown section [optim]"),
+    ("train.lr", "is not key=value"),
+    ("train.crop=x", "unknown key train.crop"),
+    ("data.crop=middle", "data.crop must be"),
+])
+def test_bad_overrides_say_what_is_wrong(override, words):
+    with pytest.raises(ConfigError) as err:
+        load_config(TINY, [override])
+    assert words in str(err.value)
+    assert err.value.path is None  # blamed on the command line, not the file
+
+
+def test_a_bad_key_in_the_file_names_the_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.read_text() + "\n[extra]\nx = 1\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(bad)
+    assert err.value.path == str(bad) and "unknown section [extra]" in err.value.problem
+
+
+def test_resolved_config_round_trips():
+    cfg = tiny("train.lr=5e-4")
+    again = RunConfig.from_dict(json.loads(cfg.to_json()))
+    assert again.to_dict() == cfg.to_dict()
+
+
+# ----------------------------------------------------------------------------------------------
+# schedule, optimiser groups
+# ----------------------------------------------------------------------------------------------
+
+
+def test_warmup_then_cosine_to_min_lr():
+    t = tiny("train.lr=1.0", "train.min_lr=0.1", "train.warmup_steps=10", "train.max_steps=110").train
+    assert lr_at(0, t) == pytest.approx(0.1)  # (0 + 1) / 10 of the peak
+    assert lr_at(9, t) == pytest.approx(1.0)  # warmup ends at the peak
+    assert lr_at(10, t) == pytest.approx(1.0)  # cosine starts at the peak
+    assert lr_at(60, t) == pytest.approx(0.55)  # halfway: (lr + min_lr) / 2
+    assert lr_at(110, t) == pytest.approx(0.1) and lr_at(500, t) == pytest.approx(0.1)
+    lrs = [lr_at(s, t) for s in range(10, 111)]
+    assert all(a >= b for a, b in zip(lrs, lrs[1:]))  # monotone decay
+
+
+def test_no_weight_decay_on_norms_biases_and_embeddings():
+    from seamcrafter.model import SeamCrafter
+
+    model = SeamCrafter(tiny().model)
+    decay, no_decay = param_groups(model, 0.1)
+    assert decay["weight_decay"] == 0.1 and no_decay["weight_decay"] == 0.0
+    ids_decay = {id(p) for p in decay["params"]}
+    ids_none = {id(p) for p in no_decay["params"]}
+    assert not ids_decay & ids_none
+    assert len(ids_decay) + len(ids_none) == sum(1 for p in model.parameters() if p.requires_grad)
+    for m in model.modules():
+        for name, p in m.named_parameters(recurse=False):
+            if isinstance(m, torch.nn.Embedding) or isinstance(m, torch.nn.LayerNorm) or name == "bias":
+                assert id(p) in ids_none, (type(m).__name__, name)
+            elif isinstance(m, torch.nn.Linear) and name == "weight":
+                assert id(p) in ids_decay
+
+
+# ----------------------------------------------------------------------------------------------
+# data
+# ----------------------------------------------------------------------------------------------
+
+
+class V:  # a vocabulary with B = 10 bins: BOS 10, EOS 11, PAD 12
+    bos, eos, pad = 10, 11, 12
+
+
+def seq(n):
+    """BOS, n segments whose six tokens are all the segment's number, EOS."""
+    return np.array([V.bos] + [i for i in range(n) for _ in range(6)] + [V.eos])
+
+
+def test_short_sequences_are_not_cropped():
+    tok, tgt = crop_tokens(seq(2), 14, V, "random", np.random.default_rng(0))
+    assert np.array_equal(tok, seq(2)) and np.array_equal(tgt, seq(2))
+
+
+def test_prefix_crop_keeps_whole_leading_segments_without_eos():
+    tok, tgt = crop_tokens(seq(5), 15, V, "prefix", np.random.default_rng(0))
+    # K = (15 - 2) // 6 = 2 segments after BOS; the sequence goes on, so no EOS
+    assert tok.tolist() == [V.bos] + [0] * 6 + [1] * 6
+    assert np.array_equal(tgt, tok)
+
+
+def test_random_crop_is_a_window_of_whole_segments():
+    starts = set()
+    for s in range(200):
+        tok, tgt = crop_tokens(seq(5), 14, V, "random", np.random.default_rng(s))
+        assert tok[0] == V.bos
+        body = tok[1:13]
+        s0 = int(body[0])
+        starts.add(s0)
+        assert body.tolist() == [s0] * 6 + [s0 + 1] * 6  # two consecutive whole segments
+        assert (tok[-1] == V.eos) == (s0 == 3)  # EOS only when the window reaches the end
+        if s0 == 0:
+            assert np.array_equal(tgt, tok)
+        else:  # the first segment after a mid-sequence BOS is context, not a target
+            assert (tgt[1:7] == V.pad).all() and np.array_equal(tgt[7:], tok[7:])
+    assert starts == {0, 1, 2, 3}
+
+
+def test_collate_pads_with_pad_and_counts_targets():
+    items = [{"tokens": torch.tensor([1, 2, 3]), "targets": torch.tensor([1, 2, 3]), "geometry": torch.zeros(4, 6),
+              "topology": torch.zeros(5, 6)},
+             {"tokens": torch.tensor([1, 2, 3, 4, 5]), "targets": torch.tensor([1, 9, 9, 4, 5]),
+              "geometry": torch.ones(4, 6), "topology": torch.ones(5, 6)}]
+    b = collate(items, pad=9)
+    assert b["tokens"].tolist() == [[1, 2, 3, 9, 9], [1, 2, 3, 4, 5]]
+    assert b["geometry"].shape == (2, 4, 6) and b["topology"].shape == (2, 5, 6)
+    assert b["n_tokens"] == 2 + 2  # non-PAD targets after position 0
+
+
+def test_epoch_batches_shard_each_epoch_and_resume_anywhere():
+    n, bs = 7, 2
+    a = EpochBatches(n, bs, seed=3, rank=0, world=2)
+    b = EpochBatches(n, bs, seed=3, rank=1, world=2)
+    assert a.batches_per_epoch == 2  # 4 items per rank (7 padded to 8), 2 per batch
+    for epoch in range(3):
+        got = [i for k in range(epoch * 2, epoch * 2 + 2) for s in (a, b) for e, i in s.batch(k)]
+        assert len(got) == 8 and set(got) == set(range(n))  # all items, one repeated by the padding
+        assert all(e == epoch for k in range(epoch * 2, epoch * 2 + 2) for e, _ in a.batch(k))
+    assert a.batch(0) != a.batch(2)  # a fresh permutation each epoch
+    it = iter(EpochBatches(n, bs, seed=3, start=5))
+    assert next(it) == EpochBatches(n, bs, seed=3).batch(5)
+
+
+def test_validation_batches_cover_the_split_once():
+    got = [i for r in range(3) for batch in shard_batches(10, 2, r, 3) for _, i in batch]
+    assert sorted(got) == list(range(10))
+    assert sum(len(b) for b in shard_batches(10, 2, 0, 1, limit=2)) == 4
+
+
+def test_items_are_fresh_per_epoch_and_augmented_consistently(tokens_dir):
+    from seamcrafter.tokenizer import Vocab, decode_tokens
+
+    vocab = Vocab()
+    cfg = tiny().data
+    train_rows = load_split(tokens_dir, "train")
+    assert len(train_rows) == 2 and len(load_split(tokens_dir, "val")) == 1
+    ds = SeamDataset(train_rows, vocab, cfg, max_len=1024, seed=0)
+    a, b, c = ds[(0, 0)], ds[(0, 0)], ds[(1, 0)]
+    assert torch.equal(a["tokens"], b["tokens"]) and torch.equal(a["geometry"], b["geometry"])  # deterministic
+    assert not torch.equal(a["geometry"], c["geometry"])  # a new epoch: new points, new augmentation
+    ex = train_rows[0]
+    for epoch in range(6):
+        rng = np.random.default_rng([0, epoch, 0])
+        V2, tok2 = ds.augmented(ex, rng)
+        assert np.abs(V2).max() <= 1.0 + 1e-9  # refitted into the cube
+        seg = decode_tokens(ex.tokens, vocab)
+        seg2 = decode_tokens(tok2, vocab)
+        # the same transform moved mesh and seams: each moved endpoint lies within about a bin of
+        # the transformed mesh vertex it came from (nearest-vertex distances before and after)
+        from scipy.spatial import cKDTree
+
+        d_before = cKDTree(ex.V).query(seg.reshape(-1, 3))[0].max()
+        d_after = cKDTree(V2).query(seg2.reshape(-1, 3))[0].max()
+        assert d_after <= 1.1 * d_before + 2 * 2 / vocab.bins
+        assert abs(len(seg2) - len(seg)) <= 0.1 * len(seg) + 1  # re-quantising drops few if any
+    item = ds[(2, 1)]
+    assert item["geometry"].shape == (cfg.geometry_points, 6) and item["topology"].shape == (cfg.topology_points, 6)
+    assert item["geometry"][:, :3].abs().max() <= 1.0 + 1e-6
+
+
+def test_validation_items_are_not_augmented(tokens_dir):
+    from seamcrafter.tokenizer import Vocab
+
+    rows = load_split(tokens_dir, "val")
+    ds = SeamDataset(rows, Vocab(), tiny().data, max_len=1024, seed=0, train=False)
+    assert np.array_equal(ds[(0, 0)]["tokens"].numpy(), rows[0].tokens)
+
+
+# ----------------------------------------------------------------------------------------------
+# training, checkpoints, resume
+# ----------------------------------------------------------------------------------------------
+
+
+def test_resume_continues_exactly(tokens_dir, tmp_path):
+    # dropout on, so the restored RNG state matters as much as the weights, optimiser and data
+    over = ["train.max_steps=6", "train.ckpt_interval=3", "train.eval_interval=3", "model.decoder.dropout=0.1"]
+    full = train(tiny(*over), tokens_dir, tmp_path / "full")
+    train(tiny(*over), tokens_dir, tmp_path / "split", until_step=3)
+    assert [p.name for p in checkpoints_in(tmp_path / "split")] == ["ckpt-3"]
+    resumed = train(tiny(*over), tokens_dir, tmp_path / "split", resume=True)
+    a, b = read_metrics(tmp_path / "full"), read_metrics(tmp_path / "split")
+    assert [r["step"] for r in a] == [r["step"] for r in b] == [1, 2, 3, 4, 5, 6]
+    for ra, rb in zip(a, b):
+        assert rb["loss"] == pytest.approx(ra["loss"], abs=1e-6)
+        assert rb["lr"] == ra["lr"]
+    assert resumed["val_loss"] == pytest.approx(full["val_loss"], abs=1e-6)
+    assert b[2]["val_loss"] == pytest.approx(a[2]["val_loss"], abs=1e-6)
+    # the two runs end with the same weights
+    wa = load_model(tmp_path / "full")[0].state_dict()
+    wb = load_model(tmp_path / "split")[0].state_dict()
+    assert all(torch.allclose(wa[k], wb[k], atol=1e-6) for k in wa)
+
+
+def test_checkpoints_are_complete_atomic_and_pruned(tokens_dir, tmp_path):
+    run = tmp_path / "run"
+    cfg = tiny("train.max_steps=4", "train.ckpt_interval=1", "train.keep_checkpoints=2", "train.eval_interval=0")
+    summary = train(cfg, tokens_dir, run)
+    assert [p.name for p in checkpoints_in(run)] == ["ckpt-3", "ckpt-4"]
+    assert (run / "latest").read_text().strip() == "ckpt-4" and summary["checkpoint"] == str(run / "ckpt-4")
+    assert sorted(p.name for p in (run / "ckpt-4").iterdir()) == ["config.json", "model.safetensors", "optimizer.pt",
+                                                                   "state.json"]
+    assert not [p for p in run.iterdir() if p.name.startswith(".")]  # no temp folders left
+    state = json.loads((run / "ckpt-4" / "state.json").read_text())
+    assert state["step"] == 4 and state["batches"] == 4 and len(state["rng"]) == 1
+    assert json.loads((run / "ckpt-4" / "config.json").read_text()) == cfg.to_dict()
+    rec = read_metrics(run)[-1]
+    assert set(rec) >= {"step", "loss", "lr", "tokens_per_s", "val_loss"} and rec["tokens_per_s"] > 0
+    with pytest.raises(Exception, match="already holds a run"):
+        train(cfg, tokens_dir, run)
+
+
+def test_a_checkpoint_alone_rebuilds_the_model(tokens_dir, tmp_path):
+    from seamcrafter.model import loss
+
+    run = tmp_path / "run"
+    cfg = tiny("train.max_steps=2", "model.decoder.d_model=32", "model.encoder.d_model=32")  # not the file's sizes
+    train(cfg, tokens_dir, run)
+    alone = tmp_path / "elsewhere" / "ckpt"
+    shutil.copytree(resolve_checkpoint(run), alone)
+    shutil.rmtree(run)
+    model, got_cfg, where = load_model(alone)
+    assert where == alone and got_cfg.model.decoder.d_model == 32 and got_cfg.to_dict() == cfg.to_dict()
+    assert not model.training
+    from seamcrafter.tokenizer import Vocab
+
+    ds = SeamDataset(load_split(tokens_dir, "val"), Vocab(), got_cfg.data, 1024, train=False)
+    b = collate([ds[0]], Vocab().pad)
+    with torch.no_grad():
+        assert torch.isfinite(loss(model(b["tokens"], b["geometry"], b["topology"]), b["targets"], Vocab().pad))
+
+
+@pytest.mark.slow
+def test_torchrun_two_processes_train_and_checkpoint(tokens_dir, tmp_path):
+    run = tmp_path / "ddp"
+    torchrun = Path(sys.executable).parent / "torchrun"
+    seamcraft = Path(sys.executable).parent / "seamcraft"
+    cmd = [str(torchrun), "--nproc_per_node", "2", str(seamcraft), "pretrain", "--config", str(TINY), "--data",
+           str(tokens_dir), "-o", str(run), "--quiet", *FAST, "train.max_steps=4", "train.ckpt_interval=2"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    state = json.loads((run / "ckpt-4" / "state.json").read_text())
+    assert state["world"] == 2 and len(state["rng"]) == 2
+    assert [r["step"] for r in read_metrics(run)] == [1, 2, 3, 4]
+    assert proc.stdout.count("ckpt-4") == 1  # only rank 0 reports
+
+
+@pytest.mark.slow
+def test_a_tiny_model_overfits_one_mesh_and_samples_its_seams_back(tmp_path):
+    from seamcrafter.mesh import load_mesh
+    from seamcrafter.sample import artist_seams, edge_recall_precision, sample_seams
+
+    name = "quaternius_showcase__crystal2"  # 116 faces, 31 seam edges -> 31 segments, 188 tokens
+    tok = make_tokens(tmp_path, [name], 0.0)
+    cfg = load_config(TINY, ["train.max_steps=150", "train.batch_size=1", "data.augment=false", "train.lr=3e-3",
+                             "train.min_lr=3e-4", "train.warmup_steps=10", "train.weight_decay=0.0",
+                             "train.ckpt_interval=1000", "train.log_interval=50"])
+    train(cfg, tok, tmp_path / "run")
+    assert read_metrics(tmp_path / "run")[-1]["loss"] < 0.1
+    mesh = load_mesh(CORPUS / f"{name}.obj")
+    edges = sample_seams(mesh, tmp_path / "run", k=1, seed=0, temperature=0.0)[0]
+    recall, precision = edge_recall_precision(edges, artist_seams(mesh))
+    assert recall >= 0.9 and precision >= 0.8
