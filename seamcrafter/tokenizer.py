@@ -541,6 +541,9 @@ def tokenize_mesh(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, cfg: Tok
     vocab = cfg.vocab
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
+    if len(V) and not np.abs(V).max() <= 1.0 + 1e-6:  # also catches NaN
+        raise TokenError(None, f"vertices outside [-1, 1]^3 (max |coordinate| {np.abs(V).max():g}): "
+                               "tokens quantise the normalised mesh (normalise_vertices, as curate does)")
     topo = topo or edge_topology(F)
     E = np.unique(np.sort(np.asarray(seam_edges, dtype=np.int64).reshape(-1, 2), axis=1), axis=0)
     E = E[E[:, 0] != E[:, 1]]

@@ -587,3 +587,49 @@ def test_a_recurated_row_is_retokenised(cli, curated, tmp_path):
     after = _contents(out)
     assert after.keys() == before.keys() and after != before
     assert len(list(out.glob("tokens-*.parquet"))) == 3
+
+
+def test_tokenize_mesh_wants_the_normalised_mesh(shapes):
+    V, F = shapes.grid(4)  # coordinates 0..4
+    with pytest.raises(TokenError, match=r"outside \[-1, 1\]"):
+        tokenize_mesh(V, F, path_edges([(0, 0), (1, 0)], n=4))
+
+
+def test_reading_an_unfinished_tokens_folder_says_so(tmp_path):
+    from seamcrafter.tokenizer import iter_tokens
+
+    with pytest.raises(TokenError, match="no such tokens folder"):
+        list(iter_tokens(tmp_path / "nope"))
+    (tmp_path / "t").mkdir()
+    with pytest.raises(TokenError, match="did not finish"):
+        list(iter_tokens(tmp_path / "t"))
+    with pytest.raises(ValueError, match="split"):
+        list(iter_tokens(tmp_path / "t", split="test"))
+
+
+@pytest.mark.parametrize("name, text, says", [
+    ("a.txt", "1024 1 2 x", "not a list of integer tokens"),
+    ("a.json", '{"tokens": [1024, true]}', "JSON list of integer tokens"),
+    ("a.npy", None, "1-D"),
+])
+def test_token_files_are_read_or_refused_clearly(tmp_path, name, text, says):
+    from seamcrafter.tokenizer import read_token_file
+
+    p = tmp_path / name
+    if text is None:
+        np.save(p, np.zeros((2, 3), dtype=np.int64))
+    else:
+        p.write_text(text)
+    with pytest.raises(TokenError, match=says):
+        read_token_file(p)
+
+
+def test_token_file_formats_agree(tmp_path):
+    from seamcrafter.tokenizer import read_token_file
+
+    t = [BOS, 1, 2, 3, 4, 5, 6, EOS]
+    (tmp_path / "a.txt").write_text("1024, 1, 2, 3,\n4 5 6 1025\n")
+    (tmp_path / "a.json").write_text(json.dumps(t))
+    np.save(tmp_path / "a.npy", np.array(t, dtype=np.int32))
+    for name in ("a.txt", "a.json", "a.npy"):
+        assert read_token_file(tmp_path / name).tolist() == t
