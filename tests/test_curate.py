@@ -277,6 +277,9 @@ def test_bad_inputs_are_rejected_with_reasons_and_the_run_goes_on(cli, meshes, t
 
 
 def test_a_crash_or_a_stall_is_a_rejection(meshes, tmp_path, monkeypatch):
+    """Two at once: the crash must be seen as a crash even while its sibling stalls (a child
+    forked while the other's pipe is open would hold its write end: the crash would read as a
+    timeout -- it did, 6 times in 15, before curate forked under a lock)."""
     real = cur.curate_mesh
 
     def flaky(path, options):
@@ -287,9 +290,10 @@ def test_a_crash_or_a_stall_is_a_rejection(meshes, tmp_path, monkeypatch):
         return real(path, options)
 
     monkeypatch.setattr(cur, "curate_mesh", flaky)  # forked children see it
-    r = curate([meshes], tmp_path / "c", CurateOptions(timeout_s=2.5), workers=2)
-    assert r.rejected_by_reason == {"crashed": 1, "timeout": 1} and r.accepted == 1
-    assert reasons(tmp_path / "c") == {"cube.obj": "crashed", "grid.obj": "timeout"}
+    for attempt in range(2):
+        r = curate([meshes], tmp_path / f"c{attempt}", CurateOptions(timeout_s=1.5), workers=2)
+        assert r.rejected_by_reason == {"crashed": 1, "timeout": 1} and r.accepted == 1
+        assert reasons(tmp_path / f"c{attempt}") == {"cube.obj": "crashed", "grid.obj": "timeout"}
 
 
 def test_thresholds_are_options(meshes, tmp_path):
