@@ -72,6 +72,7 @@ class TrainConfig:
     grad_clip: float = 1.0  # max global gradient norm (0: off)
     dtype: str = "auto"  # "auto" (bf16 autocast on CUDA, fp32 on CPU), "bf16", "fp32"
     device: str = "auto"  # "auto", "cpu", "cuda"
+    threads: int = 0  # torch CPU threads per process (0: torch's default; 1 is fastest on a busy CPU)
     log_interval: int = 10  # steps between metrics.jsonl lines
     eval_interval: int = 100  # steps between validation losses (0: only at the end)
     eval_batches: int = 8  # micro-batches of the val split per validation (0: all of it)
@@ -131,6 +132,7 @@ class RunConfig:
             (t.warmup_steps >= 0, "train.warmup_steps must not be negative"),
             (t.dtype in ("auto", "bf16", "fp32"), "train.dtype must be one of auto, bf16, fp32"),
             (t.device in ("auto", "cpu", "cuda"), "train.device must be one of auto, cpu, cuda"),
+            (t.threads >= 0, "train.threads must not be negative"),
             (t.log_interval >= 1 and t.ckpt_interval >= 1, "train.log_interval and train.ckpt_interval must be at least 1"),
             (dc.crop in ("random", "prefix"), "data.crop must be 'random' or 'prefix'"),
             (dc.geometry_points >= 1 and dc.topology_points >= 1, "data.*_points must be at least 1"),

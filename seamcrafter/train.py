@@ -347,6 +347,8 @@ def train(cfg: RunConfig, tokens_dir, run_dir, resume: bool = False, until_step:
     continues exactly. ``reporter(record)`` is called on rank 0 with every metrics record (and
     ``{"event": ...}`` notes) so a CLI can show progress; the library itself prints nothing.
     """
+    if cfg.train.threads > 0:
+        torch.set_num_threads(cfg.train.threads)
     owns_group = not torch.distributed.is_initialized()
     dist = setup_distributed(cfg.train.device)
     try:
