@@ -29,7 +29,8 @@ Analytic part (paper config, and the others for comparison), checked against mea
   autograd actually saves (torch.autograd.graph.saved_tensors_hooks).
 
 Timing part (this machine's CPU): median over --repeats runs of a full training step (forward,
-loss, backward, AdamW step) and of KV-cached generation, for tiny and small.
+loss, backward, AdamW step) and of KV-cached generation of full-length sequences (302 tokens for
+tiny, 602 for small; k = 1 and k = 5 candidates at once), for tiny and small.
 """
 
 from __future__ import annotations
@@ -200,8 +201,10 @@ def time_generation(cfg, n_samples, max_tokens, n_points, repeats) -> list[tuple
             m.encode(g, t)
         t_enc = time.perf_counter() - t0
         t0 = time.perf_counter()
+        # min_segments = the cap: every sequence runs to max_tokens (an untrained model would
+        # otherwise stop at a random early EOS and the figure would measure little)
         seqs = m.generate(g, t, max_tokens=max_tokens, num_samples=n_samples,
-                          generator=torch.Generator().manual_seed(i))
+                          min_segments=(max_tokens - 2) // 6, generator=torch.Generator().manual_seed(i))
         if i:
             out.append((time.perf_counter() - t0, sum(len(s) - 1 for s in seqs), t_enc))
     return out
