@@ -129,9 +129,11 @@ def _table(summary: dict):
     console.print(t)
     line = f"{c['accepted']} accepted, {c['rejected']} rejected of {c['inputs']}"
     run = summary.get("this_run")
-    if run:
+    if run and run["processed"]:
         line += (f"; this run: {run['processed']} curated in {run['seconds']:.1f} s ({run['meshes_per_s']:.2f} meshes/s), "
                  f"{run['chunks_resumed']} of {run['chunks']} chunks resumed")
+    elif run:
+        line += f"; nothing left to do ({run['chunks']} chunks already complete)"
     if not summary["complete"]:
         line += " (folder not complete: other shards pending)"
     console.print(line)
