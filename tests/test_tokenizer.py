@@ -633,3 +633,30 @@ def test_token_file_formats_agree(tmp_path):
     np.save(tmp_path / "a.npy", np.array(t, dtype=np.int32))
     for name in ("a.txt", "a.json", "a.npy"):
         assert read_token_file(tmp_path / name).tolist() == t
+
+
+@pytest.mark.slow
+def test_whole_corpus_meets_the_issue_bars():
+    """decode(tokenize(artist seams)) over every corpus mesh: median edge recall and precision
+    >= 0.9 and the island count of the mesh cut along the recovered seams equal to the artist
+    cut's on >= 80% of meshes (benchmarks/tokenize_corpus.py prints the full figures)."""
+    import importlib.util
+
+    files = sorted(CORPUS.glob("*.obj"))
+    if not files:
+        pytest.skip("corpus not available")
+    spec = importlib.util.spec_from_file_location("tokenize_corpus", Path(__file__).resolve().parents[1] / "benchmarks" / "tokenize_corpus.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    cfg = TokenizerConfig()
+    rows = []
+    for p in files:
+        item = bench.load_corpus_mesh(str(p))
+        if item is not None:
+            rows.append(bench.measure(item, cfg))
+    ok = [r for r in rows if "rejected" not in r]
+    assert len(ok) >= 0.8 * len(rows)
+    assert np.median([r["recall"] for r in ok]) >= 0.9
+    assert np.median([r["precision"] for r in ok]) >= 0.9
+    assert np.mean([r["islands_match"] for r in ok]) >= 0.8
+    assert all(r["tokens"] <= cfg.max_tokens for r in ok)
