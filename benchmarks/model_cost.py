@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import statistics
 import sys
@@ -48,7 +47,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from seamcrafter.model import ModelConfig, SeamCrafter, loss  # noqa: E402
+from seamcrafter.model import ModelConfig, SeamCrafter, loss
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
@@ -229,7 +228,7 @@ def main():
     report: dict = {"threads": torch.get_num_threads(), "load_avg": os.getloadavg()}
 
     # --- analytic: paper config --------------------------------------------------------------------
-    paper, paper_data = load("paper")
+    paper, _ = load("paper")
     n_pts = 30720
     with torch.device("meta"):
         pm = SeamCrafter(paper)

@@ -32,12 +32,11 @@ condition injected at the first layer of each level).
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field, fields
 
 import torch
-import torch.nn as nn
 import torch.nn.functional as F
+from torch import nn
 
 from seamcrafter.vecset import MLP
 
@@ -75,7 +74,7 @@ class DecoderConfig:
         return sum(self.depths)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "DecoderConfig":
+    def from_dict(cls, d: dict) -> DecoderConfig:
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -248,7 +247,7 @@ class DecodeState:
     pre-shortening outputs of each level (the group being filled) and each level's cached
     upsampled inner output (the group's k slots)."""
 
-    def __init__(self, decoder: "HourglassDecoder", cond: torch.Tensor, max_tokens: int):
+    def __init__(self, decoder: HourglassDecoder, cond: torch.Tensor, max_tokens: int):
         self.cond = cond
         self.t = 0
         caps = [max_tokens]

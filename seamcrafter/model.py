@@ -21,8 +21,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 import torch
-import torch.nn as nn
 import torch.nn.functional as F
+from torch import nn
 
 from seamcrafter.hourglass import SEGMENT, DecoderConfig, HourglassDecoder
 from seamcrafter.vecset import EncoderConfig, VecSetEncoder
@@ -52,7 +52,7 @@ class ModelConfig:
         return self.bins + 3
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
+    def from_dict(cls, d: dict) -> ModelConfig:
         """From nested dicts as in TOML: {bins, freeze_geometry_encoder, encoder: {...}, decoder: {...}}."""
         d = dict(d)
         known = {f.name for f in fields(cls)}
@@ -250,7 +250,7 @@ class SeamGrammar:
         self.bos, self.eos, self.pad, self.V = bins, bins + 1, bins + 2, bins + 3
         self.max_segments = (max_tokens - 2) // SEGMENT
         self.min_segments = min_segments
-        z = lambda v: torch.full((n,), v, dtype=torch.long, device=device)  # noqa: E731
+        z = lambda v: torch.full((n,), v, dtype=torch.long, device=device)
         self.n_seg, self.prev_a, self.prev_b = z(0), z(-1), z(-1)
         self.a, self.cur, self.lo, self.hi = z(0), z(0), z(0), z(0)
         self.done = torch.zeros(n, dtype=torch.bool, device=device)

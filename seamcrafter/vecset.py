@@ -24,8 +24,8 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import torch
-import torch.nn as nn
 import torch.nn.functional as F
+from torch import nn
 
 
 @dataclass
@@ -41,7 +41,7 @@ class EncoderConfig:
     fps_random_start: bool = False  # False: FPS starts at point 0 (deterministic)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "EncoderConfig":
+    def from_dict(cls, d: dict) -> EncoderConfig:
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -196,7 +196,7 @@ class VecSetEncoder(nn.Module):
         return self.point_in(torch.cat(feats, dim=-1))
 
     def forward(self, points: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-        B, N, C = points.shape
+        C = points.shape[-1]
         if C < self.cfg.in_features:
             raise ValueError(f"points have {C} features per point, encoder expects {self.cfg.in_features}")
         points = points[..., : self.cfg.in_features]

@@ -15,7 +15,7 @@ import torch
 
 from seamcrafter.hourglass import DecoderConfig, Shorten
 from seamcrafter.model import ModelConfig, SeamCrafter, SeamGrammar, loss, sample_next
-from seamcrafter.vecset import EncoderConfig, farthest_point_sample
+from seamcrafter.vecset import farthest_point_sample
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
@@ -34,7 +34,7 @@ def tiny(**decoder) -> ModelConfig:
 
 def clouds(b: int, n: int = 256, seed: int = 0):
     g = torch.Generator().manual_seed(seed)
-    pts = lambda: torch.rand(b, n, 6, generator=g) * 2 - 1  # noqa: E731
+    pts = lambda: torch.rand(b, n, 6, generator=g) * 2 - 1
     return pts(), pts()
 
 
@@ -271,7 +271,7 @@ def test_generation_is_seeded():
     torch.manual_seed(0)
     m = SeamCrafter(tiny()).eval()
     g, t = clouds(1)
-    run = lambda seed: m.generate(g, t, max_tokens=40, generator=torch.Generator().manual_seed(seed))  # noqa: E731
+    run = lambda seed: m.generate(g, t, max_tokens=40, generator=torch.Generator().manual_seed(seed))
     a, b, c = run(3), run(3), run(4)
     assert np.array_equal(a[0], b[0])
     assert not np.array_equal(a[0], c[0])
@@ -415,9 +415,9 @@ def test_freeze_geometry_encoder():
 def hand_param_count(cfg: ModelConfig) -> int:
     """Parameters of SeamCrafter written out from the architecture (see vecset.py / hourglass.py)."""
     e, dec = cfg.encoder, cfg.decoder
-    ln = lambda d: 2 * d  # noqa: E731
-    mlp = lambda d, r: d * r * d + r * d + r * d * d + d  # noqa: E731
-    attn = lambda d: 4 * d * d + 4 * d  # q, k, v, out projections with biases  # noqa: E731
+    ln = lambda d: 2 * d
+    mlp = lambda d, r: d * r * d + r * d + r * d * d + d
+    attn = lambda d: 4 * d * d + 4 * d  # q, k, v, out projections with biases
     de = e.d_model
     fourier = 3 * (1 + 2 * e.n_freqs) + (e.in_features - 3)
     enc_block = ln(de) + attn(de) + ln(de) + mlp(de, e.mlp_ratio)
