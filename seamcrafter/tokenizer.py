@@ -15,14 +15,15 @@ Going from seam *edges* to segments (:func:`tokenize_mesh`):
 1. the seam graph is split into chains: maximal paths whose inner vertices have seam degree 2
    (vertices of degree != 2 -- ends and junctions -- end chains; a closed loop is opened at its
    lowest vertex in (y, z, x), see :func:`seam_chains`);
-2. each chain is simplified Douglas-Peucker style into straight pieces, but a piece is only
-   accepted when *decoding* it gives the chain back: its quantised endpoints snap to the
-   piece's end vertices and the shortest edge path between them is exactly that piece of the
-   chain -- the same nearest-vertex + Dijkstra projection :func:`seamcrafter.seams.project_segments`
-   applies to generated segments. Otherwise the piece is split further;
+2. each chain is cut greedily into straight pieces, each as long as it can be while (a) its
+   inner vertices lie within a Douglas-Peucker tolerance of the chord and (b) *decoding* it gives
+   the chain back: its quantised endpoints snap to the piece's end vertices and the shortest
+   edge path between them is exactly that piece of the chain -- the same nearest-vertex +
+   Dijkstra projection :func:`seamcrafter.seams.project_segments` applies to generated segments;
 3. quantisation may move an endpoint's nearest vertex onto a neighbour on dense meshes (two
-   vertices within one bin). Splits prefer vertices that survive quantisation; where an end
-   vertex doesn't, the piece is accepted with a small stated slack and counted (``info``);
+   vertices within one bin). Such an endpoint is written at a nearby bin (<= 2 bins off) whose
+   centre does snap back to it; where none exists, splits prefer vertices that survive, pieces
+   ending there are accepted with a small stated slack, and both cases are counted (``info``);
 4. a sequence longer than ``max_tokens`` is retried with the Douglas-Peucker tolerance raised
    stepwise; if it still does not fit, the mesh is rejected (:class:`SequenceTooLong`).
 
@@ -367,7 +368,7 @@ class _Projector:
 
         A vertex's home is its quantised position when that snaps back to it. On dense meshes it
         may snap onto a neighbour instead; then the nearest bin within 2 bins per axis whose
-        centre does snap to the vertex is used (the point moves by at most 2.5 bins, and the
+        centre does snap to the vertex is used (the point moves by at most 2.5 bins per axis, and the
         projection stays exact). ``good`` is False where no bin works -- the vertex is closer to
         others than the bins resolve -- and ``snapped`` is where such a vertex's plain bin lands.
         """
