@@ -513,3 +513,19 @@ def test_a_duplicate_sheet_with_its_own_uvs_goes_whole(shapes):
     assert (rep.duplicate_faces, rep.kept_faces, len(Fr)) == (1, 0, 12)
     np.testing.assert_array_equal(uvr, uv)
     assert uv_islands(Fr, uvr)[0] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not CORPUS.is_dir(), reason="corpus not found")
+def test_repair_keeps_every_corpus_mesh_islands(shapes):
+    """Corpus-wide: on every mesh with UVs, the surviving faces keep exactly their islands."""
+    from seamcrafter.mesh import load_mesh
+
+    for path in sorted(CORPUS.glob("*.obj")):
+        mesh = load_mesh(path)
+        if not mesh.has_uv():
+            continue
+        _, Fr, uvr, rep = repair(mesh.V, mesh.F, mesh.uv)
+        _, before = uv_islands(mesh.F, mesh.uv)
+        _, after = uv_islands(Fr, uvr)
+        assert shapes.partition(before[rep.face_index]) == shapes.partition(after), path.name
