@@ -200,12 +200,33 @@ def time_generation(cfg, n_samples, max_tokens, n_points, repeats) -> list[tuple
             m.encode(g, t)
         t_enc = time.perf_counter() - t0
         t0 = time.perf_counter()
-        # min_segments = the cap: every sequence runs to max_tokens (an untrained model would
-        # otherwise stop at a random early EOS and the figure would measure little)
+        # min_segments = the cap: no early EOS. An untrained model still stops after ~25-30
+        # segments, where its uniformly drawn first endpoints reach the top of the (y, z, x)
+        # range and the grammar forces EOS; time_cached_decode covers the full length.
         seqs = m.generate(g, t, max_tokens=max_tokens, num_samples=n_samples,
                           min_segments=(max_tokens - 2) // 6, generator=torch.Generator().manual_seed(i))
         if i:
             out.append((time.perf_counter() - t0, sum(len(s) - 1 for s in seqs), t_enc))
+    return out
+
+
+def time_cached_decode(cfg, n_samples, max_tokens, repeats) -> list[float]:
+    """Seconds to feed a full max_tokens-long sequence through the KV-cached step() (teacher
+    forcing, n_samples rows): the per-token cost of generation at full length, minus sampling."""
+    torch.manual_seed(0)
+    m = SeamCrafter(cfg).eval()
+    cond = torch.randn(n_samples, 2 * cfg.encoder.n_latents, cfg.decoder.d_model)
+    tokens = torch.randint(0, cfg.bins, (n_samples, max_tokens))
+    tokens[:, 0] = cfg.bos
+    out = []
+    for i in range(repeats + 1):
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            state = m.decoder.init_state(cond, max_tokens)
+            for t in range(max_tokens - 1):
+                m.decoder.step(tokens[:, t], state)
+        if i:
+            out.append(time.perf_counter() - t0)
     return out
 
 
@@ -289,13 +310,19 @@ def main():
                 runs = time_generation(cfg, k, 302 if name == "tiny" else 602, npts, args.repeats)
                 secs = statistics.median(r[0] for r in runs)
                 toks = statistics.median(r[1] for r in runs)
+                full = 302 if name == "tiny" else 602
+                dec = statistics.median(time_cached_decode(cfg, k, full, args.repeats))
                 gens[k] = {"seconds": secs, "tokens": toks, "tokens_per_s": toks / secs,
-                           "encode_s": statistics.median(r[2] for r in runs)}
+                           "encode_s": statistics.median(r[2] for r in runs),
+                           "full_length": full, "full_length_decode_s": dec,
+                           "full_length_tokens_per_s": k * (full - 1) / dec}
             print(f"{name}: {n / 1e6:.2f} M params, {npts} points/branch; train step batch {B} x {T} "
                   f"tokens: {med:.3f} s median ({B * T / med:,.0f} tokens/s; runs "
                   f"{', '.join(f'{x:.3f}' for x in ts)}); generation "
                   + "; ".join(f"k={k}: {g['tokens_per_s']:.0f} tokens/s ({g['tokens']:.0f} tokens in "
-                              f"{g['seconds']:.2f} s, encode {g['encode_s'] * 1e3:.0f} ms)" for k, g in gens.items()))
+                              f"{g['seconds']:.2f} s, encode {g['encode_s'] * 1e3:.0f} ms; cached decode of "
+                              f"{k} x {g['full_length']} tokens {g['full_length_tokens_per_s']:.0f} tokens/s)"
+                              for k, g in gens.items()))
             report["timing"][name] = {"params": n, "points": npts, "batch": B, "T": T,
                                       "train_step_s": med, "train_runs_s": ts,
                                       "train_tokens_per_s": B * T / med, "generation": gens}

@@ -80,6 +80,15 @@ def loss(logits: torch.Tensor, tokens: torch.Tensor, pad: int) -> torch.Tensor:
     )
 
 
+def sequence_logprobs(logits: torch.Tensor, tokens: torch.Tensor, pad: int) -> torch.Tensor:
+    """Summed next-token log-probabilities per sequence (B,), PAD targets left out -- the
+    log pi(S | P) that DPO compares between policy and reference."""
+    logp = F.log_softmax(logits[:, :-1].float(), dim=-1)
+    target = tokens[:, 1:]
+    picked = logp.gather(-1, target.clamp(max=logits.size(-1) - 1)[..., None])[..., 0]
+    return (picked * (target != pad)).sum(-1)
+
+
 class SeamCrafter(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()

@@ -14,7 +14,14 @@ import pytest
 import torch
 
 from seamcrafter.hourglass import DecoderConfig, Shorten
-from seamcrafter.model import ModelConfig, SeamCrafter, SeamGrammar, loss, sample_next
+from seamcrafter.model import (
+    ModelConfig,
+    SeamCrafter,
+    SeamGrammar,
+    loss,
+    sample_next,
+    sequence_logprobs,
+)
 from seamcrafter.vecset import farthest_point_sample
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -387,6 +394,21 @@ def test_loss_hand_case_ignores_pad():
     tokens = torch.tensor([[0, 2, 3, pad]])
     want = (-np.log(np.e / (np.e + 4)) + np.log(5)) / 2  # targets 2 and 3; the PAD target ignored
     assert loss(logits, tokens, pad).item() == pytest.approx(want, rel=1e-6)
+
+
+def test_sequence_logprobs_agree_with_loss():
+    torch.manual_seed(0)
+    logits = torch.randn(3, 8, 7)
+    tokens = torch.randint(0, 6, (3, 8))
+    tokens[1, 5:] = 6  # PAD = 6
+    lp = sequence_logprobs(logits, tokens, pad=6)
+    n_targets = (tokens[:, 1:] != 6).sum()
+    assert lp.shape == (3,)
+    assert (-lp.sum() / n_targets).item() == pytest.approx(loss(logits, tokens, 6).item(), rel=1e-6)
+    # row 1's padded tail does not count: changing its logits leaves its log-prob alone
+    other = logits.clone()
+    other[1, 5:] += 5.0
+    assert sequence_logprobs(other, tokens, 6)[1].item() == pytest.approx(lp[1].item(), rel=1e-6)
 
 
 def test_freeze_geometry_encoder():
