@@ -43,9 +43,7 @@ import hashlib
 import io
 import json
 import math
-import multiprocessing as mp
 import os
-import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
@@ -57,8 +55,7 @@ import numpy as np
 from . import __version__
 from .errors import MeshError, OutputError, SeamcraftError
 from .io_util import atomic_open, atomic_write_all, ensure_writable
-from .isolate import Outcome
-from .isolate import _child as _isolate_child
+from .isolate import run_isolated
 from .mesh import MESH_EXTENSIONS, weld
 from .tolerances import TOL
 
@@ -478,44 +475,6 @@ def _child_curate(path: str, options: CurateOptions):
         return ("rejected", r.reason, r.detail)
     except MemoryError:
         return ("rejected", "crashed", "out of memory")
-
-
-_FORK_LOCK = threading.Lock()
-
-
-def _run_child(fn, *args, timeout: float) -> Outcome:
-    """:func:`seamcrafter.isolate.run_isolated`, safe to call from several threads at once.
-
-    A child forked by one thread while another thread's pipe is open inherits that pipe's
-    write end; the other child's death (a crash) then shows no EOF until this one exits, and
-    is reported as a timeout. Creating the pipe, forking and closing the parent's write end
-    under one lock means no child holds a sibling's write end."""
-    ctx = mp.get_context("fork")
-    with _FORK_LOCK:
-        recv, send = ctx.Pipe(duplex=False)
-        proc = ctx.Process(target=_isolate_child, args=(send, fn, args, {}), daemon=True)
-        proc.start()
-        send.close()
-    try:
-        if recv.poll(timeout):
-            try:
-                status, value = recv.recv()
-            except EOFError:
-                status, value = "crashed", None
-        else:
-            status, value = "timeout", None
-    finally:
-        if proc.is_alive():
-            proc.kill()
-        proc.join()
-        recv.close()
-    if status == "ok":
-        return Outcome("ok", value=value, exitcode=proc.exitcode)
-    if status == "error":
-        return Outcome("error", error=value, exitcode=proc.exitcode)
-    if status == "timeout":
-        return Outcome("timeout", error=f"no result within {timeout:g} s", exitcode=proc.exitcode)
-    return Outcome("crashed", error=f"child died (exit code {proc.exitcode})", exitcode=proc.exitcode)
 
 
 def _die_with_parent():
@@ -1037,7 +996,7 @@ def curate(inputs, out_dir, options: CurateOptions | None = None, shard_index: i
                 tasks.append((c, k))
 
     def one(c: Chunk, k: int):
-        o = _run_child(_child_curate, str(c.members[k][0].path), options, timeout=options.timeout_s)
+        o = run_isolated(_child_curate, str(c.members[k][0].path), options, timeout=options.timeout_s)
         if o.status == "ok":
             return o.value
         if o.status == "timeout":

@@ -278,8 +278,8 @@ def test_bad_inputs_are_rejected_with_reasons_and_the_run_goes_on(cli, meshes, t
 
 def test_a_crash_or_a_stall_is_a_rejection(meshes, tmp_path, monkeypatch):
     """Two at once: the crash must be seen as a crash even while its sibling stalls (a child
-    forked while the other's pipe is open would hold its write end: the crash would read as a
-    timeout -- it did, 6 times in 15, before curate forked under a lock)."""
+    forked while the other's pipe is open would hold its write end: the crash read as a
+    timeout 6 times in 15 before seamcrafter.isolate serialised its forks)."""
     real = cur.curate_mesh
 
     def flaky(path, options):
