@@ -354,7 +354,7 @@ def curate_mesh(path, options: CurateOptions) -> dict:
     """Curate one mesh file. Returns the row (see docs/curated-format.md) without id/source/
     sha256, which the caller adds. Raises :class:`Rejected` with a reason code."""
     from .mesh import load_mesh
-    from .metrics import evaluate
+    from .metrics import evaluate, face_geometry
     from .topology import edge_topology, uv_islands, uv_seam_mask
 
     o = options
@@ -383,6 +383,8 @@ def curate_mesh(path, options: CurateOptions) -> dict:
         raise Rejected("too_few_faces", f"{m} faces < min_faces {o.min_faces}")
 
     has_uv = np.isfinite(uv).all(axis=(1, 2))
+    if not has_uv.any():
+        raise Rejected("no_uv", "no face with UVs left after repair")
     coverage = float(has_uv.mean())
     if coverage < o.min_uv_coverage:
         raise Rejected("low_uv_coverage", f"UVs on {coverage:.1%} of faces < {o.min_uv_coverage:.0%}")
@@ -401,8 +403,10 @@ def curate_mesh(path, options: CurateOptions) -> dict:
     ev = evaluate(V, F, uv, overlap_resolution=o.overlap_resolution)
     s = ev.scores
     # zero UV area: measured faces with a vanishing singular value, plus the faces of islands
-    # collapsed to zero UV area (the scorer leaves those out of its means)
-    zero_uv = s.zero_area_uv_faces + int((has_uv & ~ev.measured).sum())
+    # collapsed to zero UV area (the scorer leaves those out of its means; so it does faces of
+    # zero 3D area, which repair kept to hold an island together -- those don't count here)
+    flat3d = face_geometry(V, F).degenerate
+    zero_uv = s.zero_area_uv_faces + int((has_uv & ~ev.measured & ~flat3d).sum())
     zero_share = zero_uv / int(has_uv.sum())
     if zero_share > o.max_zero_area_uv:
         raise Rejected("zero_area_uv", f"{zero_uv} UV faces ({zero_share:.1%}) have zero UV area > {o.max_zero_area_uv:.0%}")
