@@ -266,8 +266,8 @@ def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=
     n_edges, path, tokens, and recall/precision against the artist seams where the mesh has UVs).
     ``reporter(record)`` sees each record. Returns a summary with sampling throughput."""
     out = Path(out_dir)
+    sampler = get_sampler(checkpoint, opts.device)  # a bad checkpoint fails before anything is made
     ensure_writable(out / "index.jsonl")
-    sampler = get_sampler(checkpoint, opts.device)
     split_ids = None
     one = data if not isinstance(data, (list, tuple)) else (data[0] if len(data) == 1 else None)
     if split is not None and not (one is not None and is_tokens_folder(one)):
