@@ -812,26 +812,26 @@ def _manifest(folder: Path):
     import pyarrow.parquet as pq
 
     parts = _read_parts(folder)
-    files, rejected, seen_ids = [], [], set()
-    by_reason: dict = {}
-    accepted = duplicates_across = 0
+    files, rejected, first_source = [], [], {}
+    accepted = 0
     faces = []
     for path in chunk_files(folder):
         meta = chunk_meta(path)
-        tbl = pq.read_table(str(path), columns=["id", "n_faces"])
-        ids = tbl.column("id").to_pylist()
-        new = [i not in seen_ids for i in ids]
-        seen_ids.update(ids)
-        accepted += sum(new)
-        duplicates_across += len(ids) - sum(new)
-        faces.extend(f for f, ok in zip(tbl.column("n_faces").to_pylist(), new) if ok)
-        for r in meta["rejected"]:
-            rejected.append(r)
-            by_reason[r["reason"]] = by_reason.get(r["reason"], 0) + 1
+        tbl = pq.read_table(str(path), columns=["id", "source", "sha256", "n_faces"]).to_pylist()
+        for row in tbl:
+            if row["id"] in first_source:  # the same file curated by another shard, under another path
+                rejected.append({"source": row["source"], "sha256": row["sha256"], "reason": "duplicate",
+                                 "detail": f"same content as {first_source[row['id']]} (another shard)"})
+                continue
+            first_source[row["id"]] = row["source"]
+            accepted += 1
+            faces.append(row["n_faces"])
+        rejected.extend(meta["rejected"])
         files.append({"file": path.name, "shard": meta["shard_index"], "chunk": meta["chunk"],
-                      "rows": len(ids), "rejected": len(meta["rejected"]), "members": len(meta["members"])})
-    if duplicates_across:
-        by_reason["duplicate"] = by_reason.get("duplicate", 0) + duplicates_across
+                      "rows": len(tbl), "rejected": len(meta["rejected"]), "members": len(meta["members"])})
+    by_reason: dict = {}
+    for r in rejected:
+        by_reason[r["reason"]] = by_reason.get(r["reason"], 0) + 1
     rejected.sort(key=lambda r: r["source"])
     num_shards = parts[0]["num_shards"] if parts else None
     done_chunks = {f["file"] for f in files}
@@ -849,8 +849,8 @@ def _manifest(folder: Path):
         "num_shards": num_shards,
         "shards": shards,
         "complete": bool(parts) and len(parts) == num_shards and all(s["complete"] for s in shards),
-        "counts": {"inputs": accepted + len(rejected) + duplicates_across, "accepted": accepted,
-                   "rejected": len(rejected) + duplicates_across, "rejected_by_reason": dict(sorted(by_reason.items()))},
+        "counts": {"inputs": accepted + len(rejected), "accepted": accepted, "rejected": len(rejected),
+                   "rejected_by_reason": dict(sorted(by_reason.items()))},
         "faces": _quantiles(faces),
         "files": files,
     }

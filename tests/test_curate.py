@@ -529,3 +529,24 @@ def test_repair_keeps_every_corpus_mesh_islands(shapes):
         _, before = uv_islands(mesh.F, mesh.uv)
         _, after = uv_islands(Fr, uvr)
         assert shapes.partition(before[rep.face_index]) == shapes.partition(after), path.name
+
+
+def test_the_same_file_in_two_shards_is_yielded_once(tmp_path, shapes, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    V, F = shapes.grid(4)
+    text = shapes.obj_text(V, F, shapes.xy_uv(V, F))
+    names = [f"in/copy{k}.obj" for k in range(40)]
+    a = names[0]
+    b = next(n for n in names if cur.shard_of(n, 2) != cur.shard_of(a, 2))  # a pure function: found every run
+    for n in (a, b):
+        Path(n).parent.mkdir(exist_ok=True)
+        Path(n).write_text(text)
+    for i in range(2):
+        curate(["in"], "out", shard_index=i, num_shards=2)
+    rows = list(iter_curated("out"))
+    assert len(rows) == 1 and rows[0].source in (a, b)
+    counts = cur.read_manifest("out")["counts"]
+    assert counts == {"inputs": 2, "accepted": 1, "rejected": 1, "rejected_by_reason": {"duplicate": 1}}
+    (dup,) = rejected_rows("out")
+    assert dup["reason"] == "duplicate" and dup["file"] != rows[0].source
+    assert dup["detail"] == f"same content as {rows[0].source} (another shard)"
