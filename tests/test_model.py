@@ -274,6 +274,36 @@ def test_sampled_sequences_are_valid_and_canonical(top_p):
         assert np.array_equal(tok.encode_segments(segs), s)
 
 
+def test_batched_generation_equals_one_at_a_time():
+    """Rows of a batch are independent: two meshes x 3 greedy candidates give each mesh's own
+    greedy sequence, even though rows finish at different steps (finished rows keep stepping)."""
+    torch.manual_seed(0)
+    m = SeamCrafter(tiny()).eval()
+    g, t = clouds(2)
+    both = m.generate(g, t, max_tokens=62, temperature=0.0, num_samples=3)
+    for i in range(2):
+        alone = m.generate(g[i : i + 1], t[i : i + 1], max_tokens=62, temperature=0.0)[0]
+        for j in range(3):
+            assert np.array_equal(both[3 * i + j], alone)
+
+
+def test_bf16_autocast_forward_backward_generate():
+    """The CUDA training path (bf16 autocast) exercised on CPU: dtypes mix without errors and
+    the cached logits still follow the full forward."""
+    torch.manual_seed(0)
+    m = SeamCrafter(tiny())
+    g, t = clouds(2)
+    tokens = canonical_tokens(4).repeat(2, 1)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        logits = m(tokens, g, t)
+        assert logits.dtype == torch.bfloat16
+        loss(logits, tokens, m.cfg.pad).backward()
+        seqs, raw = m.generate(g[:1], t[:1], max_tokens=32, temperature=0.0, return_logits=True)
+        full = m.decoder(torch.tensor(seqs[0][None], dtype=torch.long), m.encode(g[:1], t[:1]))
+    assert all(p.grad is not None for p in m.decoder.parameters())
+    assert (full[:, : raw.size(1)].float() - raw).abs().max().item() < 0.02  # logits std ~0.16
+
+
 def test_generation_is_seeded():
     torch.manual_seed(0)
     m = SeamCrafter(tiny()).eval()
