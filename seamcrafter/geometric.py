@@ -49,6 +49,26 @@ class GeometricOptions:
     work_faces: int = 100_000
     work_per_face: float = 4.0  # ... this many flattenings of every face (valid whenever it stops)
     crease_angle: float = 89.0  # edges bent more than this (degrees) are cut from the start
+    # Meshes with more faces than proxy_above are searched on a proxy: the mesh decimated to
+    # proxy_faces (quadric edge collapse keeping vertices where they are, the topology and the
+    # boundary), whose seams are then traced back onto the mesh along its cheapest edge paths.
+    # The search flattens the mesh hundreds of times; on a proxy that costs a fraction.
+    proxy_above: int = 12000
+    proxy_faces: int = 6000
+    # islands whose conformal map's area scale spans more than this many decades (1st to 99th
+    # percentile: a limb on one island with a torso) are split where it crosses mid-range,
+    # up to this many rounds; regions under max(min_faces, min_share x island) aren't split off
+    collapse_range: float = 3.0
+    collapse_split_rounds: int = 8
+    collapse_min_faces: int = 20
+    collapse_min_share: float = 0.005
+    collapse_smoothing: int = 4  # majority passes smoothing the line along which islands split
+
+
+# distortion charged to a face flipped in a search flattening: well above any target
+FLIP_DISTORTION = 1.0
+# ... and to a face whose area shrinks below this share of its island's mean (area-normalised)
+COLLAPSE_DET = 0.01
 
 
 def edge_costs(V: np.ndarray, F: np.ndarray, topo, opt: GeometricOptions | None = None) -> np.ndarray:
@@ -76,11 +96,178 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
                     unwrap_options: UnwrapOptions | None = None):
     """Seam edges (k, 2) for a mesh, and a dict of what was done.
 
-    V (n, 3) float64, F (m, 3) int64.
+    V (n, 3) float64, F (m, 3) int64. Big meshes (more than ``proxy_above`` faces) are searched
+    on a decimated proxy (see GeometricOptions).
     """
     opt = options or GeometricOptions()
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F):
+        proxy = decimate_in_place(V, F, opt.proxy_faces)
+        if proxy is not None:
+            t0 = time.perf_counter()
+            keep, Fp = proxy
+            edges_p, info = _search(V[keep], Fp, opt, unwrap_options)
+            topo = edge_topology(F)
+            cost = edge_costs(V, F, topo, opt)
+            edges = trace_edges(V, F, topo, keep[edges_p], cost)
+            seam = np.zeros(topo.n_edges, dtype=bool)
+            seam[edge_lookup(topo.E, len(V))(edges)] = True
+            info["collapse_splits"] = split_collapsed(V, F, topo, seam, opt)
+            edges = topo.E[seam]
+            info["proxy_faces"] = int(len(Fp))
+            info["seconds"] = time.perf_counter() - t0
+            return edges, info
+    return _search(V, F, opt, unwrap_options)
+
+
+def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
+    """A coarser copy of the mesh whose vertices are a subset of V: (keep (p,) indices into V,
+    Fp (q, 3) faces over them), or None when decimation fails or changes the topology.
+
+    Quadric edge collapse (pymeshlab) with the collapsed edge's surviving vertex kept where it
+    was, the topology (genus, components) and the boundary preserved.
+    """
+    import pymeshlab
+    from scipy.spatial import cKDTree
+
+    try:
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F.astype(np.int32)))
+        ms.meshing_decimation_quadric_edge_collapse(
+            targetfacenum=int(faces), preserveboundary=True, boundaryweight=2.0, preservenormal=True,
+            preservetopology=True, optimalplacement=False, planarquadric=True, autoclean=True)
+        pm = ms.current_mesh()
+        Vp, Fp = np.asarray(pm.vertex_matrix(), dtype=np.float64), np.asarray(pm.face_matrix(), dtype=np.int64)
+    except Exception:
+        return None
+    if len(Fp) == 0:
+        return None
+    dist, keep = cKDTree(V).query(Vp)
+    scale = float(np.ptp(V, axis=0).max()) or 1.0
+    if dist.max() > 1e-9 * scale or len(np.unique(keep)) != len(keep):
+        return None
+    return keep.astype(np.int64), Fp
+
+
+def trace_edges(V: np.ndarray, F: np.ndarray, topo, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """Edges (k, 2) of the cheapest edge paths joining each vertex pair (p, 2) on the mesh.
+
+    cost (e,) per edge of ``topo``. Searches are bounded to a ball a few times the pair's
+    straight-line distance first (paths between nearby vertices stay local), then unbounded.
+    """
+    pairs = np.unique(np.sort(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), axis=1), axis=0)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    if len(pairs) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    G = weighted_graph(len(V), topo.E[:, 0], topo.E[:, 1], cost)
+    out = []
+    for src in np.unique(pairs[:, 0]):
+        targets = pairs[pairs[:, 0] == src, 1]
+        reach = float(np.linalg.norm(V[targets] - V[src], axis=1).max())
+        dist, pred = dijkstra(G, indices=int(src), return_predecessors=True, limit=4.0 * reach + 1e-12)
+        if not np.isfinite(dist[targets]).all():
+            dist, pred = dijkstra(G, indices=int(src), return_predecessors=True)
+        for t in targets:
+            if not np.isfinite(dist[t]):
+                continue
+            v = int(t)
+            while v != src:
+                u = int(pred[v])
+                out.append((min(u, v), max(u, v)))
+                v = u
+    if not out:
+        return np.zeros((0, 2), dtype=np.int64)
+    return np.unique(np.asarray(out, dtype=np.int64), axis=0)
+
+
+def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
+    """Split islands whose conformal (LSCM) map scales one region far below another.
+
+    A conformal map's scale decays exponentially along a protrusion (a limb, a finger): on one
+    island for a whole body it spans many decades and the shrunken end folds. Cuts don't fix
+    that; an island of its own for the shrunken region does, and the natural place to split is
+    an iso-line of the scale. Per round, every island whose face area scales (UV / 3D) span more
+    than ``collapse_range`` decades between their 1st and 99th percentiles is split where the
+    scale crosses the middle of that range (regions under ``collapse_min_share`` of the island
+    stay with their surroundings). Updates ``seam`` (k,) in place; returns the number of splits.
+    """
+    uopt = UnwrapOptions(method="lscm", fallbacks=False)
+    m = len(F)
+    two, c1, c2 = topo.manifold_pairs()
+    f1, f2 = c1 // 3, c2 // 3
+    area = face_geometry(V, F).area
+    splits = 0
+    for _round in range(opt.collapse_split_rounds):
+        st = flatten_islands(V, F, topo.E[seam], uopt)
+        uv = st.corner_uv(m)
+        island = st.island_of_face(m)
+        s = np.nan_to_num(_corner_signed_areas(uv))
+        sign = np.sign(np.bincount(island[island >= 0], weights=s[island >= 0], minlength=len(st.pieces)))
+        s = s * np.append(sign, 0.0)[island]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logscale = np.log10(np.maximum(s, 1e-300) / np.maximum(area, 1e-300))
+        high = np.zeros(m, dtype=bool)
+        split = np.zeros(m, dtype=bool)
+        for faces, *_rest in st.pieces:
+            if len(faces) < opt.collapse_min_faces:
+                continue
+            ok = area[faces] > 0
+            lo, hi = np.percentile(logscale[faces][ok], [1, 99]) if ok.sum() > 10 else (0.0, 0.0)
+            if hi - lo <= opt.collapse_range:
+                continue
+            high[faces] = logscale[faces] > (lo + hi) / 2
+            split[faces] = True
+        if not split.any():
+            break
+        inside = (island[f1] == island[f2]) & split[f1] & ~seam[two]
+        # smooth the iso-line (majority of each face and its neighbours, a few passes): a
+        # staircase boundary makes slivers that fold and islands that overlap themselves
+        a_in, b_in = f1[inside], f2[inside]
+        for _pass in range(opt.collapse_smoothing):
+            vote = np.where(high, 1.0, -1.0)
+            total = vote.copy()
+            np.add.at(total, a_in, vote[b_in])
+            np.add.at(total, b_in, vote[a_in])
+            high = np.where(split, total > 0, high)
+        # regions too small to be an island of their own join their surroundings
+        for _pass in range(2):
+            same = inside & (high[f1] == high[f2])
+            _, region = _face_regions(m, f1[same], f2[same])
+            size = np.bincount(region)
+            isl_size = np.bincount(island[island >= 0], minlength=len(st.pieces))
+            small = split & (size[region] < np.maximum(opt.collapse_min_faces,
+                                                       opt.collapse_min_share * isl_size[np.maximum(island, 0)]))
+            high = np.where(small, ~high, high)
+        cut = inside & (high[f1] != high[f2])
+        if not cut.any():
+            break
+        seam[two[cut]] = True
+        splits += int(split.sum() > 0) and len(np.unique(island[split]))
+    return splits
+
+
+def _face_regions(m, a, b):
+    """Connected components of m faces joined by the pairs (a, b)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m))
+    return connected_components(g, directed=False)
+
+
+def _corner_signed_areas(uv):
+    """(m,) signed area of each face's per-corner UV triangle uv (m, 3, 2)."""
+    a = uv[:, 1] - uv[:, 0]
+    b = uv[:, 2] - uv[:, 0]
+    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None):
+    """geometric_seams on the mesh as given (no proxy)."""
     # the search only needs to rank layouts: a few ARAP iterations are enough for that
-    uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations)
+    uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
+                                           fallbacks=False)
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     t0 = time.perf_counter()
@@ -142,6 +329,8 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     # 3. merge neighbouring islands across creases while the union still flattens well
     if opt.merge:
         info["merges"] = _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget)
+    # 4. the final map is conformal: split islands where it would shrink a region to nothing
+    info["collapse_splits"] = split_collapsed(V, F, topo, seam, opt)
     info["seconds"] = time.perf_counter() - t0
     return topo.E[seam], info
 
@@ -234,6 +423,15 @@ def _face_distortion(V, F, st):
     geo = face_geometry(V, F)
     norm = normalised_jacobians(geo, np.nan_to_num(uv), island, len(st.pieces))
     d = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
+    # the search flattens without flip-free fallbacks; a flipped face counts as badly stretched
+    # (|s1^2 - s2^2| doesn't see a flip), so relief cuts go where the layout folds.
+    # So does a face shrunk to nothing: |s1^2 - s2^2| of a collapsed face is ~0, yet a
+    # conformal map collapses protrusions (limbs, fingers) exponentially, and they fold next.
+    # The charge grows with how far the face shrank (decades below COLLAPSE_DET; folds most):
+    # a protrusion shrinks most at its tip, and a relief cut from the tip opens all of it.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        decades = np.where(norm.det > 0, np.log10(COLLAPSE_DET / np.maximum(norm.det, 1e-300)), 10.0)
+    d = np.where(norm.measured & (norm.det < COLLAPSE_DET), FLIP_DISTORTION + np.clip(decades, 0.0, 10.0), d)
     w = np.where(norm.measured, geo.area, 0.0)
     return d, w, island
 
@@ -250,6 +448,12 @@ def _relief_path(V, F, d, topo, seam, cost, taken=None):
     candidates = ~on_boundary if taken is None else ~on_boundary & ~taken
     if not candidates.any() or not on_boundary.any():
         return None, None
+    if d.max(initial=0.0) >= FLIP_DISTORTION:
+        # folded or collapsed faces: start from the vertex touching the most collapsed one
+        # (the tip of a protrusion), not from where the most area is
+        vmax = np.zeros(n)
+        np.maximum.at(vmax, F.reshape(-1), np.repeat(d, 3))
+        score = vmax + score / max(float(score.max()), 1e-300)  # area breaks ties
     worst = int(np.argmax(np.where(candidates, score, -1.0)))
     ie = np.flatnonzero(inner)
     G = weighted_graph(n, topo.E[ie, 0], topo.E[ie, 1], cost[ie])

@@ -50,6 +50,9 @@ class UnwrapOptions:
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for (4x score's default)
+    # False: one solve per island (``method``), flips and all -- for searches that only rank
+    # layouts; the flip-free fallbacks (Tutte + SLIM above all) cost many times a solve
+    fallbacks: bool = True
 
 
 @dataclass
@@ -644,6 +647,10 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0):
         return planar, False
     first = level if opt.method == "arap" else max(level, 1)
     cache = {}
+    if not opt.fallbacks:
+        uv = _flatten_with(FLATTEN_LEVELS[first], Vs, Fs, opt, cache)
+        if uv is not None and np.isfinite(uv).all():
+            return _orient(uv, Fs), False
     for k in range(first, len(FLATTEN_LEVELS)):
         uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
         if uv is not None and _n_flipped(uv, Fs) == 0 and _sane_stretch(uv, Vs, Fs):

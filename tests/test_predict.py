@@ -13,7 +13,7 @@ import pytest
 from seamcrafter.geometric import GeometricOptions, geometric_seams
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
-from seamcrafter.predict import predict_uv
+from seamcrafter.predict import PredictOptions, predict_uv
 from seamcrafter.topology import edge_topology
 
 
@@ -52,11 +52,11 @@ def test_flat_sheet_needs_no_seam(shapes):
     assert s.islands == 1 and s.distortion < 1e-9
 
 
-def test_smooth_closed_sphere_stays_one_island_without_flips_or_overlap(shapes):
+def test_smooth_closed_sphere_takes_one_or_two_islands_without_flips_or_overlap(shapes):
     V, F = shapes.icosphere(3)
     s, info, _ = _scores(V, F)
     assert info["generator"]["opening_cuts"] == 1 and info["generator"]["crease_edges"] == 0
-    assert s.islands == 1
+    assert s.islands <= 2  # one island cut open, or two (a tennis ball's) where that overlaps
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
     assert s.distortion < 0.5
 
@@ -152,3 +152,46 @@ def test_preview_names_stay_distinct_for_same_stem_in_two_formats(tmp_path):
     assert len(set(names)) == len(names) == 4
     assert names[0] == "a__m.obj.png" and names[3] == "c.obj.png"
     assert preview_names([tmp_path / "x.obj", tmp_path / "y.glb"]) == ["x.png", "y.png"]
+
+
+def test_decimated_proxy_keeps_vertices_topology_and_size(shapes):
+    from seamcrafter.geometric import decimate_in_place
+    from seamcrafter.topology import edge_topology
+
+    V, F = shapes.icosphere(4)  # 5,120 faces, closed, genus 0
+    keep, Fp = decimate_in_place(V, F, 800)
+    assert abs(len(Fp) - 800) <= 4
+    assert len(np.unique(keep)) == len(keep) and keep.max() < len(V)
+    # Euler characteristic of a sphere, and still closed: V - E + F = 2, no boundary
+    topo = edge_topology(Fp)
+    assert len(np.unique(Fp)) - topo.n_edges + len(Fp) == 2
+    assert (topo.face_count == 2).all()
+
+
+def test_traced_edges_follow_the_cheapest_path(shapes):
+    from seamcrafter.geometric import trace_edges
+    from seamcrafter.topology import edge_topology
+
+    V, F = shapes.grid(4, 4)  # 5 x 5 vertices, id = row * 5 + col
+    topo = edge_topology(F)
+    cost = np.linalg.norm(V[topo.E[:, 0]] - V[topo.E[:, 1]], axis=1)
+    # corner to corner along the bottom row: the four edges of that row
+    edges = trace_edges(V, F, topo, np.array([[0, 4]]), cost)
+    assert sorted(map(tuple, edges)) == [(0, 1), (1, 2), (2, 3), (3, 4)]
+    # the diagonal (0,0) -> (4,4) runs along the rising diagonals: 4 edges, not 8
+    edges = trace_edges(V, F, topo, np.array([[24, 0]]), cost)
+    assert sorted(map(tuple, edges)) == [(0, 6), (6, 12), (12, 18), (18, 24)]
+
+
+def test_big_meshes_are_searched_on_a_proxy_and_unwrap_cleanly(shapes):
+    V, F = shapes.icosphere(4)
+    opt = PredictOptions(geometric=GeometricOptions(proxy_above=2000, proxy_faces=600))
+    uv, info = predict_uv(Mesh(V, F), opt)
+    assert info["generator"]["proxy_faces"] <= 610
+    s = evaluate(V, F, uv).scores
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+    assert s.islands <= 4 and s.distortion < 0.5
+    # every seam is an edge of the full mesh
+    from seamcrafter.topology import edge_lookup, edge_topology
+
+    assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
