@@ -40,10 +40,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -97,7 +97,7 @@ class Method:
     name: str
     fn: MethodFn
     timed: bool = True  # False: the method computes nothing (artist), its runtime is not reported
-    available: Callable[[], "str | None"] | None = None  # None if runnable, else why not
+    available: Callable[[], str | None] | None = None  # None if runnable, else why not
     # imports the method's modules: called once in the parent (children inherit them) and in the
     # child before the clock starts, so no import is ever timed as the method's runtime
     prepare: Callable[[], None] | None = None
@@ -432,7 +432,7 @@ def _first_line(text: str | None) -> str:
     return line[len("MethodFailure: "):] if line.startswith("MethodFailure: ") else line
 
 
-def _row(entry: "MeshEntry", spec_name: str, o: Outcome, mesh: Mesh | None) -> dict:
+def _row(entry: MeshEntry, spec_name: str, o: Outcome, mesh: Mesh | None) -> dict:
     row = {"mesh": entry.name, "path": entry.key, "method": spec_name, "status": o.status,
            "error": None if o.status == "ok" else _first_line(o.error) or o.status,
            "faces": None if mesh is None else mesh.n_faces, "vertices": None if mesh is None else mesh.n_vertices,
@@ -728,7 +728,7 @@ def _ratio(a, b):
 def _ratios(by: dict, method: str, reference: str, min_faces: int = 0) -> dict:
     d, i, t = [], [], []
     n = 0
-    for mesh, rows in by.items():
+    for _mesh, rows in by.items():
         a, b = rows.get(method), rows.get(reference)
         if not a or not b or a["status"] != "ok" or b["status"] != "ok" or (a["faces"] or 0) <= min_faces:
             continue
@@ -922,7 +922,7 @@ def _git_commit():
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="microseconds")
 
 
 def _jsonable(x):

@@ -193,7 +193,7 @@ def _load_obj_plain(p: Path):
     images, or UVs on only some faces): v, vt and f lines, polygons fan-triangulated, faces
     without a complete set of vt get NaN UVs. Returns parts in _flatten_trimesh_object's form."""
     pos, tex, corners_v, corners_t = [], [], [], []
-    with open(p, "r", encoding="utf-8", errors="replace") as fh:
+    with open(p, encoding="utf-8", errors="replace") as fh:
         for line in fh:
             if line.startswith("v "):
                 pos.append([float(x) for x in line.split()[1:4]])

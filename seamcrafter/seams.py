@@ -91,7 +91,7 @@ def write_seams(path, seams: SeamSet) -> None:
 def read_seams(path) -> SeamSet:
     """Read and validate a seams file. Raises :class:`SeamsFileError` naming the problem."""
     try:
-        with open(path, "r", encoding="utf-8") as fh:
+        with open(path, encoding="utf-8") as fh:
             text = fh.read()
     except FileNotFoundError:
         raise SeamsFileError(path, "no such file") from None
