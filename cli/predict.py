@@ -27,22 +27,33 @@ from .common import EXIT_INPUT, fail, handle_errors
 @click.option("--max-cuts", default=48, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
 @click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="lscm", show_default=True,
               help="Final map: lscm (conformal, lowest |s1^2-s2^2|) or arap (keeps areas closer).")
+@click.option("--checkpoint", type=click.Path(path_type=str), default=None,
+              help="A trained checkpoint (seamcraft pretrain/dpo): its model adds -k candidates; the best is kept.")
+@click.option("-k", "k", default=5, show_default=True, type=click.IntRange(1, 64), help="Model candidates per mesh (with --checkpoint).")
+@click.option("--seed", default=0, show_default=True, type=int, help="Sampling seed (with --checkpoint).")
+@click.option("--temperature", default=1.0, show_default=True, type=click.FloatRange(0.0, None), help="Sampling temperature (0: greedy).")
+@click.option("--top-p", default=0.95, show_default=True, type=click.FloatRange(0.0, 1.0, min_open=True), help="Nucleus sampling.")
 @click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per mesh instead of a line.")
 @handle_errors
-def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, flatten, no_preview, as_json):
+def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, flatten, checkpoint, k, seed,
+                temperature, top_p, no_preview, as_json):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 
     INPUTS are mesh files or folders (searched recursively). The seams come from the geometric
     generator: hard creases, then cuts where the flattening stretches, then islands glued back
-    along creases where the union stays flat. A mesh that fails is reported and the others go
-    on; the exit code is 1 if any failed.
+    along creases where the union stays flat. With --checkpoint, the model samples -k more
+    candidates; every candidate is unwrapped and scored alike, and a model candidate replaces the
+    geometric one only if it has both fewer islands and lower distortion (the smallest product
+    of the two ratios among several; docs/predict.md). Each line says which won and why.
+    A mesh that fails is reported and the others go on; the exit code is 1 if any failed.
 
     \b
     Examples:
       seamcraft predict chair.obj -o out/
       seamcraft predict meshes/ -o out/ --format glb --json > predictions.jsonl
+      seamcraft predict chair.obj -o out/ --checkpoint runs/small -k 8
     """
     paths = find_meshes(inputs)
     stems = [p.stem for p in paths]
@@ -51,7 +62,12 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         fail(f"two inputs are named '{dup}': their outputs would overwrite each other", 2)
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
                                                       max_cuts=max_cuts),
-                          unwrap=UnwrapOptions(method=flatten))
+                          unwrap=UnwrapOptions(method=flatten), checkpoint=checkpoint, k=k, seed=seed,
+                          temperature=temperature, top_p=top_p)
+    if checkpoint:
+        from seamcrafter.train import resolve_checkpoint
+
+        resolve_checkpoint(checkpoint)  # a folder without a checkpoint fails here, once, not per mesh
     failed = 0
 
     def one(p):
@@ -71,6 +87,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
             d = "n/a" if r["distortion"] is None else f"{r['distortion']:.4f}"
             click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}, "
                        f"{r['seam_edges']} seam edges ({r['seconds']['all']:.2f} s)")
+            if "winner" in r:
+                click.echo(f"  kept {r['winner']}: {r['why']}")
 
     if len(paths) > 1 and not as_json:
         from rich.console import Console

@@ -151,7 +151,7 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
     out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(paths["mesh"]))
     header = f"written by seamcraft predict from {Path(mesh_path).name}: {ev.scores.islands} UV islands"
     files = [
-        (paths["seams"], seams_text(SeamSet.for_mesh(mesh, edges=info["seam_edges"], source="geometric")).encode("utf-8")),
+        (paths["seams"], seams_text(SeamSet.for_mesh(mesh, edges=info["seam_edges"], source=info["method"])).encode("utf-8")),
         (paths["mesh"], mesh_bytes(out, paths["mesh"], header=header)),
     ]
     if preview:
@@ -173,6 +173,7 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
         "generator": {k: v for k, v in gen.items() if k != "seconds"},
         "split_islands": info["unwrap"]["split_islands"],
         "seconds": {**{k: round(v, 4) for k, v in info["seconds"].items()}, "all": round(time.perf_counter() - t0, 4)},
+        **({k: info[k] for k in ("candidates", "winner", "why")} if "winner" in info else {}),
     }
 
 

@@ -1,7 +1,10 @@
 """``predict``: seams for a mesh, and the UV map they give.
 
-Today the seams come from the geometric generator (:mod:`seamcrafter.geometric`); a trained
-checkpoint will add model candidates that the evaluation system chooses among.
+The seams come from the geometric generator (:mod:`seamcrafter.geometric`). Given a trained
+checkpoint, the model adds k sampled candidates, every candidate is unwrapped the same way and
+scored by the evaluation system (:func:`seamcrafter.metrics.evaluate`), and
+:func:`choose_candidate` keeps the best (best-of-K; the paper uses the evaluation system only to
+build preference pairs for training).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .geometric import GeometricOptions, geometric_seams
+from .metrics import Scores, dominates, evaluate
 from .unwrap import UnwrapOptions, unwrap
 
 
@@ -22,6 +26,39 @@ class PredictOptions:
     # LSCM: conformal, so the paper's |s1^2 - s2^2| is lowest, with little area stretch left
     # (measured on the corpus: median symmetric Dirichlet 4.5 against ARAP's 4.4).
     unwrap: UnwrapOptions = field(default_factory=lambda: UnwrapOptions(method="lscm"))
+    # best-of-K: a checkpoint's model adds k sampled candidates (seeded, temperature, top-p)
+    checkpoint: str | None = None
+    k: int = 5
+    seed: int = 0
+    temperature: float = 1.0
+    top_p: float = 0.95
+
+
+def choose_candidate(scores: list[Scores]) -> tuple[int, str]:
+    """Index of the candidate to keep, and why. ``scores[0]`` is the geometric generator's.
+
+    The rule (the paper's preference, applied to choosing): a candidate can replace the
+    geometric one only if it wins on both metrics -- strictly lower distortion and strictly
+    fewer islands (:func:`seamcrafter.metrics.dominates`) -- with no flipped face and no
+    overlap. Among several such winners the one with the smallest product of its two ratios
+    to the geometric candidate (islands ratio x distortion ratio) is kept; ties go to the
+    lower index (earlier sample). With no winner, the geometric candidate stays.
+    """
+    base = scores[0]
+    best, best_key = 0, None
+    for i, s in enumerate(scores[1:], start=1):
+        if s.flipped_fraction > 0 or s.overlap_fraction > 0 or not dominates(s, base):
+            continue
+        key = (s.islands / max(base.islands, 1)) * (s.distortion / base.distortion if base.distortion > 0 else 0.0)
+        if best_key is None or key < best_key:
+            best, best_key = i, key
+    if best == 0:
+        beaten = [i for i, s in enumerate(scores[1:], start=1) if dominates(base, s)]
+        return 0, (f"no model candidate has both fewer islands and lower distortion than the geometric one"
+                   f" ({len(beaten)} of {len(scores) - 1} lose on both)")
+    s = scores[best]
+    return best, (f"model candidate {best - 1} has fewer islands ({s.islands} vs {base.islands}) and lower "
+                  f"distortion ({s.distortion:.4f} vs {base.distortion:.4f}) than the geometric one")
 
 
 def predict_seams(V: np.ndarray, F: np.ndarray, options: PredictOptions | None = None):
@@ -34,7 +71,9 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     """Seams and UV map for a :class:`seamcrafter.mesh.Mesh`.
 
     Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, info dict with the seam edges under
-    ``"seam_edges"``, the generator's and unwrap's reports and seconds).
+    ``"seam_edges"``, the generator's and unwrap's reports and seconds). With a checkpoint,
+    ``info["candidates"]`` lists every candidate's scores and ``info["winner"]``/``["why"]``
+    say which was kept (:func:`choose_candidate`).
     """
     opt = options or PredictOptions()
     t = time.perf_counter()
@@ -47,6 +86,39 @@ def predict_uv(mesh, options: PredictOptions | None = None):
         "seam_edges": all_edges,
         "generator": gen,
         "unwrap": rep.as_dict(),
-        "seconds": {"seams": t_gen, "unwrap": rep.seconds.get("total", 0.0), "total": time.perf_counter() - t},
+        "seconds": {"seams": t_gen, "unwrap": rep.seconds.get("total", 0.0)},
     }
+    if opt.checkpoint:
+        uv, info = _best_of_k(mesh, opt, uv, info)
+    info["seconds"]["total"] = time.perf_counter() - t
     return uv, info
+
+
+def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
+    """Add the model's k candidates to the geometric one, score all, keep the best."""
+    from .sample import sample_seams
+
+    t = time.perf_counter()
+    sampled = sample_seams(mesh, opt.checkpoint, k=opt.k, seed=opt.seed, temperature=opt.temperature,
+                           top_p=opt.top_p)
+    info["seconds"]["sample"] = time.perf_counter() - t
+    t = time.perf_counter()
+    layouts = [(uv_geo, info["seam_edges"], info["unwrap"])]
+    for edges in sampled:
+        uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap)
+        layouts.append((uv, np.concatenate([edges, extra]) if len(extra) else edges, rep.as_dict()))
+    scores = [evaluate(mesh.V, mesh.F, uv).scores for uv, _, _ in layouts]
+    info["seconds"]["candidates"] = time.perf_counter() - t
+    win, why = choose_candidate(scores)
+    info["candidates"] = [
+        {"candidate": "geometric" if i == 0 else f"model:{i - 1}", "islands": s.islands, "distortion": s.distortion,
+         "seam_edges": int(len(layouts[i][1]))}
+        for i, s in enumerate(scores)
+    ]
+    info["winner"] = info["candidates"][win]["candidate"]
+    info["why"] = why
+    if win:
+        info["method"] = "model"
+        info["seam_edges"] = layouts[win][1]
+        info["unwrap"] = layouts[win][2]
+    return layouts[win][0], info
