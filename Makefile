@@ -10,8 +10,12 @@ TORCH  ?= torch==2.13.0
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 DEMO    = demo-out
+# the paper's pipeline on the corpus: curate -> tokenize -> pretrain -> sample -> score
+CORPUS ?= ../shared/corpus
+CONFIG ?= small
+RUN     = runs/$(CONFIG)
 
-.PHONY: install test test-slow demo bench table1 corpus-check clean
+.PHONY: install test test-slow demo bench table1 corpus-check data pretrain samples pipeline clean
 
 install: $(STAMP)
 
@@ -45,6 +49,21 @@ table1: install
 
 corpus-check: install
 	$(BIN)/python benchmarks/corpus_unwrap.py ../shared/corpus --out bench-out/corpus
+
+# -- the pipeline (each step resumes where it stopped; CONFIG=tiny for a quick run) ------------
+data: install
+	$(BIN)/seamcraft curate $(CORPUS) -o data/curated --workers 2
+	$(BIN)/seamcraft tokenize data/curated -o data/tokens --workers 2 --val-fraction 0.1
+
+pretrain: data
+	$(BIN)/seamcraft pretrain --config configs/$(CONFIG).toml --data data/tokens -o $(RUN) \
+		$$(test -f $(RUN)/latest && echo --resume)
+
+samples: pretrain
+	$(BIN)/seamcraft sample --checkpoint $(RUN) --data data/tokens --split val -k 5 -o $(RUN)/samples
+	$(BIN)/python benchmarks/best_of_k.py --checkpoint $(RUN) --tokens data/tokens -k 5 --out $(RUN)/best_of_k.json
+
+pipeline: samples
 
 clean:
 	rm -rf $(DEMO) bench-out .pytest_cache
