@@ -457,7 +457,7 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
         do_eval = (t.eval_interval > 0 and step % t.eval_interval == 0) or step == stop
         do_log = step % t.log_interval == 0 or do_eval or step == stop
         if do_eval and len(val_ds):
-            val_loss = evaluate_loss(model, val_ds, cfg, dist, vocab.pad)
+            val_loss = evaluate_loss(raw_model, val_ds, cfg, dist, vocab.pad)  # no DDP collectives in eval
         if do_log:
             elapsed = time.perf_counter() - window_t0
             loss_sum, tok_sum = _reduce_sum(dist, [sum(window_losses), float(window_tokens)])

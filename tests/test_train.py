@@ -308,18 +308,29 @@ def test_a_checkpoint_alone_rebuilds_the_model(tokens_dir, tmp_path):
 
 
 @pytest.mark.slow
-def test_torchrun_two_processes_train_and_checkpoint(tokens_dir, tmp_path):
-    run = tmp_path / "ddp"
+def test_torchrun_two_processes_train_checkpoint_and_resume_exactly(tokens_dir, tmp_path):
     torchrun = Path(sys.executable).parent / "torchrun"
     seamcraft = Path(sys.executable).parent / "seamcraft"
-    cmd = [str(torchrun), "--nproc_per_node", "2", str(seamcraft), "pretrain", "--config", str(TINY), "--data",
-           str(tokens_dir), "-o", str(run), "--quiet", *FAST, "train.max_steps=4", "train.ckpt_interval=2"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    state = json.loads((run / "ckpt-4" / "state.json").read_text())
-    assert state["world"] == 2 and len(state["rng"]) == 2
-    assert [r["step"] for r in read_metrics(run)] == [1, 2, 3, 4]
+
+    def launch(run, *extra):
+        cmd = [str(torchrun), "--nproc_per_node", "2", str(seamcraft), "pretrain", "--config", str(TINY), "--data",
+               str(tokens_dir), "-o", str(run), "--quiet", *FAST, "train.max_steps=4", "train.ckpt_interval=2",
+               "model.decoder.dropout=0.1", *extra]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                              env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        return proc
+
+    proc = launch(tmp_path / "ddp")
+    state = json.loads((tmp_path / "ddp" / "ckpt-4" / "state.json").read_text())
+    assert state["world"] == 2 and len(state["rng"]) == 2 and state["batches"] == 4
+    full = read_metrics(tmp_path / "ddp")
+    assert [r["step"] for r in full] == [1, 2, 3, 4] and "val_loss" in full[-1]
     assert proc.stdout.count("ckpt-4") == 1  # only rank 0 reports
+    launch(tmp_path / "split", "--until-step", "2")
+    launch(tmp_path / "split", "--resume")
+    for a, b in zip(full, read_metrics(tmp_path / "split")):
+        assert b["loss"] == pytest.approx(a["loss"], abs=1e-6)
 
 
 @pytest.mark.slow
