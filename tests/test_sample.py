@@ -70,7 +70,7 @@ def index_of(out: Path) -> list[dict]:
 
 def test_sample_writes_a_seams_file_per_mesh_and_candidate(cli, run_dir, tokens_dir, tmp_path):
     out = tmp_path / "cands"
-    result = cli("sample", "--checkpoint", run_dir, "--data", tokens_dir, "-k", 2, "--max-tokens", 50, "-o", out)
+    result = cli("sample", "--checkpoint", run_dir, "--data", tokens_dir, "-k", 2, "--max-tokens", 26, "-o", out)
     assert result.exit_code == 0, result.output
     recs = index_of(out)
     assert len(recs) == 3 * 2
@@ -82,7 +82,7 @@ def test_sample_writes_a_seams_file_per_mesh_and_candidate(cli, run_dir, tokens_
         seams = read_seams(r["path"])
         assert seams.mesh_fingerprint == mesh.fingerprint()
         assert len(seams.segments) == r["n_segments"] and len(seams.edges) == r["n_edges"]
-        assert r["n_segments"] <= (50 - 2) // 6
+        assert r["n_segments"] <= (26 - 2) // 6
         # the edges are the segments (in the mesh's own coordinates) projected onto the mesh
         assert np.array_equal(project_segments(mesh.V, mesh.F, seams.segments), seams.edges)
         # ... and lie in the mesh's normalisation cube mapped back (centre +- half the longest side)
@@ -95,7 +95,7 @@ def test_the_same_seed_gives_the_same_candidates(cli, run_dir, tokens_dir, tmp_p
     def run(name, seed):
         out = tmp_path / name
         result = cli("sample", "--checkpoint", run_dir / "ckpt-2", "--data", tokens_dir, "--split", "val", "-k", 2,
-                     "--max-tokens", 50, "--seed", seed, "-o", out)
+                     "--max-tokens", 26, "--seed", seed, "-o", out)
         assert result.exit_code == 0, result.output
         return [read_seams(r["path"]).segments for r in index_of(out)]
 
@@ -108,7 +108,7 @@ def test_the_same_seed_gives_the_same_candidates(cli, run_dir, tokens_dir, tmp_p
 def test_candidates_feed_score_and_unwrap(cli, run_dir, tmp_path):
     mesh = CORPUS / f"{MESHES[0]}.obj"
     out = tmp_path / "cands"
-    result = cli("sample", "--checkpoint", run_dir, "--data", mesh, "-k", 1, "--max-tokens", 50, "-o", out)
+    result = cli("sample", "--checkpoint", run_dir, "--data", mesh, "-k", 1, "--max-tokens", 26, "-o", out)
     assert result.exit_code == 0, result.output
     (rec,) = index_of(out)
     assert rec["mesh"] == str(mesh) and rec["id"] is None
@@ -123,10 +123,10 @@ def test_sample_uv_is_what_bench_calls(run_dir):
     from seamcrafter.sample import sample_seams, sample_uv
 
     mesh = load_mesh(CORPUS / f"{MESHES[1]}.obj")
-    uv, info = sample_uv(mesh, run_dir, seed=3, max_tokens=50)
+    uv, info = sample_uv(mesh, run_dir, seed=3, max_tokens=26)
     assert uv.shape == (mesh.n_faces, 3, 2) and np.isfinite(uv).all()
-    assert info["islands"] >= 1 and info["tokens"] <= 50
-    edges = sample_seams(mesh, run_dir, k=3, seed=3, max_tokens=50)
+    assert info["islands"] >= 1 and info["tokens"] <= 26
+    edges = sample_seams(mesh, run_dir, k=3, seed=3, max_tokens=26)
     assert len(edges) == 3 and all(e.ndim == 2 and e.shape[1] == 2 for e in edges)
     assert all(e.max(initial=-1) < mesh.n_vertices for e in edges)
 

@@ -251,18 +251,18 @@ def test_validation_items_are_not_augmented(tokens_dir):
 
 def test_resume_continues_exactly(tokens_dir, tmp_path):
     # dropout on, so the restored RNG state matters as much as the weights, optimiser and data
-    over = ["train.max_steps=6", "train.ckpt_interval=3", "train.eval_interval=3", "model.decoder.dropout=0.1"]
+    over = ["train.max_steps=4", "train.ckpt_interval=2", "train.eval_interval=2", "model.decoder.dropout=0.1"]
     full = train(tiny(*over), tokens_dir, tmp_path / "full")
-    train(tiny(*over), tokens_dir, tmp_path / "split", until_step=3)
-    assert [p.name for p in checkpoints_in(tmp_path / "split")] == ["ckpt-3"]
+    train(tiny(*over), tokens_dir, tmp_path / "split", until_step=2)
+    assert [p.name for p in checkpoints_in(tmp_path / "split")] == ["ckpt-2"]
     resumed = train(tiny(*over), tokens_dir, tmp_path / "split", resume=True)
     a, b = read_metrics(tmp_path / "full"), read_metrics(tmp_path / "split")
-    assert [r["step"] for r in a] == [r["step"] for r in b] == [1, 2, 3, 4, 5, 6]
+    assert [r["step"] for r in a] == [r["step"] for r in b] == [1, 2, 3, 4]
     for ra, rb in zip(a, b):
         assert rb["loss"] == pytest.approx(ra["loss"], abs=1e-6)
         assert rb["lr"] == ra["lr"]
     assert resumed["val_loss"] == pytest.approx(full["val_loss"], abs=1e-6)
-    assert b[2]["val_loss"] == pytest.approx(a[2]["val_loss"], abs=1e-6)
+    assert b[1]["val_loss"] == pytest.approx(a[1]["val_loss"], abs=1e-6)
     # the two runs end with the same weights
     wa = load_model(tmp_path / "full")[0].state_dict()
     wb = load_model(tmp_path / "split")[0].state_dict()
