@@ -28,16 +28,18 @@ from .common import EXIT_USAGE, fail, handle_errors
 @click.option("--tokens", "tokens_dir", type=click.Path(), default=None, help="The TOKENS folder that defines --split for a curated --data.")
 @click.option("--limit", default=0, type=click.IntRange(0, None), help="At most this many meshes (0: all).")
 @click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True)
+@click.option("--score", is_flag=True, help="Also unwrap each candidate and record its scores (islands, distortion, ...).")
 @click.option("--json", "as_json", is_flag=True, help="Print each index record as JSON.")
 @handle_errors
 def sample_cmd(checkpoint, inputs, out_dir, k, seed, temperature, top_p, max_tokens, split, tokens_dir, limit, device,
-               as_json):
+               score, as_json):
     """Sample K candidate seam sets per mesh from a checkpoint and write them as seams files.
 
     Each candidate is decoded, mapped back to the mesh's own coordinates and projected onto its
     edges, so OUT/<name>.c<j>.seams.json works with `seamcraft unwrap MESH --seams` and
     `seamcraft score MESH --seams`. OUT/index.jsonl lists mesh, candidate, seed, n_segments,
-    n_edges, path (and recall/precision against the artist seams where the mesh has UVs).
+    n_edges, path (and recall/precision against the artist seams where the mesh has UVs; with
+    --score, the islands and distortion of the UV map unwrap makes from the candidate).
 
     \b
     Examples:
@@ -55,10 +57,14 @@ def sample_cmd(checkpoint, inputs, out_dir, k, seed, temperature, top_p, max_tok
             click.echo(json.dumps(rec))
         else:
             extra = f", recall {rec['recall']:.2f}" if "recall" in rec else ""
+            if "islands" in rec:
+                d = "n/a" if rec["distortion"] is None else f"{rec['distortion']:.3f}"
+                extra += f", {rec['islands']} islands, distortion {d}"
             click.echo(f"{rec['path']}: {rec['n_segments']} segments -> {rec['n_edges']} seam edges{extra}")
 
     data = inputs[0] if len(inputs) == 1 else list(inputs)
-    s = sample_to_folder(checkpoint, data, out_dir, opts, tokens_dir=tokens_dir, split=split, limit=limit, reporter=report)
+    s = sample_to_folder(checkpoint, data, out_dir, opts, tokens_dir=tokens_dir, split=split, limit=limit, reporter=report,
+                         score=score)
     if not as_json:
         click.echo(f"{s['index']}: {s['candidates']} candidates for {s['meshes']} meshes, "
                    f"{s['tokens_per_s']:.0f} tokens/s sampling ({s['seconds']:.1f} s)")

@@ -259,11 +259,27 @@ def iter_inputs(data, out_dir, split: str | None = None, split_ids: set | None =
     yield from capped(_Item(p.stem, load_mesh(p), str(p)) for p in find_meshes(data))
 
 
+def score_candidate(mesh: Mesh, edges: np.ndarray) -> dict:
+    """The seam evaluation system on one candidate: unwrap along its edges (the same unwrap as
+    ``seamcraft unwrap --seams``) and score the UV map. Returns islands, distortion, ... (NaN -> None)."""
+    from .metrics import evaluate
+    from .unwrap import unwrap
+
+    t0 = time.perf_counter()
+    uv, rep, _ = unwrap(mesh.V, mesh.F, edges)
+    sc = evaluate(mesh.V, mesh.F, uv).scores
+    out = {k: getattr(sc, k) for k in ("islands", "distortion", "flipped_fraction", "overlap_fraction", "seam_edges")}
+    out = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in out.items()}
+    out["score_seconds"] = time.perf_counter() - t0
+    return out
+
+
 def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=None, split: str | None = None,
-                     limit: int = 0, reporter=None) -> dict:
+                     limit: int = 0, reporter=None, score: bool = False) -> dict:
     """``seamcraft sample``: CANDIDATES/<name>.c<j>.seams.json for each mesh and candidate j, and
     CANDIDATES/index.jsonl with one record per candidate (mesh, candidate, seed, n_segments,
     n_edges, path, tokens, and recall/precision against the artist seams where the mesh has UVs).
+    With ``score``, each record also holds the candidate's scores (:func:`score_candidate`).
     ``reporter(record)`` sees each record. Returns a summary with sampling throughput."""
     out = Path(out_dir)
     sampler = get_sampler(checkpoint, opts.device)  # a bad checkpoint fails before anything is made
@@ -293,6 +309,8 @@ def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=
             if want is not None:
                 r, p = edge_recall_precision(c["edges"], want)
                 rec.update({"artist_edges": int(len(want)), "recall": r, "precision": p})
+            if score:
+                rec.update(score_candidate(item.mesh, c["edges"]))
             records.append(rec)
             tokens_total += len(c["tokens"])
             model_seconds += c["seconds"]

@@ -527,3 +527,42 @@ def read_metrics(run_dir) -> list[dict]:
             except json.JSONDecodeError:
                 continue
     return out
+
+
+def plot_metrics(run_dir, out_png=None) -> Path:
+    """Training and validation loss against step, from RUN/metrics.jsonl, as a PNG (needs
+    matplotlib). Returns the PNG's path (default RUN/loss.png)."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .io_util import atomic_write_bytes
+
+    recs = read_metrics(run_dir)
+    if not recs:
+        raise CheckpointError(Path(run_dir) / "metrics.jsonl", "no metrics to plot")
+    out = Path(out_png) if out_png else Path(run_dir) / "loss.png"
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    ax.plot([r["step"] for r in recs], [r["loss"] for r in recs], lw=1, alpha=0.7, label="train loss")
+    val = [r for r in recs if r.get("val_loss") is not None]
+    if val:
+        ax.plot([r["step"] for r in val], [r["val_loss"] for r in val], "o-", ms=3, label="val loss")
+    try:  # the chance level: a uniform guess over the run's vocabulary
+        vocab = json.loads((Path(run_dir) / "config.json").read_text())["model"]["bins"] + 3
+        ax.axhline(math.log(vocab), color="grey", lw=0.8, ls=":", label=f"uniform over {vocab} tokens")
+    except (OSError, KeyError, ValueError):
+        pass
+    ax.set_xlabel("step")
+    ax.set_ylabel("next-token cross-entropy (nats)")
+    ax.set_title(f"{Path(run_dir).name}: pretraining loss")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write_bytes(out, buf.getvalue())
+    return out

@@ -110,11 +110,19 @@ def test_candidates_feed_score_and_unwrap(cli, run_dir, tmp_path):
     out = tmp_path / "cands"
     result = cli("sample", "--checkpoint", run_dir, "--data", mesh, "-k", 1, "--max-tokens", 26, "-o", out)
     assert result.exit_code == 0, result.output
+    again = cli("sample", "--checkpoint", run_dir, "--data", mesh, "-k", 1, "--max-tokens", 26, "--score",
+                "-o", tmp_path / "scored")
+    assert again.exit_code == 0, again.output
     (rec,) = index_of(out)
+    (rec_scored,) = index_of(tmp_path / "scored")
     assert rec["mesh"] == str(mesh) and rec["id"] is None
     scored = cli("score", mesh, "--seams", rec["path"], "--json")
     assert scored.exit_code == 0, scored.output
-    assert json.loads(scored.stdout)[0]["ok"] is True
+    s = json.loads(scored.stdout)[0]
+    assert s["ok"] is True
+    # --score records what `seamcraft score --seams` says about the same candidate
+    assert rec_scored["islands"] == s["islands"]
+    assert rec_scored["distortion"] == pytest.approx(s["distortion"], rel=1e-9, abs=1e-12)
     unwrapped = cli("unwrap", mesh, "--seams", rec["path"], "-o", tmp_path / "u.obj")
     assert unwrapped.exit_code == 0, unwrapped.output
 

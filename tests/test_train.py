@@ -285,6 +285,11 @@ def test_checkpoints_are_complete_atomic_and_pruned(tokens_dir, tmp_path):
     assert set(rec) >= {"step", "loss", "lr", "tokens_per_s", "val_loss"} and rec["tokens_per_s"] > 0
     with pytest.raises(Exception, match="already holds a run"):
         train(cfg, tokens_dir, run)
+    pytest.importorskip("matplotlib")
+    from seamcrafter.train import plot_metrics
+
+    png = plot_metrics(run)
+    assert png == run / "loss.png" and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_a_checkpoint_alone_rebuilds_the_model(tokens_dir, tmp_path):
