@@ -103,7 +103,7 @@ class RunConfig:
                 "train": dataclasses.asdict(self.train)}
 
     @classmethod
-    def from_dict(cls, d: dict, source=None) -> "RunConfig":
+    def from_dict(cls, d: dict, source=None) -> RunConfig:
         """Build from nested dicts, checking every key and value type against the defaults."""
         d = dict(d or {})
         unknown = set(d) - {"model", "data", "train"}

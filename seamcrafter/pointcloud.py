@@ -129,7 +129,7 @@ class Similarity:
         P = np.asarray(P, dtype=np.float64)
         return self.scale * P @ self.rotation.T + np.asarray(self.translation, dtype=np.float64)
 
-    def then_scale(self, factor: float) -> "Similarity":
+    def then_scale(self, factor: float) -> Similarity:
         """This transform followed by a uniform scale about the origin."""
         return Similarity(self.angle_deg, self.scale * factor, np.asarray(self.translation) * factor)
 

@@ -37,7 +37,6 @@ import torch
 from .config import CheckpointError, ConfigError, RunConfig
 from .io_util import atomic_write_text, ensure_writable
 
-
 # ----------------------------------------------------------------------------------------------
 # devices, processes
 # ----------------------------------------------------------------------------------------------
@@ -101,7 +100,7 @@ def param_groups(model: torch.nn.Module, weight_decay: float) -> list[dict]:
     offsets and scales, not capacity)."""
     decay, no_decay, seen = [], [], set()
     for module in model.modules():
-        for name, p in module.named_parameters(recurse=False):
+        for p in module.parameters(recurse=False):
             if not p.requires_grad or id(p) in seen:
                 continue
             seen.add(id(p))

@@ -3,8 +3,16 @@
 import numpy as np
 import pytest
 
-from seamcrafter.pointcloud import (Similarity, augment, fit_unit_cube, mesh_edges, random_similarity, sample_surface,
-                                    sample_topology, vertex_normals)
+from seamcrafter.pointcloud import (
+    Similarity,
+    augment,
+    fit_unit_cube,
+    mesh_edges,
+    random_similarity,
+    sample_surface,
+    sample_topology,
+    vertex_normals,
+)
 
 # two triangles in z = 0, the second 3x the area of the first, sharing no vertex
 TWO_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0], [5, 0, 0], [2, 2, 0]], dtype=np.float64)

@@ -17,8 +17,7 @@ import torch
 
 from seamcrafter.config import ConfigError, RunConfig, load_config, parse_override
 from seamcrafter.data import EpochBatches, SeamDataset, collate, crop_tokens, load_split, shard_batches
-from seamcrafter.train import (checkpoints_in, load_model, lr_at, param_groups, read_metrics, resolve_checkpoint,
-                               train)
+from seamcrafter.train import checkpoints_in, load_model, lr_at, param_groups, read_metrics, resolve_checkpoint, train
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = Path(os.environ.get("SEAMCRAFT_CORPUS", ROOT.parent / "shared" / "corpus"))
