@@ -152,10 +152,13 @@ def checkpoints_in(run_dir) -> list[Path]:
 
 def resolve_checkpoint(path) -> Path:
     """A checkpoint folder from a checkpoint folder or a run folder (its ``latest``, else its
-    newest ``ckpt-*``). Raises CheckpointError naming what is missing."""
+    newest ``ckpt-*``), or from a file in one (``RUN/latest``, ``RUN/ckpt-N/model.safetensors``).
+    Raises CheckpointError naming what is missing."""
     p = Path(path)
     if not p.exists():
         raise CheckpointError(path, "no such checkpoint or run folder")
+    if p.is_file() and p.name in ("model.safetensors", "config.json", "state.json", "optimizer.pt", "latest"):
+        p = p.parent  # a file of a checkpoint (or RUN/latest) names its folder (bench takes files)
     if not p.is_dir():
         raise CheckpointError(path, "is a file; give a checkpoint folder (RUN/ckpt-<step>) or a run folder")
     if (p / "model.safetensors").exists() or (p / "config.json").exists() and not (p / "latest").exists() and not checkpoints_in(p):

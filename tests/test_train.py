@@ -300,6 +300,7 @@ def test_a_checkpoint_alone_rebuilds_the_model(tokens_dir, tmp_path):
     alone = tmp_path / "elsewhere" / "ckpt"
     shutil.copytree(resolve_checkpoint(run), alone)
     shutil.rmtree(run)
+    assert resolve_checkpoint(alone / "model.safetensors") == alone  # bench's model:CKPT passes a file
     model, got_cfg, where = load_model(alone)
     assert where == alone and got_cfg.model.decoder.d_model == 32 and got_cfg.to_dict() == cfg.to_dict()
     assert not model.training
