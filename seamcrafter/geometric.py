@@ -198,13 +198,28 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     f1, f2 = c1 // 3, c2 // 3
     area = face_geometry(V, F).area
     splits = 0
-    for _round in range(opt.collapse_split_rounds):
+    pending = []  # (cut edge ids, faces, distortion before) of the last round's splits
+    for _round in range(opt.collapse_split_rounds + 1):
         st = flatten_islands(V, F, topo.E[seam], uopt)
         uv = st.corner_uv(m)
         island = st.island_of_face(m)
         s = np.nan_to_num(_corner_signed_areas(uv))
         sign = np.sign(np.bincount(island[island >= 0], weights=s[island >= 0], minlength=len(st.pieces)))
         s = s * np.append(sign, 0.0)[island]
+        # a split stays only if its parts flatten with less distortion (folds counted as 1)
+        # than the island did: else the cut is undone and the island kept whole
+        d = _plain_distortion(V, F, st) + (s <= 0)
+        undone = False
+        for edges, faces, before in pending:
+            if _weighted(d, area, faces) >= (1.0 - opt.min_gain) * before:
+                seam[edges] = False
+                splits -= 1
+                undone = True
+        pending = []
+        if undone:
+            continue  # flattened again next round with the cuts undone
+        if _round == opt.collapse_split_rounds:
+            break
         with np.errstate(divide="ignore", invalid="ignore"):
             logscale = np.log10(np.maximum(s, 1e-300) / np.maximum(area, 1e-300))
         high = np.zeros(m, dtype=bool)
@@ -242,9 +257,26 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
         cut = inside & (high[f1] != high[f2])
         if not cut.any():
             break
-        seam[two[cut]] = True
-        splits += int(split.sum() > 0) and len(np.unique(island[split]))
+        for i in np.unique(island[f1[cut]]):
+            mine = cut & (island[f1] == i)
+            faces = st.pieces[int(i)][0]
+            pending.append((two[mine], faces, _weighted(d, area, faces)))
+            seam[two[mine]] = True
+            splits += 1
     return splits
+
+
+def _plain_distortion(V, F, st):
+    """(m,) the paper's per-face |s1^2 - s2^2| of a flattening (0 where not measured)."""
+    m = len(F)
+    geo = face_geometry(V, F)
+    norm = normalised_jacobians(geo, np.nan_to_num(st.corner_uv(m)), st.island_of_face(m), len(st.pieces))
+    return np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
+
+
+def _weighted(d, area, faces) -> float:
+    w = area[faces]
+    return float((d[faces] * w).sum() / w.sum()) if w.sum() > 0 else 0.0
 
 
 def _face_regions(m, a, b):
