@@ -13,6 +13,8 @@ DEMO    = demo-out
 # the paper's pipeline on the corpus: curate -> tokenize -> pretrain -> sample -> score
 CORPUS ?= ../shared/corpus
 CONFIG ?= small
+# e.g. CURATE_FLAGS="--max-overlap 1" keeps mirrored/stacked artist layouts (127 corpus meshes, not 59)
+CURATE_FLAGS ?=
 RUN     = runs/$(CONFIG)
 
 .PHONY: install test test-slow demo bench table1 corpus-check data pretrain samples pipeline clean
@@ -52,7 +54,7 @@ corpus-check: install
 
 # -- the pipeline (each step resumes where it stopped; CONFIG=tiny for a quick run) ------------
 data: install
-	$(BIN)/seamcraft curate $(CORPUS) -o data/curated --workers 2
+	$(BIN)/seamcraft curate $(CORPUS) -o data/curated --workers 2 $(CURATE_FLAGS)
 	$(BIN)/seamcraft tokenize data/curated -o data/tokens --workers 2 --val-fraction 0.1
 
 pretrain: data
