@@ -51,7 +51,7 @@ def bench_training(name: str, data: Path, steps: int, run_dir: Path) -> dict:
     recs = read_metrics(run_dir)[1:]  # the first step pays for warm-up
     times = [b["time"] - a["time"] for a, b in zip(read_metrics(run_dir), read_metrics(run_dir)[1:])]
     return {"config": name, "steps": steps, "batch_size": cfg.train.batch_size,
-            "threads": cfg.train.threads or torch.get_num_threads(),
+            "threads": cfg.train.threads or torch.get_num_threads(),  # what train() runs with
             "points_per_branch": cfg.data.geometry_points, "max_len": cfg.model.decoder.max_len,
             "seconds_per_step": statistics.median(times) if times else None,
             "tokens_per_s": statistics.median(r["tokens_per_s"] for r in recs) if recs else None,
@@ -60,8 +60,7 @@ def bench_training(name: str, data: Path, steps: int, run_dir: Path) -> dict:
 
 def bench_sampling(name: str, checkpoint, data: Path, tokens: int, meshes: int) -> list[dict]:
     sampler = Sampler(checkpoint, device="cpu")
-    if sampler.cfg.train.threads:
-        torch.set_num_threads(sampler.cfg.train.threads)
+    from seamcrafter.train import torch_threads
     rows = load_split(data, "val")[:meshes]
     out = []
     for k in (1, 5):
@@ -70,8 +69,9 @@ def bench_sampling(name: str, checkpoint, data: Path, tokens: int, meshes: int) 
             geo, topo = sampler.point_clouds(ex.V, ex.F, seed=i)
             gen = torch.Generator().manual_seed(i)
             t0 = time.perf_counter()
-            seqs = sampler.model.generate(geo[None], topo[None], max_tokens=tokens, temperature=1.0, top_p=0.95,
-                                          generator=gen, num_samples=k, min_segments=(tokens - 2) // 6)
+            with torch_threads(sampler.threads):
+                seqs = sampler.model.generate(geo[None], topo[None], max_tokens=tokens, temperature=1.0, top_p=0.95,
+                                              generator=gen, num_samples=k, min_segments=(tokens - 2) // 6)
             secs += time.perf_counter() - t0
             total += sum(len(s) for s in seqs)
         out.append({"config": name, "k": k, "tokens_per_sequence": tokens, "meshes": len(rows),

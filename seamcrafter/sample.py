@@ -55,6 +55,9 @@ class Sampler:
 
         self.device = resolve_device(device)
         self.model, self.cfg, self.checkpoint = load_model(checkpoint, device=self.device)
+        # generate with the run's thread count: token-by-token decoding is latency-bound, and extra
+        # threads on a busy CPU cost more in synchronisation than they give (1 thread: ~9x faster here)
+        self.threads = self.cfg.train.threads if self.device.type == "cpu" else 0
         from .tokenizer import Vocab
 
         self.vocab = Vocab(bins=self.cfg.model.bins)
@@ -72,9 +75,13 @@ class Sampler:
         the model took."""
         geo, topo = self.point_clouds(Vn, F, opts.seed)
         gen = torch.Generator().manual_seed(int(opts.seed))
+        from .train import torch_threads
+
         t0 = time.perf_counter()
-        seqs = self.model.generate(geo[None].to(self.device), topo[None].to(self.device), max_tokens=opts.max_tokens,
-                                   temperature=opts.temperature, top_p=opts.top_p, generator=gen, num_samples=opts.k)
+        with torch_threads(self.threads):
+            seqs = self.model.generate(geo[None].to(self.device), topo[None].to(self.device),
+                                       max_tokens=opts.max_tokens, temperature=opts.temperature, top_p=opts.top_p,
+                                       generator=gen, num_samples=opts.k)
         return [np.asarray(s, dtype=np.int64) for s in seqs], time.perf_counter() - t0
 
     def segments(self, tokens: np.ndarray) -> np.ndarray:

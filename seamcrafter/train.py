@@ -82,6 +82,19 @@ def setup_distributed(device_pref: str = "auto") -> Dist:
     return Dist(rank, world, local_rank, device)
 
 
+@contextlib.contextmanager
+def torch_threads(n: int):
+    """Run with ``n`` torch CPU threads (0: leave as is), restoring the previous count after."""
+    before = torch.get_num_threads()
+    if n > 0:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if n > 0:
+            torch.set_num_threads(before)
+
+
 def autocast_for(device: torch.device, dtype: str):
     """bf16 autocast on CUDA ("auto" or "bf16"), on CPU only when asked ("bf16"); else fp32."""
     if dtype == "bf16" or (dtype == "auto" and device.type == "cuda"):
@@ -349,12 +362,11 @@ def train(cfg: RunConfig, tokens_dir, run_dir, resume: bool = False, until_step:
     continues exactly. ``reporter(record)`` is called on rank 0 with every metrics record (and
     ``{"event": ...}`` notes) so a CLI can show progress; the library itself prints nothing.
     """
-    if cfg.train.threads > 0:
-        torch.set_num_threads(cfg.train.threads)
     owns_group = not torch.distributed.is_initialized()
     dist = setup_distributed(cfg.train.device)
     try:
-        return _train(cfg, dist, tokens_dir, Path(run_dir), resume, until_step, reporter)
+        with torch_threads(cfg.train.threads if dist.device.type == "cpu" else 0):
+            return _train(cfg, dist, tokens_dir, Path(run_dir), resume, until_step, reporter)
     finally:
         if dist.active and owns_group and torch.distributed.is_initialized():
             torch.distributed.destroy_process_group()

@@ -271,7 +271,9 @@ def test_resume_continues_exactly(tokens_dir, tmp_path):
 def test_checkpoints_are_complete_atomic_and_pruned(tokens_dir, tmp_path):
     run = tmp_path / "run"
     cfg = tiny("train.max_steps=4", "train.ckpt_interval=1", "train.keep_checkpoints=2", "train.eval_interval=0")
+    threads = torch.get_num_threads()
     summary = train(cfg, tokens_dir, run)
+    assert torch.get_num_threads() == threads  # train.threads applies only while training
     assert [p.name for p in checkpoints_in(run)] == ["ckpt-3", "ckpt-4"]
     assert (run / "latest").read_text().strip() == "ckpt-4" and summary["checkpoint"] == str(run / "ckpt-4")
     assert sorted(p.name for p in (run / "ckpt-4").iterdir()) == ["config.json", "model.safetensors", "optimizer.pt",
