@@ -340,7 +340,6 @@ def test_torchrun_two_processes_train_checkpoint_and_resume_exactly(tokens_dir, 
         assert b["loss"] == pytest.approx(a["loss"], abs=1e-6)
 
 
-@pytest.mark.slow
 def test_a_tiny_model_overfits_one_mesh_and_samples_its_seams_back(tmp_path):
     from seamcrafter.mesh import load_mesh
     from seamcrafter.sample import artist_seams, edge_recall_precision, sample_seams
