@@ -12,7 +12,8 @@ the padded tokens per step (what the model actually computes).
 
 Sampling: ``seamcrafter.sample.Sampler`` on the checkpoint that run wrote (or ``--checkpoint
 NAME=PATH``, e.g. a trained run), KV-cached generation of exactly ``--sample-tokens`` tokens
-(the grammar's min_segments forbids an early EOS, so every config generates the same length),
+(min_segments forbids an early EOS; the grammar still ends a sequence whose sorted segments
+run out of room, so the mean generated length is reported too),
 for k = 1 and k = 5 candidates at once, on the first val meshes. Reported: generated tokens per
 second (all candidates together) and seconds per mesh.
 
@@ -74,7 +75,8 @@ def bench_sampling(name: str, checkpoint, data: Path, tokens: int, meshes: int) 
                                               generator=gen, num_samples=k, min_segments=(tokens - 2) // 6)
             secs += time.perf_counter() - t0
             total += sum(len(s) for s in seqs)
-        out.append({"config": name, "k": k, "tokens_per_sequence": tokens, "meshes": len(rows),
+        out.append({"config": name, "k": k, "max_tokens": tokens, "tokens_per_sequence": total / (k * len(rows)),
+                    "meshes": len(rows),
                     "tokens_per_s": total / secs, "seconds_per_mesh": secs / len(rows)})
     return out
 
@@ -107,7 +109,8 @@ def main():
                 continue
             for r in bench_sampling(name, ckpt, args.data, args.sample_tokens, args.sample_meshes):
                 report["sampling"].append(r)
-                print(f"sample {name:6s} k={r['k']} {r['tokens_per_sequence']} tokens/seq: {r['tokens_per_s']:.0f} tokens/s, "
+                print(f"sample {name:6s} k={r['k']} {r['tokens_per_sequence']:.0f} tokens/seq (max {r['max_tokens']}): "
+                      f"{r['tokens_per_s']:.0f} tokens/s, "
                       f"{r['seconds_per_mesh']:.1f} s/mesh", flush=True)
     report["machine"]["load_1min_end"] = os.getloadavg()[0]
     if args.json:
