@@ -11,7 +11,7 @@ median real (non-PAD) target tokens per second over the steps after the first (w
 the padded tokens per step (what the model actually computes).
 
 Sampling: ``seamcrafter.sample.Sampler`` on the checkpoint that run wrote (or ``--checkpoint
-NAME=PATH``, e.g. a trained run), KV-cached generation of exactly ``--sample-tokens`` tokens
+NAME=PATH``, e.g. a trained run), KV-cached generation of up to ``--sample-tokens`` tokens
 (min_segments forbids an early EOS; the grammar still ends a sequence whose sorted segments
 run out of room, so the mean generated length is reported too),
 for k = 1 and k = 5 candidates at once, on the first val meshes. Reported: generated tokens per
