@@ -40,7 +40,7 @@ def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max
       geometric   seamcraft's geometric seams (seamcrafter.predict)
       xatlas      the xatlas baseline (default options)
       artist      the mesh's own UVs (meshes without UVs fail with 'no UVs')
-      model:CKPT  the learned model from a checkpoint (once the model path exists)
+      model:CKPT  the learned model: a run folder or RUN/ckpt-<step> (one sample, unwrapped)
       blender     Blender's Smart UV Project (needs --blender-python)
 
     REPORT_DIR gets results.csv and results.json (one row per mesh and method, plus the run's

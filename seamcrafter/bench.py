@@ -11,7 +11,7 @@ Methods (``docs/bench.md`` says exactly what each one runs):
 - ``artist``     the mesh's own UVs (no runtime: nothing is computed);
 - ``xatlas``     xatlas' chart generation + packing on the welded mesh;
 - ``geometric``  :func:`seamcrafter.predict.predict_uv`;
-- ``model:CKPT`` the learned model from a checkpoint (needs ``seamcrafter.sample``);
+- ``model:CKPT`` one sample of the learned model (:func:`seamcrafter.sample.sample_uv`), unwrapped;
 - ``blender``    Blender's Smart UV Project in an interpreter with ``bpy``.
 
 Results are appended to ``partial.jsonl`` in the report folder one line per (mesh, method) as
@@ -320,7 +320,6 @@ _METHODS: dict[str, Method] = {
     "blender": Method("blender", _blender),
 }
 _BUILTIN = frozenset(_METHODS)
-_model_available = _module_available("seamcrafter.sample", "the model path (model:CKPT)")
 
 
 def register_method(name: str, fn: MethodFn, timed: bool = True) -> None:
@@ -360,11 +359,9 @@ def parse_methods(spec: str, blender_python: str | None = None) -> list[MethodSp
             ckpt = raw[len("model:"):] if raw.startswith("model:") else ""
             if not ckpt:
                 raise BenchUsageError("model:CKPT needs a checkpoint path after 'model:'")
-            why = _model_available()
-            if why:
-                raise BenchUsageError(f"{why}; model:CKPT can't be benchmarked until it is built")
-            if not Path(ckpt).is_file():
-                raise SeamcraftError(ckpt, "no such checkpoint file")
+            from .train import resolve_checkpoint
+
+            resolve_checkpoint(ckpt)  # a run folder or RUN/ckpt-<step>; raises naming what is missing
             out.append(MethodSpec(raw, Method(raw, _model, prepare=_importer("seamcrafter.sample")), checkpoint=ckpt))
             continue
         m = _METHODS.get(raw)

@@ -7,7 +7,6 @@ a grid without UVs) keep each bench run to a fraction of a second.
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import os
 import signal
@@ -185,8 +184,6 @@ def test_usage_errors_are_one_line_and_exit_2(cli, meshes, tmp_path):
         (["--methods", "artist", "--reference", "xatlas"], "--reference xatlas is not among"),
         (["--methods", ","], "no methods given"),
     ]
-    if importlib.util.find_spec("seamcrafter.sample") is None:
-        cases.append((["--methods", "model:ckpt.pt"], "not available yet"))
     for args, message in cases:
         r = cli("bench", meshes, "-o", out, *args)
         assert r.exit_code == 2, (args, r.output)

@@ -99,3 +99,17 @@ def test_predict_with_a_missing_checkpoint_is_a_one_line_error(cli, shapes, tmp_
     assert result.exit_code == 1
     assert result.output.strip().count("\n") == 0 and "nope" in result.output and "no such checkpoint" in result.output
     assert not (tmp_path / "out").exists()
+
+
+def test_bench_runs_the_model_method_from_a_run_folder(cli, tiny_run, tmp_path):
+    out = tmp_path / "report"
+    r = cli("bench", CORPUS / f"{MESHES[1]}.obj", "--methods", f"model:{tiny_run},artist", "-o", out, "--limit-s", 120)
+    assert r.exit_code == 0, r.output
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    model = [x for x in rows if x["method"] == f"model:{tiny_run}"]
+    assert len(model) == 1 and model[0]["status"] == "ok" and model[0]["islands"] >= 1
+
+
+def test_bench_with_a_missing_checkpoint_is_a_one_line_error(cli, tmp_path):
+    r = cli("bench", CORPUS / f"{MESHES[1]}.obj", "--methods", f"model:{tmp_path / 'nope'}", "-o", tmp_path / "r")
+    assert r.exit_code == 1 and r.output.count("\n") == 1 and "no such checkpoint" in r.output
