@@ -17,6 +17,9 @@ def _raise():
 
 
 def _segfault():
+    import faulthandler
+
+    faulthandler.disable()  # pytest's handler would print a traceback dump into the test log
     os.kill(os.getpid(), signal.SIGSEGV)
 
 
