@@ -62,6 +62,9 @@ class GeometricOptions:
     collapse_split_rounds: int = 8
     collapse_min_faces: int = 20
     collapse_min_share: float = 0.005
+    # a split stays only if it lowers distortion -- unless the scale spans more than this many
+    # decades: the map is then numerically broken (areas of 1e-20 fold), whatever it measures
+    collapse_force_range: float = 6.0
     collapse_smoothing: int = 4  # majority passes smoothing the line along which islands split
 
 
@@ -190,7 +193,9 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     an iso-line of the scale. Per round, every island whose face area scales (UV / 3D) span more
     than ``collapse_range`` decades between their 1st and 99th percentiles is split where the
     scale crosses the middle of that range (regions under ``collapse_min_share`` of the island
-    stay with their surroundings). Updates ``seam`` (k,) in place; returns the number of splits.
+    stay with their surroundings). A split is undone when its parts don't flatten with less
+    distortion than the island, unless the range exceeded ``collapse_force_range`` decades.
+    Updates ``seam`` (k,) in place; returns the number of splits.
     """
     uopt = UnwrapOptions(method="lscm", fallbacks=False)
     m = len(F)
@@ -210,8 +215,8 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
         # than the island did: else the cut is undone and the island kept whole
         d = _plain_distortion(V, F, st) + (s <= 0)
         undone = False
-        for edges, faces, before in pending:
-            if _weighted(d, area, faces) >= (1.0 - opt.min_gain) * before:
+        for edges, faces, before, extreme in pending:
+            if not extreme and _weighted(d, area, faces) >= (1.0 - opt.min_gain) * before:
                 seam[edges] = False
                 splits -= 1
                 undone = True
@@ -224,7 +229,8 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
             logscale = np.log10(np.maximum(s, 1e-300) / np.maximum(area, 1e-300))
         high = np.zeros(m, dtype=bool)
         split = np.zeros(m, dtype=bool)
-        for faces, *_rest in st.pieces:
+        extreme = np.zeros(len(st.pieces), dtype=bool)
+        for i, (faces, *_rest) in enumerate(st.pieces):
             if len(faces) < opt.collapse_min_faces:
                 continue
             ok = area[faces] > 0
@@ -233,6 +239,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
                 continue
             high[faces] = logscale[faces] > (lo + hi) / 2
             split[faces] = True
+            extreme[i] = hi - lo > opt.collapse_force_range
         if not split.any():
             break
         inside = (island[f1] == island[f2]) & split[f1] & ~seam[two]
@@ -260,7 +267,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
         for i in np.unique(island[f1[cut]]):
             mine = cut & (island[f1] == i)
             faces = st.pieces[int(i)][0]
-            pending.append((two[mine], faces, _weighted(d, area, faces)))
+            pending.append((two[mine], faces, _weighted(d, area, faces), bool(extreme[int(i)])))
             seam[two[mine]] = True
             splits += 1
     return splits

@@ -44,7 +44,10 @@ from .topology import (
 class UnwrapOptions:
     arap_iterations: int = 20
     slim_iterations: int = 20
-    slim_max_faces: int = 20000  # SLIM costs ~0.25 s per iteration per 50k faces: not beyond this
+    # SLIM costs ~0.25 s per iteration per 50k faces: islands bigger than this get fewer
+    # iterations (slim_iterations x slim_max_faces face-iterations in all, at least 3) -- a
+    # bare Tutte map, the only other flip-free one, stretches far worse
+    slim_max_faces: int = 20000
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
@@ -684,13 +687,14 @@ def _flatten_with(name, Vs, Fs, opt, cache):
     elif name == "tutte+slim":
         # Tutte's embedding is flip-free on a disk; SLIM then lowers distortion keeping it so
         start = _flatten_with("tutte", Vs, Fs, opt, cache)
-        if start is not None and _n_flipped(start, Fs) == 0 and len(Fs) <= opt.slim_max_faces:
+        iterations = min(opt.slim_iterations, max(3, opt.slim_iterations * opt.slim_max_faces // max(len(Fs), 1)))
+        if start is not None and _n_flipped(start, Fs) == 0 and opt.slim_iterations > 0:
             try:
                 sd = igl.slim_precompute(
                     np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)), np.asfortranarray(start),
                     igl.MappingEnergyType.SYMMETRIC_DIRICHLET, np.zeros(0, dtype=np.int32), np.zeros((0, 2)), 0.0,
                 )
-                uv = np.asarray(igl.slim_solve(sd, opt.slim_iterations))[:, :2]
+                uv = np.asarray(igl.slim_solve(sd, iterations))[:, :2]
                 if not np.isfinite(uv).all():
                     uv = None
             except Exception:
