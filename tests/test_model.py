@@ -393,7 +393,7 @@ def test_grammar_never_dead_ends_on_extreme_choices():
     """Walk the grammar always taking the smallest or largest allowed coordinate (the boundary
     cases of every interval) and check the result is canonical."""
     rng = np.random.default_rng(0)
-    for trial in range(40):
+    for _trial in range(40):
         max_tokens = 2 + 6 * 12
         gr = SeamGrammar(1, 1024, max_tokens, 0, "cpu")
         seq = [1024]
