@@ -48,6 +48,7 @@ class UnwrapOptions:
     # iterations (slim_iterations x slim_max_faces face-iterations in all, at least 3) -- a
     # bare Tutte map, the only other flip-free one, stretches far worse
     slim_max_faces: int = 20000
+    slim_cap_faces: int = 50000  # beyond this, no SLIM at all (each repair round would redo it)
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
@@ -688,7 +689,8 @@ def _flatten_with(name, Vs, Fs, opt, cache):
         # Tutte's embedding is flip-free on a disk; SLIM then lowers distortion keeping it so
         start = _flatten_with("tutte", Vs, Fs, opt, cache)
         iterations = min(opt.slim_iterations, max(3, opt.slim_iterations * opt.slim_max_faces // max(len(Fs), 1)))
-        if start is not None and _n_flipped(start, Fs) == 0 and opt.slim_iterations > 0:
+        if (start is not None and _n_flipped(start, Fs) == 0 and opt.slim_iterations > 0
+                and len(Fs) <= opt.slim_cap_faces):
             try:
                 sd = igl.slim_precompute(
                     np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)), np.asfortranarray(start),
