@@ -8,7 +8,7 @@ import click
 
 from seamcrafter.bench import BenchConfig, BenchUsageError, Reporter, parse_methods, resolve_reference, run_bench
 
-from .common import EXIT_USAGE, fail, handle_errors
+from .common import EXIT_USAGE, ProgressBar, fail, handle_errors
 
 
 @click.command("bench")
@@ -81,37 +81,14 @@ def _table1(md: str) -> str:
     return "\n".join(lines[start:end])
 
 
-class _ProgressReporter(Reporter):
-    """A rich progress bar on stderr, shown from the first result on (so that an error found
-    before any work leaves nothing on stderr but its own line)."""
+class _ProgressReporter(ProgressBar, Reporter):
+    """bench's progress: one step per (mesh, method) result."""
 
-    prog = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        if self.prog is not None:
-            return self.prog.__exit__(*exc)
-        return None
+    label = "bench"
 
     def start(self, total, done):
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self.prog = Progress(TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                             TimeRemainingColumn(), TextColumn("{task.description}"), transient=True,
-                             console=Console(stderr=True))
-        self.prog.__enter__()
-        self.task = self.prog.add_task(f"({done} resumed)" if done else "", total=total)
+        self._start(total, done)
 
     def advance(self, row, n=1):
-        desc = "" if row is None else f"{row['mesh']} {row['method']}: {row['status']}"
-        self.prog.update(self.task, advance=n, description=desc)
+        self._advance("" if row is None else f"{row['mesh']} {row['method']}: {row['status']}", n)
+

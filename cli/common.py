@@ -47,3 +47,40 @@ def handle_errors(fn):
             fail(f"internal error ({type(err).__name__}: {err}); set SEAMCRAFT_DEBUG=1 for details", EXIT_INTERNAL)
 
     return wrapper
+
+
+class ProgressBar:
+    """A rich progress bar on stderr, shown only once ``_start`` is called (so an error found
+    before any work leaves nothing on stderr but its own line). Command reporters mix it in."""
+
+    label = ""
+    prog = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.prog is not None:
+            return self.prog.__exit__(*exc)
+        return None
+
+    def _start(self, total, done: int = 0):
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.prog = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                             TimeRemainingColumn(), TextColumn("{task.description}"), transient=True,
+                             console=Console(stderr=True))
+        self.prog.__enter__()
+        self.task = self.prog.add_task(f"({done} resumed)" if done else "", total=total or None)
+
+    def _advance(self, description: str, n: int = 1):
+        if self.prog is not None:
+            self.prog.update(self.task, advance=n, description=description)

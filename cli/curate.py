@@ -14,7 +14,7 @@ from seamcrafter.curate import (
     rebuild_manifest,
 )
 
-from .common import EXIT_USAGE, fail, handle_errors
+from .common import EXIT_USAGE, ProgressBar, fail, handle_errors
 
 _D = CurateOptions()
 
@@ -139,41 +139,17 @@ def _table(summary: dict):
     console.print(line)
 
 
-class _ProgressReporter(Reporter):
-    """A rich progress bar on stderr, from the first mesh on."""
+class _ProgressReporter(ProgressBar, Reporter):
+    """curate's progress: one step per mesh, from the first mesh on."""
 
-    prog = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        if self.prog is not None:
-            return self.prog.__exit__(*exc)
-        return None
+    label = "curate"
 
     def start(self, total, done):
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        if total == 0:
-            return
-        self.prog = Progress(TextColumn("curate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                             TimeRemainingColumn(), TextColumn("{task.description}"), transient=True,
-                             console=Console(stderr=True))
-        self.prog.__enter__()
-        self.task = self.prog.add_task(f"({done} resumed)" if done else "", total=total)
+        if total:
+            self._start(total, done)
 
     def advance(self, source, status):
-        if self.prog is not None:
-            from pathlib import Path
+        from pathlib import Path
 
-            self.prog.update(self.task, advance=1, description=f"{Path(source).name}: {status}")
+        self._advance(f"{Path(source).name}: {status}")
 

@@ -9,7 +9,7 @@ import click
 
 from seamcrafter.tokenizer import REJECT_REASONS, TokenizerConfig, TokenizeReporter
 
-from .common import EXIT_USAGE, fail, handle_errors
+from .common import EXIT_USAGE, ProgressBar, fail, handle_errors
 
 _D = TokenizerConfig()
 
@@ -148,38 +148,15 @@ def _report(summary: dict):
                       f"edge recall median {summary['recall']['median']:.3f}, precision {summary['precision']['median']:.3f}")
 
 
-class _ProgressReporter(TokenizeReporter):
-    """A rich progress bar on stderr."""
+class _ProgressReporter(ProgressBar, TokenizeReporter):
+    """tokenize's (and --decode's) progress: one step per row."""
 
     def __init__(self, label: str):
         self.label = label
-        self.prog = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        if self.prog is not None:
-            return self.prog.__exit__(*exc)
-        return None
 
     def start(self, total):
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self.prog = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                             TimeRemainingColumn(), TextColumn("{task.description}"), transient=True,
-                             console=Console(stderr=True))
-        self.prog.__enter__()
-        self.task = self.prog.add_task("", total=total or None)
+        self._start(total)
 
     def advance(self, name, status):
-        if self.prog is not None:
-            self.prog.update(self.task, advance=1, description=f"{Path(name).name}: {status}")
+        self._advance(f"{Path(name).name}: {status}")
+

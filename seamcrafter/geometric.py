@@ -22,7 +22,7 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from .metrics import face_geometry, normalised_jacobians
-from .topology import edge_lookup, edge_topology, face_components, face_links, weighted_graph
+from .topology import edge_lookup, edge_topology, face_components, face_links, shortest_edge_paths, weighted_graph
 from .unwrap import UnwrapOptions, flatten_islands
 
 
@@ -154,34 +154,9 @@ def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
 
 
 def trace_edges(V: np.ndarray, F: np.ndarray, topo, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:
-    """Edges (k, 2) of the cheapest edge paths joining each vertex pair (p, 2) on the mesh.
-
-    cost (e,) per edge of ``topo``. Searches are bounded to a ball a few times the pair's
-    straight-line distance first (paths between nearby vertices stay local), then unbounded.
-    """
-    pairs = np.unique(np.sort(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), axis=1), axis=0)
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    if len(pairs) == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    G = weighted_graph(len(V), topo.E[:, 0], topo.E[:, 1], cost)
-    out = []
-    for src in np.unique(pairs[:, 0]):
-        targets = pairs[pairs[:, 0] == src, 1]
-        reach = float(np.linalg.norm(V[targets] - V[src], axis=1).max())
-        dist, pred = dijkstra(G, indices=int(src), return_predecessors=True, limit=4.0 * reach + 1e-12)
-        if not np.isfinite(dist[targets]).all():
-            dist, pred = dijkstra(G, indices=int(src), return_predecessors=True)
-        for t in targets:
-            if not np.isfinite(dist[t]):
-                continue
-            v = int(t)
-            while v != src:
-                u = int(pred[v])
-                out.append((min(u, v), max(u, v)))
-                v = u
-    if not out:
-        return np.zeros((0, 2), dtype=np.int64)
-    return np.unique(np.asarray(out, dtype=np.int64), axis=0)
+    """Edges (k, 2) of the cheapest edge paths joining each vertex pair (p, 2) on the mesh;
+    cost (e,) per edge of ``topo`` (:func:`seamcrafter.topology.shortest_edge_paths`)."""
+    return shortest_edge_paths(V, topo.E, cost, pairs)
 
 
 def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:

@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from seamcrafter.hourglass import SEGMENT, DecoderConfig, HourglassDecoder
+from seamcrafter.tokenizer import Vocab
 from seamcrafter.vecset import EncoderConfig, VecSetEncoder
 
 
@@ -35,21 +36,22 @@ class ModelConfig:
     bins: int = 1024  # coordinate quantisation bins (the tokenizer's B)
     freeze_geometry_encoder: bool = False
 
+    # the special tokens are the tokenizer's (one vocabulary: seamcrafter.tokenizer.Vocab)
     @property
     def bos(self) -> int:
-        return self.bins
+        return Vocab(self.bins).bos
 
     @property
     def eos(self) -> int:
-        return self.bins + 1
+        return Vocab(self.bins).eos
 
     @property
     def pad(self) -> int:
-        return self.bins + 2
+        return Vocab(self.bins).pad
 
     @property
     def vocab_size(self) -> int:
-        return self.bins + 3
+        return Vocab(self.bins).size
 
     @classmethod
     def from_dict(cls, d: dict) -> ModelConfig:

@@ -23,12 +23,11 @@ import json
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .errors import SeamsFileError
 from .io_util import atomic_write_text
-from .topology import edge_lookup, edge_topology, weighted_graph
+from .topology import edge_lookup, edge_topology, shortest_edge_paths
 
 SEAMS_FORMAT = "seamcraft.seams"
 SEAMS_VERSION = 1
@@ -185,27 +184,4 @@ def project_segments(V: np.ndarray, F: np.ndarray, segments: np.ndarray, topo=No
     E = topo.E
     w = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))  # zero-length edges still connect
-    n = len(V)
-    G = weighted_graph(n, E[:, 0], E[:, 1], w)
-    out = []
-    pairs = np.unique(np.sort(ends, axis=1), axis=0)
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    for src in np.unique(pairs[:, 0]):
-        targets = pairs[pairs[:, 0] == src, 1]
-        # paths are at least as long as the straight line: search a ball a few times that size
-        # first, which keeps each search local on big meshes, then fall back to the whole mesh
-        reach = float(np.linalg.norm(V[targets] - V[src], axis=1).max())
-        dist, pred = dijkstra(G, indices=int(src), return_predecessors=True, limit=4.0 * reach + 1e-12)
-        if not np.isfinite(dist[targets]).all():
-            dist, pred = dijkstra(G, indices=int(src), return_predecessors=True)
-        for t in targets:
-            if not np.isfinite(dist[t]):
-                continue
-            v = int(t)
-            while v != src:
-                u = int(pred[v])
-                out.append((min(u, v), max(u, v)))
-                v = u
-    if not out:
-        return np.zeros((0, 2), dtype=np.int64)
-    return np.unique(np.asarray(out, dtype=np.int64), axis=0)
+    return shortest_edge_paths(V, E, w, ends)

@@ -311,3 +311,38 @@ def face_components(m: int, links, joined: np.ndarray, F: np.ndarray | None = No
         L = Links(two, c1, c2)
     ok = joined[L.edge]
     return _components(m, L.a[ok] // 3, L.b[ok] // 3)
+
+
+def shortest_edge_paths(V: np.ndarray, E: np.ndarray, weights: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Edges (k, 2) (sorted pairs, unique) of the cheapest edge paths joining each vertex pair.
+
+    V (n, 3), E (e, 2) mesh edges, weights (e,) positive edge costs, pairs (p, 2) vertex ids.
+    Each search is first bounded to a ball 4x the pair's straight-line distance (paths between
+    nearby vertices stay local on big meshes), then unbounded. Pairs of one vertex, or of
+    vertices in different components, contribute nothing.
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    pairs = np.unique(np.sort(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), axis=1), axis=0)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    if len(pairs) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    G = weighted_graph(len(V), E[:, 0], E[:, 1], weights)
+    out = []
+    for src in np.unique(pairs[:, 0]):
+        targets = pairs[pairs[:, 0] == src, 1]
+        reach = float(np.linalg.norm(V[targets] - V[src], axis=1).max())
+        dist, pred = dijkstra(G, indices=int(src), return_predecessors=True, limit=4.0 * reach + 1e-12)
+        if not np.isfinite(dist[targets]).all():
+            dist, pred = dijkstra(G, indices=int(src), return_predecessors=True)
+        for t in targets:
+            if not np.isfinite(dist[t]):
+                continue
+            v = int(t)
+            while v != src:
+                u = int(pred[v])
+                out.append((min(u, v), max(u, v)))
+                v = u
+    if not out:
+        return np.zeros((0, 2), dtype=np.int64)
+    return np.unique(np.asarray(out, dtype=np.int64), axis=0)
