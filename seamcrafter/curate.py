@@ -54,7 +54,7 @@ import numpy as np
 
 from . import __version__
 from .errors import MeshError, OutputError, SeamcraftError
-from .io_util import atomic_open, atomic_write_all, ensure_writable
+from .io_util import atomic_open, atomic_write_all, ensure_writable, parquet_meta
 from .isolate import run_isolated
 from .mesh import MESH_EXTENSIONS, weld
 from .tolerances import TOL
@@ -684,20 +684,7 @@ def write_chunk(path: Path, rows: list[dict], meta: dict) -> None:
 
 def chunk_meta(path) -> dict:
     """The seamcraft metadata of a chunk file (members, rejections, shard, options)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    try:
-        kv = pq.read_metadata(str(path)).metadata or {}
-    except (OSError, pa.ArrowException) as exc:
-        raise SeamcraftError(path, f"not a readable Parquet chunk ({exc})") from None
-    if META_KEY not in kv:
-        raise SeamcraftError(path, "not a seamcraft curated chunk (no seamcraft.curated metadata)")
-    meta = json.loads(kv[META_KEY])
-    if meta.get("schema_version", 0) > SCHEMA_VERSION:
-        raise SeamcraftError(path, f"schema_version {meta['schema_version']} is newer than this seamcraft "
-                                   f"reads ({SCHEMA_VERSION}); upgrade seamcraft")
-    return meta
+    return parquet_meta(path, META_KEY, SCHEMA_VERSION, "seamcraft curated chunk")
 
 
 def chunk_files(folder) -> list[Path]:

@@ -108,3 +108,29 @@ def atomic_write_all(items) -> None:
     finally:
         for tmp, _ in temps:
             _unlink(tmp)
+
+
+def parquet_meta(path, key: bytes, newest: int, what: str, error=None) -> dict:
+    """The JSON seamcraft metadata stored under ``key`` in a Parquet file's footer.
+
+    Raises ``error`` (a SeamcraftError class; SeamcraftError by default) naming the file when it
+    can't be read, isn't ``what`` (no such key) or has a schema_version newer than ``newest``.
+    """
+    import json
+
+    import pyarrow.parquet as pq
+
+    from .errors import SeamcraftError
+
+    error = error or SeamcraftError
+    try:
+        kv = pq.read_metadata(str(path)).metadata or {}
+    except Exception as exc:  # noqa: BLE001 -- pyarrow raises several types on a damaged file
+        raise error(path, f"not a readable Parquet file ({str(exc).splitlines()[0][:200]})") from None
+    if key not in kv:
+        raise error(path, f"not a {what} (no {key.decode()} metadata)")
+    meta = json.loads(kv[key])
+    if meta.get("schema_version", 0) > newest:
+        raise error(path, f"schema_version {meta['schema_version']} is newer than this seamcraft reads "
+                          f"({newest}); upgrade seamcraft")
+    return meta

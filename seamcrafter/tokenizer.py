@@ -43,6 +43,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .errors import SeamcraftError
+from .io_util import parquet_meta
 from .seams import project_segments
 from .topology import edge_topology, weighted_graph
 
@@ -675,19 +676,7 @@ def _rows_table(rows: list[dict], meta: dict):
 
 
 def _chunk_meta(path) -> dict:
-    import pyarrow.parquet as pq
-
-    try:
-        kv = pq.read_metadata(str(path)).metadata or {}
-    except Exception as exc:  # noqa: BLE001 -- pyarrow raises several types on a damaged file
-        raise TokenError(path, f"not a readable Parquet file ({str(exc).splitlines()[0][:200]})") from None
-    if TOKENS_META_KEY not in kv:
-        raise TokenError(path, "not a seamcraft tokens shard (no seamcraft.tokens metadata)")
-    meta = json.loads(kv[TOKENS_META_KEY])
-    if meta.get("schema_version", 0) > TOKENS_SCHEMA_VERSION:
-        raise TokenError(path, f"schema_version {meta['schema_version']} is newer than this seamcraft reads "
-                               f"({TOKENS_SCHEMA_VERSION}); upgrade seamcraft")
-    return meta
+    return parquet_meta(path, TOKENS_META_KEY, TOKENS_SCHEMA_VERSION, "seamcraft tokens shard", TokenError)
 
 
 def _chunk_files(folder) -> list[Path]:
