@@ -23,10 +23,10 @@ import dataclasses
 import json
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from .errors import SeamcraftError
+from .io_util import read_text
 
 
 class ConfigError(SeamcraftError):
@@ -223,15 +223,7 @@ def apply_overrides(d: dict, overrides) -> dict:
 
 
 def read_toml(path) -> dict:
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(path, "no such config file") from None
-    except IsADirectoryError:
-        raise ConfigError(path, "is a folder, not a config file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, f"can't read ({getattr(exc, 'strerror', None) or exc})") from None
+    text = read_text(path, ConfigError, "config file", missing="no such config file")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

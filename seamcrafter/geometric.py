@@ -23,7 +23,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .metrics import face_geometry, normalised_jacobians
 from .topology import edge_lookup, edge_topology, face_components, face_links, shortest_edge_paths, weighted_graph
-from .unwrap import UnwrapOptions, flatten_islands
+from .unwrap import UnwrapOptions, _signed_areas, flatten_islands
 
 
 @dataclass
@@ -183,7 +183,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
         st = flatten_islands(V, F, topo.E[seam], uopt)
         uv = st.corner_uv(m)
         island = st.island_of_face(m)
-        s = np.nan_to_num(_corner_signed_areas(uv))
+        s = np.nan_to_num(_signed_areas(uv.reshape(-1, 2), np.arange(3 * m).reshape(-1, 3)))
         sign = np.sign(np.bincount(island[island >= 0], weights=s[island >= 0], minlength=len(st.pieces)))
         s = s * np.append(sign, 0.0)[island]
         # a split stays only if its parts flatten with less distortion (folds counted as 1)
@@ -268,13 +268,6 @@ def _face_regions(m, a, b):
 
     g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m))
     return connected_components(g, directed=False)
-
-
-def _corner_signed_areas(uv):
-    """(m,) signed area of each face's per-corner UV triangle uv (m, 3, 2)."""
-    a = uv[:, 1] - uv[:, 0]
-    b = uv[:, 2] - uv[:, 0]
-    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
 
 def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None):

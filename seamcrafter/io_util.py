@@ -134,3 +134,17 @@ def parquet_meta(path, key: bytes, newest: int, what: str, error=None) -> dict:
         raise error(path, f"schema_version {meta['schema_version']} is newer than this seamcraft reads "
                           f"({newest}); upgrade seamcraft")
     return meta
+
+
+def read_text(path, error, what: str, missing: str = "no such file") -> str:
+    """The text of a UTF-8 file. Raises ``error(path, problem)`` (a SeamcraftError class) when
+    it is missing (``missing``), a folder ("is a folder, not a <what>") or unreadable."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except FileNotFoundError:
+        raise error(path, missing) from None
+    except IsADirectoryError:
+        raise error(path, f"is a folder, not a {what}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(path, f"can't read ({getattr(exc, 'strerror', None) or exc})") from None

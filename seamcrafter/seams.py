@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import SeamsFileError
-from .io_util import atomic_write_text
+from .io_util import atomic_write_text, read_text
 from .topology import edge_lookup, edge_topology, shortest_edge_paths
 
 SEAMS_FORMAT = "seamcraft.seams"
@@ -89,15 +89,7 @@ def write_seams(path, seams: SeamSet) -> None:
 
 def read_seams(path) -> SeamSet:
     """Read and validate a seams file. Raises :class:`SeamsFileError` naming the problem."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise SeamsFileError(path, "no such file") from None
-    except IsADirectoryError:
-        raise SeamsFileError(path, "is a folder, not a seams file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SeamsFileError(path, f"can't read ({getattr(exc, 'strerror', None) or exc})") from None
+    text = read_text(path, SeamsFileError, "seams file")
     if not text.strip():
         raise SeamsFileError(path, "empty file")
     try:
