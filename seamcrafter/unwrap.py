@@ -156,7 +156,7 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     order = np.argsort(island, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(np.bincount(island, minlength=n_isl))])
     pieces = [order[bounds[i] : bounds[i + 1]] for i in range(n_isl)]
-    flat = [_flatten_piece(V, faces, wedge_of_corner, wedge_vertex, geo.degenerate, opt) for faces in pieces]
+    flat = _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, geo.degenerate, opt)
     rep.flip_fallbacks = sum(int(x[3]) for x in flat)
     rep.seconds["flatten"] = time.perf_counter() - t
     return FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, geo.degenerate, geo.area, extra, rep)
@@ -258,8 +258,8 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
     wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
     flat = [x for i, x in enumerate(flat) if i not in bad]
     unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
-    flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt) for f in new_parts]
-    flat += [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt, lv) for f, lv in retry]
+    flat += _flatten_pieces(V, new_parts, wedge_of_corner, wedge_vertex, degenerate, opt)
+    flat += _flatten_pieces(V, [f for f, _ in retry], wedge_of_corner, wedge_vertex, degenerate, opt, 1)
     return flat, unchecked, wedge_of_corner, wedge_vertex
 
 
@@ -431,17 +431,209 @@ def _cut_graph(Fl):
 # ----------------------------------------------------------------------------------------------
 
 
-def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, level=0):
+def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, level=0, cache=None):
     """Flatten the island made of ``faces`` starting at FLATTEN_LEVELS[level].
 
     Returns (faces, Fl, uv_l, used_fallback, n_flipped, level)."""
     w_local, Fl = np.unique(wedge_of_corner[faces], return_inverse=True)
     Fl = Fl.reshape(-1, 3)
     Vl = V[wedge_vertex[w_local]]
-    uv_l, fell_back = _flatten_island(Vl, Fl, degenerate[faces], opt, level)
+    uv_l, fell_back = _flatten_island(Vl, Fl, degenerate[faces], opt, level, cache)
     solid = Fl[~degenerate[faces]]
     flipped = _n_flipped(uv_l, solid) if len(solid) else 0
     return faces, Fl, uv_l, fell_back, flipped, level
+
+
+def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, level=0):
+    """``_flatten_piece`` for many pieces at once: [(faces, Fl, uv_l, used_fallback, n_flipped,
+    level)] in the order of ``pieces``.
+
+    Pieces share no wedge, so LSCM (and ARAP from it) of all of them is one block-diagonal
+    system: one solve instead of one per piece, whose per-call overhead dominates on meshes
+    made of many small parts. Each block is pinned as ``_lscm`` pins a piece alone, so the
+    result is the same. Pieces the batch can't take (no solid face, solid faces in several
+    parts, a failed solve) and, with ``opt.fallbacks``, pieces that flip or stretch wildly go
+    through ``_flatten_piece`` (which reuses the batch's solve as its first attempt).
+    """
+    import igl
+
+    out = [None] * len(pieces)
+    first = level if opt.method == "arap" else max(level, 1)
+    if len(pieces) == 0:
+        return []
+    sizes = np.array([len(f) for f in pieces], dtype=np.int64)
+    if first > 1 or sizes.sum() == 0:
+        return [_flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt, level) for f in pieces]
+    P = len(pieces)
+    faces = np.concatenate(pieces)
+    face_piece = np.repeat(np.arange(P), sizes)
+    # wedges numbered piece by piece, each piece's in increasing wedge id: exactly the local
+    # numbering _flatten_piece gives it (np.unique), offset by the piece's first wedge
+    w_all, Fw = np.unique(wedge_of_corner[faces], return_inverse=True)
+    Fw = Fw.reshape(-1, 3)
+    w_piece = np.empty(len(w_all), dtype=np.int64)
+    w_piece[Fw.reshape(-1)] = np.repeat(face_piece, 3)
+    order = np.lexsort((w_all, w_piece))
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    Fw = rank[Fw]
+    w_piece = w_piece[order]
+    Vw = V[wedge_vertex[w_all[order]]]
+    w_start = np.concatenate([[0], np.cumsum(np.bincount(w_piece, minlength=P))])
+    f_start = np.concatenate([[0], np.cumsum(sizes)])
+    deg = degenerate[faces]
+
+    # the solid (non-degenerate) faces of the pieces the batch takes: one part each
+    ok = np.bincount(face_piece[~deg], minlength=P) > 0
+    solid = np.flatnonzero(~deg & ok[face_piece])
+    Fs = Fw[solid]
+    n_w = len(Vw)
+    if len(Fs):
+        _, comp = _components(n_w, np.concatenate([Fs[:, 0], Fs[:, 1]]), np.concatenate([Fs[:, 1], Fs[:, 2]]))
+        used = np.zeros(n_w, dtype=bool)
+        used[Fs.reshape(-1)] = True
+        pc = np.unique(w_piece[used] * (n_w + 1) + comp[used])
+        ok &= np.bincount(pc // (n_w + 1), minlength=P) <= 1
+    uv_w = np.full((n_w, 2), np.nan)
+    lscm_w = arap_w = None
+    if ok.any():
+        solid = np.flatnonzero(~deg & ok[face_piece])
+        Fs = Fw[solid]
+        sp_face = face_piece[solid]
+        pins, ok = _batch_pins(Vw, Fs, w_piece, ok)
+        solid = np.flatnonzero(~deg & ok[face_piece])
+        Fs = Fw[solid]
+        sp_face = face_piece[solid]
+    if ok.any():
+        keep_pins = ok[w_piece[pins[:, 0]]]
+        pins = pins[keep_pins]
+        sv, Fs_l = np.unique(Fs, return_inverse=True)
+        Fs_l = Fs_l.reshape(-1, 3)
+        local = np.full(n_w, -1, dtype=np.int64)
+        local[sv] = np.arange(len(sv))
+        b = local[pins].reshape(-1)
+        d = np.linalg.norm(Vw[pins[:, 0]] - Vw[pins[:, 1]], axis=1)
+        d = np.where(d > 0, d, 1.0)
+        bc = np.zeros((len(b), 2))
+        bc[1::2, 0] = d
+        try:
+            uv_s, _ = igl.lscm(Vw[sv], Fs_l, b, bc)
+            uv_s = np.asarray(uv_s, dtype=np.float64)
+            if uv_s.shape != (len(sv), 2):
+                raise ValueError("lscm returned the wrong shape")
+        except Exception:
+            uv_s = None
+        if uv_s is None:
+            ok[:] = False
+        else:
+            s = _signed_areas(uv_s, Fs_l)
+            good = np.isfinite(uv_s).all(axis=1)
+            bad_p = np.bincount(w_piece[sv[~good]], minlength=P) > 0
+            area_abs = np.bincount(sp_face, weights=np.where(np.isfinite(s), np.abs(s), 0.0), minlength=P)
+            ok &= ~bad_p & (area_abs > 0)
+            lscm_w = np.full((n_w, 2), np.nan)
+            lscm_w[sv] = uv_s
+            uv_s = np.where(good[:, None], uv_s, 0.0)
+            if first == 0 and opt.arap_iterations > 0:
+                start = _area_matched_grouped(uv_s, Vw[sv], Fs_l, sp_face, w_piece[sv], P)
+                uv_a = _arap(Vw[sv], Fs_l, start, opt.arap_iterations)
+                if uv_a is None:
+                    ok[:] = False  # per piece, as before, finds which piece broke the solve
+                else:
+                    arap_w = np.full((n_w, 2), np.nan)
+                    arap_w[sv] = uv_a
+                    bad_p = np.bincount(w_piece[sv[~np.isfinite(uv_a).all(axis=1)]], minlength=P) > 0
+                    ok &= ~bad_p
+                    uv_s = uv_a
+            uv_w[sv] = uv_s
+    if ok.any():
+        # mirror pieces laid out clockwise; count flips; with fallbacks, check the stretch
+        s = _signed_areas(uv_w, Fs)
+        mirror = np.bincount(sp_face, weights=np.nan_to_num(s), minlength=P) < 0
+        uv_w[:, 0] = np.where(mirror[w_piece], -uv_w[:, 0], uv_w[:, 0])
+        s = np.where(mirror[sp_face], -s, s)
+        flipped = np.bincount(sp_face, weights=(~(s > 0)).astype(float), minlength=P).astype(np.int64)
+        if opt.fallbacks:
+            sane = _sane_stretch_grouped(uv_w, Vw, Fs, sp_face, P)
+            redo = ok & ((flipped > 0) | ~sane)
+        else:
+            redo = np.zeros(P, dtype=bool)
+    for p in range(P):
+        f = pieces[p]
+        if ok[p] and not redo[p]:
+            Fl = Fw[f_start[p]:f_start[p + 1]] - w_start[p]
+            uv_l = uv_w[w_start[p]:w_start[p + 1]].copy()
+            if np.isnan(uv_l[:, 0]).any():
+                _place_leftovers(Vw[w_start[p]:w_start[p + 1]], Fl, uv_l)
+            out[p] = (f, Fl, uv_l, False, int(flipped[p]), level)
+        else:
+            cache = {}
+            if ok[p]:  # the batch's solve is the cascade's first attempt: don't redo it
+                sl = slice(w_start[p], w_start[p + 1])
+                sv_p = np.unique(Fw[f_start[p]:f_start[p + 1]][~deg[f_start[p]:f_start[p + 1]]]) - w_start[p]
+                if lscm_w is not None:
+                    cache["lscm"] = lscm_w[sl][sv_p]
+                if arap_w is not None:
+                    cache["arap"] = arap_w[sl][sv_p]
+            out[p] = _flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt, level, cache)
+    return out
+
+
+def _batch_pins(Vw, Fs, w_piece, ok):
+    """Two pinned vertices (p, 2) per piece, as ``_far_boundary_pair`` picks them for a piece
+    alone: the boundary vertex with the least x + y + z, and the boundary vertex farthest from
+    it (all the piece's vertices when it has under two on its boundary). Pieces whose two pins
+    coincide are dropped from ``ok`` (returned updated)."""
+    P = len(ok)
+    t = edge_topology(Fs)
+    used = np.zeros(len(Vw), dtype=bool)
+    used[Fs.reshape(-1)] = True
+    on_b = np.zeros(len(Vw), dtype=bool)
+    on_b[t.E[t.face_count == 1].reshape(-1)] = True
+    few = np.bincount(w_piece[on_b], minlength=P) < 2
+    cand = np.flatnonzero(used & (on_b | few[w_piece]))
+    cp = w_piece[cand]
+    key = Vw[cand].sum(axis=1)
+    o = np.lexsort((cand, key, cp))
+    firsts = o[np.concatenate([[True], cp[o][1:] != cp[o][:-1]])]
+    a_of = np.full(P, -1, dtype=np.int64)
+    a_of[cp[firsts]] = cand[firsts]
+    dist = np.linalg.norm(Vw[cand] - Vw[a_of[cp]], axis=1)
+    o = np.lexsort((cand, -dist, cp))
+    firsts = o[np.concatenate([[True], cp[o][1:] != cp[o][:-1]])]
+    b_of = np.full(P, -1, dtype=np.int64)
+    b_of[cp[firsts]] = cand[firsts]
+    ok = ok & (a_of >= 0) & (b_of >= 0) & (a_of != b_of)
+    return np.stack([a_of, b_of], axis=1)[ok], ok
+
+
+def _area_matched_grouped(uv, Vs, Fs, face_piece, vert_piece, P):
+    """``_area_matched`` piece by piece: each piece scaled about its centroid so its UV area
+    equals its 3D area."""
+    a_uv = np.bincount(face_piece, weights=np.abs(_signed_areas(uv, Fs)), minlength=P)
+    a_3d = np.bincount(face_piece, weights=face_geometry(Vs, Fs).area, minlength=P)
+    cnt = np.maximum(np.bincount(vert_piece, minlength=P), 1)
+    c = np.stack([np.bincount(vert_piece, weights=uv[:, k], minlength=P) for k in range(2)], axis=1) / cnt[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where((a_uv > 0) & (a_3d > 0), np.sqrt(a_3d / a_uv), 1.0)
+    return c[vert_piece] + (uv - c[vert_piece]) * f[vert_piece, None]
+
+
+def _sane_stretch_grouped(uv_w, Vw, Fs, face_piece, P, limit: float = 1e3):
+    """``_sane_stretch`` piece by piece: (P,) False where a face stretches over ``limit``."""
+    from .metrics import jacobians, singular_values
+
+    geo = face_geometry(Vw, Fs)
+    vert_piece = np.zeros(len(Vw), dtype=np.int64)
+    vert_piece[Fs.reshape(-1)] = np.repeat(face_piece, 3)
+    uvm = _area_matched_grouped(np.nan_to_num(uv_w), Vw, Fs, face_piece, vert_piece, P)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        s1, s2, _ = singular_values(jacobians(geo, uvm[Fs]))
+        worst = np.where(~geo.degenerate, np.maximum(s1, 1.0 / np.maximum(s2, 1e-300)), 0.0)
+    worst = np.where(np.isfinite(worst), worst, np.inf)
+    top = np.zeros(P)
+    np.maximum.at(top, face_piece, worst)
+    return top < limit
 
 
 def _bad_pieces(group, area, m, opt, centroids):
@@ -610,7 +802,7 @@ def _isometric_triangle(Vl, tri):
     return np.array([[0.0, 0.0], [l1, 0.0], [x, y]])
 
 
-def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0):
+def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0, cache=None):
     """UVs (w, 2) for one island's local vertices, oriented counter-clockwise.
 
     Vl (w, 3), Fl (f, 3) local indices, degenerate (f,) faces degenerate in 3D (they are left
@@ -632,7 +824,7 @@ def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0):
     if len(Fs) == 1:
         uvs = _isometric_triangle(Vs, Fs[0])
     else:
-        uvs, fell_back = _flatten_solid(Vs, Fs, opt, level)
+        uvs, fell_back = _flatten_solid(Vs, Fs, opt, level, cache)
     uv[used] = uvs
     if len(used) < len(Vl):
         _place_leftovers(Vl, Fl, uv)
@@ -644,13 +836,13 @@ def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0):
 FLATTEN_LEVELS = ("arap", "lscm", "tutte+slim", "tutte")
 
 
-def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0):
+def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
     """UVs for a connected piece of non-degenerate faces; returns (uv, used_fallback)."""
     planar = _planar_layout(Vs, Fs)
     if planar is not None and level == 0:
         return planar, False
     first = level if opt.method == "arap" else max(level, 1)
-    cache = {}
+    cache = {} if cache is None else cache  # solves already made for this piece, by level name
     if not opt.fallbacks:
         uv = _flatten_with(FLATTEN_LEVELS[first], Vs, Fs, opt, cache)
         if uv is not None and np.isfinite(uv).all():
