@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .metrics import face_geometry, normalised_jacobians
@@ -179,8 +180,11 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     area = face_geometry(V, F).area
     splits = 0
     pending = []  # (cut edge ids, faces, distortion before) of the last round's splits
+    find = edge_lookup(topo.E, len(V))
     for _round in range(opt.collapse_split_rounds + 1):
         st = flatten_islands(V, F, topo.E[seam], uopt)
+        # keep the cuts that made closed islands and handles disks: no need to find them again
+        seam[find(st.extra)] = True
         uv = st.corner_uv(m)
         island = st.island_of_face(m)
         s = np.nan_to_num(_signed_areas(uv.reshape(-1, 2), np.arange(3 * m).reshape(-1, 3)))
@@ -311,27 +315,19 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None):
     comp_has_boundary = np.zeros(n_comp, dtype=bool)
     bf = topo.order[topo.start[:-1][boundary]] // 3
     comp_has_boundary[comp[bf]] = True
-    for c in np.flatnonzero(~comp_has_boundary):
-        faces = np.flatnonzero(comp == c)
-        verts = np.unique(F[faces])
-        if len(faces) < 2:
-            continue
-        path = _far_path(graph_all, verts)
+    closed = np.flatnonzero(~comp_has_boundary & (np.bincount(comp, minlength=n_comp) >= 2))
+    for path in _far_paths(graph_all, F, comp, closed):
         if len(path) >= 2:
             seam[find(np.stack([path[:-1], path[1:]], axis=1))] = True
             info["opening_cuts"] += 1
 
-    # 2. cut where it stretches, island by island, until each is under the target
+    # 2. cut where it stretches, every island over the target at once, until each is under it
     st = flatten_islands(V, F, topo.E[seam], uopt)
     active = _over_target(V, F, st, opt.target_distortion)
     info["islands_over_target"] = len(active)
-    for faces, _dist in sorted(active, key=lambda a: -len(a[0])):
-        if budget.exhausted:
-            info["stopped_at_work_budget"] = True
-            break
-        sub = _Sub(V, F, faces, topo, seam, cost)
-        info["relief_cuts"] += sub.relieve(opt, uopt, budget)
-        seam[sub.global_edges[sub.seam]] = True
+    if active:
+        info["relief_cuts"] = _relieve(V, F, topo, seam, cost, [a[0] for a in active], opt, uopt, budget)
+        info["stopped_at_work_budget"] = budget.exhausted
 
     # 3. merge neighbouring islands across creases while the union still flattens well
     if opt.merge:
@@ -372,6 +368,14 @@ class _Sub:
         self.cost = cost[self.global_edges]
         self.find = edge_lookup(self.topo.E, len(self.V))
 
+    def length_graph(self):
+        """The sub-mesh's edges as a graph weighted by length (built once)."""
+        if getattr(self, "_lengths", None) is None:
+            E = self.topo.E
+            self._lengths = weighted_graph(len(self.V), E[:, 0], E[:, 1],
+                                           np.linalg.norm(self.V[E[:, 0]] - self.V[E[:, 1]], axis=1) + 1e-12)
+        return self._lengths
+
     def flatten(self, uopt):
         """(distortion, per-face distortion, FlatIslands) of the island cut along its seams."""
         st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt)
@@ -379,47 +383,126 @@ class _Sub:
         total = float((d * w).sum() / w.sum()) if w.sum() > 0 else 0.0
         return total, d, st
 
-    def relieve(self, opt, uopt, budget=None) -> int:
-        """Add relief cuts until under target; returns how many cuts were made.
 
-        Each round flattens once and then cuts from up to ``cuts_per_round`` worst-stretched
-        vertices that lie apart from each other (a cut changes the stretch near it, so
-        vertices close to one just cut wait for the next round)."""
-        dist, d, st = self.flatten(uopt)
-        best, misses, cuts = dist, 0, 0
-        area = face_geometry(self.V, self.F).area
-        radius = opt.cut_spacing * np.sqrt(area.sum())
-        # big islands take several cuts per flattening: a flattening is what costs
-        per_round = max(opt.cuts_per_round, len(self.F) // opt.faces_per_cut)
-        budget = budget or _Budget(float("inf"))
-        while cuts < opt.max_cuts and not budget.exhausted:
-            if dist <= opt.target_distortion or misses >= opt.patience:
+def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budget: _Budget) -> int:
+    """Add relief cuts to the ``islands`` (face index arrays) until each is under the target;
+    updates ``seam`` and returns how many cuts were made.
+
+    All islands advance together, round by round: one flattening of every island still being
+    cut (per-call overhead, not faces, is what costs on meshes of many small parts), then up to
+    ``cuts_per_round`` cuts per island from its worst-stretched vertices, apart from each other
+    (a cut changes the stretch near it: vertices close to one just cut wait for the next round).
+    An island stops when under the target, after ``patience`` rounds that didn't lower its
+    distortion by ``min_gain``, after ``max_cuts``, or when no path is left; all stop when the
+    work budget is spent."""
+    K = len(islands)
+    sizes = np.array([len(f) for f in islands], dtype=np.int64)
+    area = face_geometry(V, F).area
+    radius = opt.cut_spacing * np.sqrt(np.array([area[f].sum() for f in islands]))
+    # big islands take several cuts per flattening: a flattening is what costs
+    per_round = np.maximum(opt.cuts_per_round, sizes // opt.faces_per_cut)
+    best = np.full(K, np.inf)
+    misses = np.zeros(K, dtype=np.int64)
+    cuts = np.zeros(K, dtype=np.int64)
+    live = np.ones(K, dtype=bool)
+    first = True
+    while True:
+        ids = np.flatnonzero(live)
+        sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost)
+        lab = np.repeat(np.arange(len(ids)), sizes[ids])  # sub face -> position in ids
+        d, w, _ = _face_distortion(sub.V, sub.F, flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt))
+        num = np.bincount(lab, weights=d * w, minlength=len(ids))
+        den = np.bincount(lab, weights=w, minlength=len(ids))
+        dist = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
+        if not first:
+            improved = dist < best[ids] * (1 - opt.min_gain)
+            misses[ids] = np.where(improved, 0, misses[ids] + 1)
+        best[ids] = np.minimum(best[ids], dist)
+        first = False
+        go = (dist > opt.target_distortion) & (misses[ids] < opt.patience) & (cuts[ids] < opt.max_cuts)
+        live[ids[~go]] = False
+        if not go.any() or budget.exhausted:
+            break
+        made = np.zeros(len(ids), dtype=np.int64)
+        taken = np.zeros(len(sub.V), dtype=bool)
+        for k in range(int(per_round[ids].max())):
+            want = go & (made == k) & (k < per_round[ids])  # islands whose every cut so far worked
+            if not want.any():
                 break
-            made = 0
-            taken = np.zeros(len(self.V), dtype=bool)
-            for _ in range(per_round):
-                path, worst = _relief_path(self.V, self.F, d, self.topo, self.seam, self.cost, taken)
-                if path is None or len(path) == 0:
-                    break
-                self.seam[path] = True
-                made += 1
-                # keep the next cut of this round away from this one
-                near = dijkstra(self._graph(), indices=worst, limit=radius)
+            for j, (path, worst) in _relief_paths(sub, d, lab, want, taken).items():
+                sub.seam[path] = True
+                made[j] += 1
+                # keep this island's next cut of this round away from this one
+                near = dijkstra(sub.length_graph(), indices=worst, limit=radius[ids[j]])
                 taken |= np.isfinite(near)
-            if not made:
-                break
-            cuts += made
-            budget.spend(len(self.F))
-            dist, d, st = self.flatten(uopt)
-            if dist < best * (1 - opt.min_gain):
-                best, misses = dist, 0
-            else:
-                misses += 1
-        return cuts
+        seam[sub.global_edges[sub.seam]] = True
+        cuts[ids] += made
+        live[ids[made == 0]] = False  # no path left
+        budget.spend(int(sizes[ids[made > 0]].sum()))
+        if not live.any():
+            break
+    return int(cuts.sum())
 
-    def _graph(self):
-        E = self.topo.E
-        return weighted_graph(len(self.V), E[:, 0], E[:, 1], np.linalg.norm(self.V[E[:, 0]] - self.V[E[:, 1]], axis=1) + 1e-12)
+
+def _relief_paths(sub, d, lab, want, taken):
+    """{island j: (edge ids, start vertex)} of a relief cut for each wanted island j of ``sub``
+    (``lab`` (f,) its faces' islands): the cheapest path from the island's worst-stretched
+    interior vertex (not ``taken``) to its boundary, all islands in one Dijkstra."""
+    V, F, topo, seam, cost = sub.V, sub.F, sub.topo, sub.seam, sub.cost
+    n = len(V)
+    area = face_geometry(V, F).area
+    score = np.bincount(F.reshape(-1), weights=np.repeat(d * area, 3), minlength=n)
+    inner = ~seam & (topo.face_count == 2)
+    on_boundary = np.zeros(n, dtype=bool)
+    on_boundary[topo.E[~inner].reshape(-1)] = True
+    # an interior vertex's faces all lie in one island
+    v_isl = np.full(n, -1, dtype=np.int64)
+    v_isl[F.reshape(-1)] = np.repeat(lab, 3)
+    J = int(lab.max()) + 1
+    cand = ~on_boundary & ~taken & (v_isl >= 0)
+    cand &= want[np.maximum(v_isl, 0)]
+    if not cand.any():
+        return {}
+    # islands with folded or collapsed faces: start from the vertex touching the most collapsed
+    # one (the tip of a protrusion), not from where the most area is
+    dmax = np.zeros(J)
+    np.maximum.at(dmax, lab, d)
+    vmax = np.zeros(n)
+    np.maximum.at(vmax, F.reshape(-1), np.repeat(d, 3))
+    smax = np.zeros(J)
+    np.maximum.at(smax, v_isl[cand], score[cand])
+    folded = dmax[np.maximum(v_isl, 0)] >= FLIP_DISTORTION
+    score = np.where(folded, vmax + score / np.maximum(smax[np.maximum(v_isl, 0)], 1e-300), score)
+    c = np.flatnonzero(cand)
+    ci = v_isl[c]
+    o = np.lexsort((c, -score[c], ci))
+    worst = c[o[np.concatenate([[True], ci[o][1:] != ci[o][:-1]])]]
+    # paths run along inner edges; boundary vertices end them (no edge leaves one), so each
+    # search stays inside its island and all islands share one multi-source Dijkstra
+    ie = np.flatnonzero(inner)
+    a, b, w = topo.E[ie, 0], topo.E[ie, 1], cost[ie]
+    i = np.concatenate([a, b])
+    j = np.concatenate([b, a])
+    out_ok = ~on_boundary[i]
+    G = sp.coo_matrix((np.concatenate([w, w])[out_ok], (i[out_ok], j[out_ok])), shape=(n, n)).tocsr()
+    dist, pred, src = dijkstra(G, indices=worst, return_predecessors=True, min_only=True)
+    t = np.flatnonzero(on_boundary & np.isfinite(dist) & (src >= 0))
+    if len(t) == 0:
+        return {}
+    ts = src[t]
+    o = np.lexsort((t, dist[t], ts))
+    firsts = o[np.concatenate([[True], ts[o][1:] != ts[o][:-1]])]
+    find = edge_lookup(topo.E, n)
+    out = {}
+    for target in t[firsts].tolist():
+        path = [target]
+        while pred[path[-1]] >= 0:
+            path.append(int(pred[path[-1]]))
+        if len(path) < 2:
+            continue
+        p = np.array(path, dtype=np.int64)
+        out[int(v_isl[path[-1]])] = (find(np.stack([p[:-1], p[1:]], axis=1)), path[-1])
+    return out
 
 
 def _face_distortion(V, F, st):
@@ -441,39 +524,6 @@ def _face_distortion(V, F, st):
     d = np.where(norm.measured & (norm.det < COLLAPSE_DET), FLIP_DISTORTION + np.clip(decades, 0.0, 10.0), d)
     w = np.where(norm.measured, geo.area, 0.0)
     return d, w, island
-
-
-def _relief_path(V, F, d, topo, seam, cost, taken=None):
-    """(edge ids, start vertex) of the cheapest path from the worst-stretched interior vertex
-    (not ``taken``) to the boundary; (None, None) if there is no such vertex."""
-    n = len(V)
-    area = face_geometry(V, F).area
-    score = np.bincount(F.reshape(-1), weights=np.repeat(d * area, 3), minlength=n)
-    inner = ~seam & (topo.face_count == 2)
-    on_boundary = np.zeros(n, dtype=bool)
-    on_boundary[topo.E[~inner].reshape(-1)] = True
-    candidates = ~on_boundary if taken is None else ~on_boundary & ~taken
-    if not candidates.any() or not on_boundary.any():
-        return None, None
-    if d.max(initial=0.0) >= FLIP_DISTORTION:
-        # folded or collapsed faces: start from the vertex touching the most collapsed one
-        # (the tip of a protrusion), not from where the most area is
-        vmax = np.zeros(n)
-        np.maximum.at(vmax, F.reshape(-1), np.repeat(d, 3))
-        score = vmax + score / max(float(score.max()), 1e-300)  # area breaks ties
-    worst = int(np.argmax(np.where(candidates, score, -1.0)))
-    ie = np.flatnonzero(inner)
-    G = weighted_graph(n, topo.E[ie, 0], topo.E[ie, 1], cost[ie])
-    dist, pred = dijkstra(G, indices=worst, return_predecessors=True)
-    targets = np.flatnonzero(on_boundary & np.isfinite(dist))
-    if len(targets) == 0:
-        return None, None
-    t = int(targets[np.argmin(dist[targets])])
-    path = [t]
-    while path[-1] != worst and pred[path[-1]] >= 0:
-        path.append(int(pred[path[-1]]))
-    p = np.array(path, dtype=np.int64)
-    return edge_lookup(topo.E, n)(np.stack([p[:-1], p[1:]], axis=1)), worst
 
 
 def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> int:
@@ -543,16 +593,37 @@ def _dihedral(V, F, topo) -> np.ndarray:
     return out
 
 
-def _far_path(graph, verts):
-    """Cheapest path between two far-apart vertices of one component (double sweep)."""
-    d0 = dijkstra(graph, indices=int(verts[0]))
-    a = int(verts[np.argmax(np.where(np.isfinite(d0[verts]), d0[verts], -1))])
-    da, pred = dijkstra(graph, indices=a, return_predecessors=True)
-    b = int(verts[np.argmax(np.where(np.isfinite(da[verts]), da[verts], -1))])
-    path = [b]
-    while path[-1] != a and pred[path[-1]] >= 0:
-        path.append(int(pred[path[-1]]))
-    return np.array(path[::-1], dtype=np.int64)
+def _far_paths(graph, F, comp, which):
+    """For each component in ``which``: the cheapest path (vertex ids) between two far-apart
+    vertices of it (a double sweep). The components are disjoint, so each sweep is one
+    multi-source Dijkstra for all of them."""
+    if len(which) == 0:
+        return []
+    n = graph.shape[0]
+    v_comp = np.full(n, -1, dtype=np.int64)
+    v_comp[F.reshape(-1)] = np.repeat(comp, 3)
+    sel = np.zeros(int(comp.max()) + 1, dtype=bool)
+    sel[which] = True
+    verts = np.flatnonzero((v_comp >= 0) & sel[np.maximum(v_comp, 0)])
+    vc = v_comp[verts]
+
+    def farthest(dist):
+        # per component, its vertex farthest from the sweep's source (lowest id on ties)
+        dv = np.where(np.isfinite(dist[verts]), dist[verts], -1.0)
+        o = np.lexsort((verts, -dv, vc))
+        first = o[np.concatenate([[True], vc[o][1:] != vc[o][:-1]])]
+        return verts[first]
+
+    start = farthest(np.zeros(n))  # any vertex of each: the lowest id
+    a = farthest(dijkstra(graph, indices=start, min_only=True))
+    da, pred, _ = dijkstra(graph, indices=a, return_predecessors=True, min_only=True)
+    paths = []
+    for b in farthest(da).tolist():
+        path = [b]
+        while pred[path[-1]] >= 0:
+            path.append(int(pred[path[-1]]))
+        paths.append(np.array(path[::-1], dtype=np.int64))
+    return paths
 
 
 def _over_target(V, F, st, target):

@@ -54,6 +54,9 @@ class UnwrapOptions:
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for (4x score's default)
+    # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
+    # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
+    fallback_max_distortion: float = 0.5
     # False: one solve per island (``method``), flips and all -- for searches that only rank
     # layouts; the flip-free fallbacks (Tutte + SLIM above all) cost many times a solve
     fallbacks: bool = True
@@ -505,47 +508,28 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
         Fs = Fw[solid]
         sp_face = face_piece[solid]
     if ok.any():
-        keep_pins = ok[w_piece[pins[:, 0]]]
-        pins = pins[keep_pins]
-        sv, Fs_l = np.unique(Fs, return_inverse=True)
-        Fs_l = Fs_l.reshape(-1, 3)
-        local = np.full(n_w, -1, dtype=np.int64)
-        local[sv] = np.arange(len(sv))
-        b = local[pins].reshape(-1)
-        d = np.linalg.norm(Vw[pins[:, 0]] - Vw[pins[:, 1]], axis=1)
-        d = np.where(d > 0, d, 1.0)
-        bc = np.zeros((len(b), 2))
-        bc[1::2, 0] = d
-        try:
-            uv_s, _ = igl.lscm(Vw[sv], Fs_l, b, bc)
-            uv_s = np.asarray(uv_s, dtype=np.float64)
-            if uv_s.shape != (len(sv), 2):
-                raise ValueError("lscm returned the wrong shape")
-        except Exception:
-            uv_s = None
-        if uv_s is None:
-            ok[:] = False
-        else:
-            s = _signed_areas(uv_s, Fs_l)
-            good = np.isfinite(uv_s).all(axis=1)
-            bad_p = np.bincount(w_piece[sv[~good]], minlength=P) > 0
-            area_abs = np.bincount(sp_face, weights=np.where(np.isfinite(s), np.abs(s), 0.0), minlength=P)
-            ok &= ~bad_p & (area_abs > 0)
-            lscm_w = np.full((n_w, 2), np.nan)
-            lscm_w[sv] = uv_s
-            uv_s = np.where(good[:, None], uv_s, 0.0)
-            if first == 0 and opt.arap_iterations > 0:
-                start = _area_matched_grouped(uv_s, Vw[sv], Fs_l, sp_face, w_piece[sv], P)
-                uv_a = _arap(Vw[sv], Fs_l, start, opt.arap_iterations)
-                if uv_a is None:
-                    ok[:] = False  # per piece, as before, finds which piece broke the solve
-                else:
-                    arap_w = np.full((n_w, 2), np.nan)
-                    arap_w[sv] = uv_a
-                    bad_p = np.bincount(w_piece[sv[~np.isfinite(uv_a).all(axis=1)]], minlength=P) > 0
-                    ok &= ~bad_p
-                    uv_s = uv_a
-            uv_w[sv] = uv_s
+        pin_of = np.full((P, 2), -1, dtype=np.int64)
+        pin_of[w_piece[pins[:, 0]]] = pins
+        lscm_w = _lscm_blocks(Vw, Fs, sp_face, pin_of, np.flatnonzero(ok))
+        s = _signed_areas(lscm_w, Fs)
+        bad_p = np.bincount(sp_face[~np.isfinite(s)], minlength=P) > 0
+        area_abs = np.bincount(sp_face, weights=np.where(np.isfinite(s), np.abs(s), 0.0), minlength=P)
+        ok &= ~bad_p & (area_abs > 0)
+        solid = np.flatnonzero(~deg & ok[face_piece])
+        Fs = Fw[solid]
+        sp_face = face_piece[solid]
+        uv_w = lscm_w.copy()
+        if first == 0 and opt.arap_iterations > 0 and len(Fs):
+            sv = np.unique(Fs)
+            Fs_l = np.searchsorted(sv, Fs)
+            start = _area_matched_grouped(lscm_w[sv], Vw[sv], Fs_l, sp_face, w_piece[sv], P)
+            uv_a = _arap(Vw[sv], Fs_l, start, opt.arap_iterations)
+            if uv_a is None:
+                ok[:] = False  # per piece, as before, finds which piece broke the solve
+            else:
+                arap_w = np.full((n_w, 2), np.nan)
+                arap_w[sv] = uv_a
+                uv_w = arap_w.copy()
     if ok.any():
         # mirror pieces laid out clockwise; count flips; with fallbacks, check the stretch
         s = _signed_areas(uv_w, Fs)
@@ -558,12 +542,13 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
             redo = ok & ((flipped > 0) | ~sane)
         else:
             redo = np.zeros(P, dtype=bool)
+    leftover = np.bincount(w_piece[np.isnan(uv_w[:, 0])], minlength=P) > 0
     for p in range(P):
         f = pieces[p]
         if ok[p] and not redo[p]:
             Fl = Fw[f_start[p]:f_start[p + 1]] - w_start[p]
             uv_l = uv_w[w_start[p]:w_start[p + 1]].copy()
-            if np.isnan(uv_l[:, 0]).any():
+            if leftover[p]:
                 _place_leftovers(Vw[w_start[p]:w_start[p + 1]], Fl, uv_l)
             out[p] = (f, Fl, uv_l, False, int(flipped[p]), level)
         else:
@@ -576,6 +561,43 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
                 if arap_w is not None:
                     cache["arap"] = arap_w[sl][sv_p]
             out[p] = _flatten_piece(V, f, wedge_of_corner, wedge_vertex, degenerate, opt, level, cache)
+    return out
+
+
+def _lscm_blocks(Vw, Fs, face_piece, pin_of, pieces):
+    """LSCM of the listed pieces in one solve: (n, 2) UVs of the wedges Vw (n, 3), NaN where
+    not solved. Fs (f, 3) solid faces, face_piece (f,) their pieces, pin_of (P, 2) each piece's
+    two pinned wedges. A solve that fails (one singular piece is enough) is retried on each
+    half of the pieces, so a bad piece costs log(P) solves and doesn't sink the others."""
+    import igl
+
+    out = np.full((len(Vw), 2), np.nan)
+    todo = [np.asarray(pieces, dtype=np.int64)]
+    want = np.zeros(len(pin_of), dtype=bool)
+    while todo:
+        group = todo.pop()
+        want[:] = False
+        want[group] = True
+        Fg = Fs[want[face_piece]]
+        if len(Fg) == 0:
+            continue
+        sv, Fl = np.unique(Fg, return_inverse=True)
+        Fl = Fl.reshape(-1, 3)
+        pins = pin_of[group]
+        b = np.searchsorted(sv, pins.reshape(-1))
+        d = np.linalg.norm(Vw[pins[:, 0]] - Vw[pins[:, 1]], axis=1)
+        bc = np.zeros((len(b), 2))
+        bc[1::2, 0] = np.where(d > 0, d, 1.0)
+        try:
+            uv, _ = igl.lscm(Vw[sv], Fl, b, bc)
+            uv = np.asarray(uv, dtype=np.float64)
+            solved = uv.shape == (len(sv), 2)
+        except Exception:
+            solved = False
+        if solved:
+            out[sv] = uv
+        elif len(group) > 1:
+            todo += [group[: len(group) // 2], group[len(group) // 2:]]
     return out
 
 
@@ -833,7 +855,7 @@ def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0, cach
 
 # Flattening methods, tried in this order until one gives no flipped face. A piece that
 # overlaps itself under ARAP is flattened again from LSCM on (see unwrap's repair loop).
-FLATTEN_LEVELS = ("arap", "lscm", "tutte+slim", "tutte")
+FLATTEN_LEVELS = ("arap", "lscm", "lscm+filled", "tutte+slim", "tutte")
 
 
 def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
@@ -850,13 +872,47 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
     for k in range(first, len(FLATTEN_LEVELS)):
         uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
         if uv is not None and _n_flipped(uv, Fs) == 0 and _sane_stretch(uv, Vs, Fs):
+            # Tutte's maps are flip-free but can stretch a piece far more than splitting it
+            # would: past fallback_max_distortion the piece is left to the repair loop
+            if FLATTEN_LEVELS[k].startswith("tutte") and _distortion(uv, Vs, Fs) > opt.fallback_max_distortion:
+                continue
             return _orient(uv, Fs), k > first
-    # nothing is flip-free: the least bad layout we have (the repair loop will split the piece)
+    # nothing is flip-free: the least bad layout we have, with at least one face flipped so
+    # that the repair loop splits the piece
     tried = [uv for uv in (cache.get(n) for n in FLATTEN_LEVELS) if uv is not None]
     if tried:
-        best = min(tried, key=lambda uv: (not _sane_stretch(uv, Vs, Fs), _n_flipped(uv, Fs)))
-        return _orient(best, Fs), True
+        flipped = [uv for uv in tried if _n_flipped(uv, Fs) > 0]
+        if flipped:
+            return _orient(min(flipped, key=lambda uv: (not _sane_stretch(uv, Vs, Fs), _n_flipped(uv, Fs))), Fs), True
+        return _flip_smallest(_orient(tried[0], Fs), Fs), True
     return _orient(_planar_projection(Vs), Fs), True
+
+
+def _distortion(uv, Vs, Fs) -> float:
+    """The paper's area-weighted |s1^2 - s2^2| of one piece's layout (scaled to its 3D area)."""
+    from .metrics import jacobians, singular_values
+
+    geo = face_geometry(Vs, Fs)
+    ok = ~geo.degenerate
+    if not ok.any():
+        return 0.0
+    with np.errstate(invalid="ignore", over="ignore"):
+        s1, s2, _ = singular_values(jacobians(geo, _area_matched(uv, Vs, Fs)[Fs]))
+        d = np.abs(s1**2 - s2**2)
+    return float(np.nansum(np.where(ok, d * geo.area, 0.0)) / geo.area[ok].sum())
+
+
+def _flip_smallest(uv, Fs):
+    """A flip-free layout marked for splitting: the vertices of its most shrunken face are
+    mirrored through that face's first edge (the repair loop splits from there)."""
+    s = _signed_areas(uv, Fs)
+    f = Fs[int(np.argmin(s))]
+    uv = uv.copy()
+    a, b, c = uv[f[0]], uv[f[1]], uv[f[2]]
+    e = (b - a) / max(float(np.linalg.norm(b - a)), 1e-300)
+    p = c - a
+    uv[f[2]] = a + 2 * (p @ e) * e - p
+    return uv
 
 
 def _flatten_with(name, Vs, Fs, opt, cache):
@@ -867,6 +923,12 @@ def _flatten_with(name, Vs, Fs, opt, cache):
     uv = None
     if name == "lscm":
         uv = _lscm(Vs, Fs)
+    elif name == "lscm+filled":
+        # LSCM's free boundary folds most easily around holes: closed by fill faces (dropped
+        # afterwards), they stay open and flat. Only worth a solve when there are holes.
+        filled = _filled(Vs, Fs)
+        uvf = _lscm(*filled) if filled is not None else None
+        uv = None if uvf is None else uvf[: len(Vs)]
     elif name == "arap":
         start = _flatten_with("lscm", Vs, Fs, opt, cache)
         if start is not None and opt.arap_iterations > 0:
@@ -876,19 +938,30 @@ def _flatten_with(name, Vs, Fs, opt, cache):
         else:
             uv = start
     elif name == "tutte":
-        uv = _tutte(Vs, Fs)
+        # Tutte's embedding is a bijection only for a disk: holes are closed first (a fan
+        # around a new vertex each), and their fill faces dropped afterwards
+        filled = _filled(Vs, Fs)
+        Vf, Ff = filled if filled is not None else (Vs, Fs)
+        uvf = _tutte(Vf, Ff)
+        cache["tutte_filled"] = (Vf, Ff, uvf)
+        uv = None if uvf is None else uvf[: len(Vs)]
     elif name == "tutte+slim":
         # Tutte's embedding is flip-free on a disk; SLIM then lowers distortion keeping it so
+        # (on the hole-filled piece: the fill faces keep holes from folding over the surface)
         start = _flatten_with("tutte", Vs, Fs, opt, cache)
-        iterations = min(opt.slim_iterations, max(3, opt.slim_iterations * opt.slim_max_faces // max(len(Fs), 1)))
-        if (start is not None and _n_flipped(start, Fs) == 0 and opt.slim_iterations > 0
-                and len(Fs) <= opt.slim_cap_faces):
+        Vf, Ff, startf = cache["tutte_filled"]
+        iterations = min(opt.slim_iterations, max(3, opt.slim_iterations * opt.slim_max_faces // max(len(Ff), 1)))
+        # SLIM's few iterations take a Tutte map's distortion down by 2-3x, not more (measured
+        # on makehuman pieces): from far past the limit it can't get under it, so don't try
+        if (start is not None and _n_flipped(startf, Ff) == 0 and opt.slim_iterations > 0
+                and len(Ff) <= opt.slim_cap_faces
+                and _distortion(start, Vs, Fs) <= 3 * opt.fallback_max_distortion):
             try:
                 sd = igl.slim_precompute(
-                    np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)), np.asfortranarray(start),
+                    np.asfortranarray(Vf), np.asfortranarray(Ff.astype(np.int32)), np.asfortranarray(startf),
                     igl.MappingEnergyType.SYMMETRIC_DIRICHLET, np.zeros(0, dtype=np.int32), np.zeros((0, 2)), 0.0,
                 )
-                uv = np.asarray(igl.slim_solve(sd, iterations))[:, :2]
+                uv = np.asarray(igl.slim_solve(sd, iterations))[: len(Vs), :2]
                 if not np.isfinite(uv).all():
                     uv = None
             except Exception:
@@ -1020,6 +1093,49 @@ def _tutte(Vs, Fs):
     if not np.isfinite(uv).all():
         return None
     return uv
+
+
+def _filled(Vs, Fs):
+    """The piece with its holes closed: every boundary loop but the longest gets a fan of faces
+    around a new vertex at the loop's centroid. Returns (V (n + h, 3), F (f + k, 3)) with the
+    piece's vertices and faces first, or None when there is one loop, the boundary isn't a set
+    of simple loops, or a fill face would be degenerate."""
+    import igl
+
+    t = edge_topology(Fs)
+    n_boundary = int((t.face_count == 1).sum())
+    if n_boundary == 0:
+        return None
+    try:
+        loops = [np.asarray(x, dtype=np.int64) for x in igl.boundary_loop_all(Fs)]
+    except Exception:
+        return None
+    if len(loops) < 2 or sum(len(x) for x in loops) != n_boundary:
+        return None
+    allv = np.concatenate(loops)
+    if len(np.unique(allv)) != len(allv) or any(len(x) < 3 for x in loops):
+        return None
+    perimeter = [float(np.linalg.norm(Vs[np.roll(x, -1)] - Vs[x], axis=1).sum()) for x in loops]
+    outer = int(np.argmax(perimeter))
+    n = len(Vs)
+    half = set((Fs[:, [0, 1, 2]] * n + Fs[:, [1, 2, 0]]).reshape(-1).tolist())
+    newV, newF = [], []
+    for k, loop in enumerate(loops):
+        if k == outer:
+            continue
+        c = n + len(newV)
+        newV.append(Vs[loop].mean(axis=0))
+        a, b = loop, np.roll(loop, -1)
+        # a fill face runs each boundary edge the other way round from the face that owns it
+        if int(a[0]) * n + int(b[0]) in half:
+            newF.append(np.stack([b, a, np.full(len(a), c)], axis=1))
+        else:
+            newF.append(np.stack([a, b, np.full(len(a), c)], axis=1))
+    Vf = np.vstack([Vs, np.array(newV)])
+    fill = np.concatenate(newF)
+    if face_geometry(Vf, fill).degenerate.any():
+        return None
+    return Vf, np.vstack([Fs, fill])
 
 
 def _planar_projection(Vs):

@@ -142,13 +142,21 @@ def test_seam_loop_around_a_torus_tube_leaves_an_annulus_with_no_extra_cut(shape
     nu, nv = 24, 12
     V, F = shapes.torus(nu, nv)
     meridian = np.array([[j * nu, ((j + 1) % nv) * nu] for j in range(nv)])
-    uv, rep, extra = unwrap(V, F, meridian)
+    # kept whole when any flip-free map will do (the ring is Tutte's, stretched ~10x) ...
+    uv, rep, extra = unwrap(V, F, meridian, UnwrapOptions(fallback_max_distortion=np.inf))
     assert rep.extra_cut_edges == 0 and rep.handle_islands_cut == 0
     assert shapes.island_topology(F, uv) == [(0, 2)]
+    ring = evaluate(V, F, uv).scores
+    assert ring.islands == 1
+    assert ring.flipped_fraction == 0.0
+    assert ring.overlap_fraction == 0.0
+    # ... and by default split instead: a few pieces, each far less stretched
+    uv, rep, extra = unwrap(V, F, meridian)
+    assert rep.extra_cut_edges == 0 and rep.split_islands >= 1
     s = evaluate(V, F, uv).scores
-    assert s.islands == 1
-    assert s.flipped_fraction == 0.0
-    assert s.overlap_fraction == 0.0
+    assert 1 < s.islands <= 4
+    assert s.distortion < ring.distortion / 5
+    assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
 
 
 def test_packed_islands_do_not_overlap_each_other(shapes):
@@ -183,3 +191,57 @@ def test_large_closed_meshes_unwrap_to_flip_free_disks(shapes, shape):
     assert s.islands == rep.islands
     assert s.flipped_fraction == 0.0
     assert s.overlap_fraction == 0.0
+
+
+def test_batched_flattening_matches_flattening_piece_by_piece(shapes, monkeypatch):
+    # an icosphere cut into many pieces, plus a bumpy grid: one LSCM/ARAP solve for all pieces
+    # must give every piece the layout it gets alone (same pins, block-diagonal system)
+    from seamcrafter import unwrap as U
+
+    V1, F1 = shapes.icosphere(3)
+    V2, F2 = shapes.grid(6)
+    V2 = V2 + [5.0, 0.0, 0.0]
+    V2[:, 2] = 0.3 * np.sin(V2[:, 0]) * np.cos(V2[:, 1])
+    V = np.concatenate([V1, V2])
+    F = np.concatenate([F1, F2 + len(V1)])
+    E = edge_topology(F).E
+    seams = E[np.random.default_rng(3).random(len(E)) < 0.25]
+    for opt in (UnwrapOptions(method="lscm", fallbacks=False), UnwrapOptions(method="arap", arap_iterations=5)):
+        batched = U.flatten_islands(V, F, seams, opt)
+        monkeypatch.setattr(U, "_flatten_pieces", lambda V_, pieces, w, wv, d, o, level=0: [
+            U._flatten_piece(V_, f, w, wv, d, o, level) for f in pieces])
+        alone = U.flatten_islands(V, F, seams, opt)
+        monkeypatch.undo()
+        assert len(batched.pieces) == len(alone.pieces) > 20
+        for a, b in zip(batched.pieces, alone.pieces):
+            assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+            assert a[4] == b[4]  # flipped faces
+            # the same layout up to a rigid motion (a lone triangle is laid out in its own frame)
+            ua, ub = a[2][a[1]], b[2][b[1]]
+            for k in range(3):
+                la = np.linalg.norm(ua[:, k] - ua[:, (k + 1) % 3], axis=1)
+                lb = np.linalg.norm(ub[:, k] - ub[:, (k + 1) % 3], axis=1)
+                np.testing.assert_allclose(la, lb, atol=1e-6 * max(1.0, lb.max()))
+
+
+def test_holes_are_filled_so_tutte_is_flip_free(shapes):
+    # a 6 x 6 grid with its middle 2 x 2 cells removed: an annulus. Filling the hole adds one
+    # vertex and a fan of 8 faces; Tutte's map of the filled disk folds none of the faces.
+    from seamcrafter.unwrap import _filled, _n_flipped, _tutte
+
+    V, F = shapes.grid(6)
+    V[:, 2] = 0.1 * ((V[:, 0] - 3) ** 2 + (V[:, 1] - 3) ** 2)
+    cells = np.arange(len(F)) // 2
+    ci, cj = cells % 6, cells // 6
+    F = F[~((ci >= 2) & (ci < 4) & (cj >= 2) & (cj < 4))]
+    used, F = np.unique(F, return_inverse=True)
+    F = F.reshape(-1, 3)
+    V = V[used]
+    Vf, Ff = _filled(V, F)
+    assert len(Vf) == len(V) + 1 and len(Ff) == len(F) + 8
+    np.testing.assert_allclose(Vf[-1, :2], [3.0, 3.0])
+    t = edge_topology(Ff)
+    assert (t.face_count == 1).sum() == 24  # only the outer loop is left
+    uv = _tutte(Vf, Ff)
+    assert _n_flipped(uv, Ff) == 0
+    assert _filled(V, F[:2]) is None  # one loop: nothing to fill
