@@ -29,6 +29,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .metrics import face_geometry
 from .pack import pack_islands
+from .raster import layout_transform
 from .topology import (
     _components,
     cut_wedges,
@@ -213,9 +214,18 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         t_pack += time.perf_counter() - t0p
         # two grids: one point grid can miss a sliver thinner than its spacing that the other,
         # offset by a fraction of a pixel, catches (1024 is also score's default)
-        found = _overlapping_pieces(corner_uv, flat, opt.overlap_resolution)
-        for i, rec in _overlapping_pieces(corner_uv, flat, 1024).items():
-            found.setdefault(i, rec)
+        # pieces proven injective need no raster (packing moves each rigidly and scales it)
+        found = {}
+        unsure = np.flatnonzero(~_certainly_injective(flat))
+        if len(unsure):
+            sub_faces = np.concatenate([flat[i][0] for i in unsure])
+            sub = [(np.arange(len(flat[i][0])) + off,) for i, off in
+                   zip(unsure, np.cumsum([0] + [len(flat[i][0]) for i in unsure])[:-1])]
+            for res in (opt.overlap_resolution, 1024):
+                frame = layout_transform(corner_uv, res)
+                for k, (pairs, allf) in _overlapping_pieces(corner_uv[sub_faces], sub, res, frame).items():
+                    found.setdefault(int(unsure[k]), [[(sub_faces[a], sub_faces[b]) for a, b in pairs],
+                                                      {int(sub_faces[f]) for f in allf}])
         bad = {}
         for i, (pairs, allf) in found.items():
             if len(flat[i][0]) > 1:
@@ -664,6 +674,9 @@ def _bad_pieces(group, area, m, opt, centroids):
     # only flip-free pieces are rastered: a broken one (flipped, maybe flung far) would dwarf
     # the others in the shared frame and hide their overlaps
     clean = [i for i, x in enumerate(group) if x[4] == 0]
+    # of those, the ones proven injective need no raster either
+    proven = _certainly_injective([group[i] for i in clean]) if clean else np.zeros(0, dtype=bool)
+    clean = [i for i, ok in zip(clean, proven) if not ok]
     found = _overlap_in_group([group[i] for i in clean], area, opt, centroids) if clean else {}
     bad = {clean[i]: v for i, v in found.items()}
     for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
@@ -698,10 +711,124 @@ def _overlap_in_group(group, area, opt, centroids):
     return bad
 
 
-def _overlapping_pieces(corner_uv, flat, resolution):
+def _certainly_injective(pieces) -> np.ndarray:
+    """(p,) True for each piece whose layout provably doesn't overlap itself (False: not known).
+
+    A piecewise-linear map with every triangle positively oriented is locally injective where
+    each interior vertex's angles sum to 2 pi and each boundary vertex's to at most 2 pi. It is
+    then injective if its boundary loops are simple, don't touch one another, and exactly one of
+    them (the outer) runs counter-clockwise: each point is covered by as many layers as the sum
+    of the loops' winding numbers around it, which is then 0 or 1. Checked exactly (segment
+    pairs found through a grid, tests by orientation signs, touching counted as crossing), so
+    this is much cheaper than rastering and misses nothing a raster would find.
+    """
+    P = len(pieces)
+    ok = np.ones(P, dtype=bool)
+    if P == 0:
+        return ok
+    nw = np.array([len(x[2]) for x in pieces], dtype=np.int64)
+    woff = np.concatenate([[0], np.cumsum(nw)])
+    Fl = np.concatenate([x[1] + woff[i] for i, x in enumerate(pieces)])
+    uv = np.concatenate([x[2] for x in pieces]).astype(np.float64)
+    fp = np.repeat(np.arange(P), [len(x[1]) for x in pieces])
+    wp = np.repeat(np.arange(P), nw)
+    finite = np.isfinite(uv).all(axis=1)
+    ok[wp[~finite]] = False
+    uv = np.where(finite[:, None], uv, 0.0)
+    # each piece relative to one of its points: cross products of nearby points stay exact-ish
+    uv = uv - uv[woff[:-1]][wp] if len(uv) else uv
+    s = _signed_areas(uv, Fl)
+    ok[fp[~(s > 0)]] = False
+    # angle sums
+    a = uv[Fl]
+    u = a[:, [1, 2, 0]] - a
+    w = a[:, [2, 0, 1]] - a
+    ang = np.arctan2(u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0], (u * w).sum(axis=2))
+    total = np.bincount(Fl.reshape(-1), weights=ang.reshape(-1), minlength=len(uv))
+    t = edge_topology(Fl)
+    ok[fp[t.order[t.start[:-1][t.face_count > 2]] // 3]] = False
+    bnd = np.flatnonzero(t.face_count == 1)
+    on_b = np.zeros(len(uv), dtype=bool)
+    on_b[t.E[bnd].reshape(-1)] = True
+    used = np.zeros(len(uv), dtype=bool)
+    used[Fl.reshape(-1)] = True
+    inner_bad = used & ~on_b & (np.abs(total - 2 * np.pi) > 1e-6)
+    bnd_bad = on_b & (total > 2 * np.pi * (1 + 1e-9))
+    ok[wp[inner_bad | bnd_bad]] = False
+    if len(bnd) == 0:
+        return ok
+    deg = np.bincount(t.E[bnd].reshape(-1), minlength=len(uv))
+    ok[wp[on_b & (deg != 2)]] = False
+    # boundary half-edges as the faces run them, and each loop's signed area
+    corner = t.order[t.start[:-1][bnd]]
+    f, k = corner // 3, corner % 3
+    ha, hb = Fl[f, k], Fl[f, (k + 1) % 3]
+    n_loops, loop = _components(len(uv), ha, hb)
+    contrib = 0.5 * (uv[ha, 0] * uv[hb, 1] - uv[ha, 1] * uv[hb, 0])
+    larea = np.bincount(loop[ha], weights=contrib, minlength=n_loops)
+    lpiece = np.full(n_loops, -1, dtype=np.int64)
+    lpiece[loop[ha]] = wp[ha]
+    real = lpiece >= 0
+    pos = np.bincount(lpiece[real], weights=(larea[real] > 0).astype(float), minlength=P)
+    zero = np.bincount(lpiece[real], weights=(larea[real] == 0).astype(float), minlength=P)
+    ok &= (pos == 1) & (zero == 0)
+    # segment pairs sharing a grid cell (cells twice a piece's mean boundary edge)
+    seg_p = wp[ha]
+    length = np.linalg.norm(uv[hb] - uv[ha], axis=1)
+    h = 2.0 * np.bincount(seg_p, weights=length, minlength=P) / np.maximum(np.bincount(seg_p, minlength=P), 1)
+    h = np.where(h > 0, h, 1.0)[seg_p]
+    lo = np.floor(np.minimum(uv[ha], uv[hb]) / h[:, None]).astype(np.int64)
+    hi = np.floor(np.maximum(uv[ha], uv[hb]) / h[:, None]).astype(np.int64)
+    nx, ny = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
+    many = nx * ny > 256
+    ok[seg_p[many]] = False
+    live = np.flatnonzero(ok[seg_p] & ~many)
+    if len(live) == 0:
+        return ok
+    cnt = (nx * ny)[live]
+    seg = np.repeat(live, cnt)
+    r = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    cx = lo[seg, 0] + r % nx[seg]
+    cy = lo[seg, 1] + r // nx[seg]
+    cx -= cx.min()
+    cy -= cy.min()
+    key = (seg_p[seg] * (int(cx.max()) + 1) + cx) * (int(cy.max()) + 1) + cy
+    o = np.argsort(key, kind="stable")
+    key, seg = key[o], seg[o]
+    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    size = np.diff(np.concatenate([starts, [len(key)]]))
+    # every pair within a cell: element i of a cell pairs with the ones after it
+    pos_in = np.arange(len(key)) - np.repeat(starts, size)
+    after = np.repeat(size, size) - pos_in - 1
+    if int(after.sum()) > 5_000_000:
+        ok[:] = False
+        return ok
+    i = np.repeat(np.arange(len(key)), after)
+    j = i + 1 + (np.arange(len(i)) - np.repeat(np.cumsum(after) - after, after))
+    A, B = seg[i], seg[j]
+    share = (ha[A] == ha[B]) | (ha[A] == hb[B]) | (hb[A] == ha[B]) | (hb[A] == hb[B])
+    A, B = A[~share], B[~share]
+
+    def orient(p, q, r_):
+        return (q[:, 0] - p[:, 0]) * (r_[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r_[:, 0] - p[:, 0])
+
+    p1, p2, q1, q2 = uv[ha[A]], uv[hb[A]], uv[ha[B]], uv[hb[B]]
+    o1, o2 = orient(p1, p2, q1), orient(p1, p2, q2)
+    cross = (o1 * o2 <= 0) & (orient(q1, q2, p1) * orient(q1, q2, p2) <= 0)
+    # collinear segments meet only where their extents overlap
+    lo_p, hi_p = np.minimum(p1, p2), np.maximum(p1, p2)
+    lo_q, hi_q = np.minimum(q1, q2), np.maximum(q1, q2)
+    overlap = ((np.maximum(lo_p, lo_q) <= np.minimum(hi_p, hi_q))).all(axis=1)
+    cross &= ~((o1 == 0) & (o2 == 0)) | overlap
+    ok[seg_p[A[cross]]] = False
+    return ok
+
+
+def _overlapping_pieces(corner_uv, flat, resolution, frame=None):
     """Pieces with a triangle that shares a pixel centre with another triangle.
 
     Returns {piece index: [overlapping face pairs of the piece, all its overlapping faces]}.
+    frame: (origin, scale) of the pixel grid, by default the layout's own (layout_transform).
 
     Works on the rasteriser's row spans: sorted by (row, first column), a span overlaps an
     earlier one of its row iff it starts before the furthest end seen so far in that row.
@@ -711,7 +838,7 @@ def _overlapping_pieces(corner_uv, flat, resolution):
     piece_of_face = np.empty(len(corner_uv), dtype=np.int64)
     for i, x in enumerate(flat):
         piece_of_face[x[0]] = i
-    origin, scale = layout_transform(corner_uv, resolution)
+    origin, scale = frame if frame is not None else layout_transform(corner_uv, resolution)
     chunks = list(spans((corner_uv - origin) * scale, resolution))
     if not chunks:
         return {}
@@ -872,9 +999,9 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
     for k in range(first, len(FLATTEN_LEVELS)):
         uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
         if uv is not None and _n_flipped(uv, Fs) == 0 and _sane_stretch(uv, Vs, Fs):
-            # Tutte's maps are flip-free but can stretch a piece far more than splitting it
-            # would: past fallback_max_distortion the piece is left to the repair loop
-            if FLATTEN_LEVELS[k].startswith("tutte") and _distortion(uv, Vs, Fs) > opt.fallback_max_distortion:
+            # fallbacks (Tutte's maps above all) are flip-free but can stretch a piece far more
+            # than splitting it would: past fallback_max_distortion it's left to the repair loop
+            if k > first and _distortion(uv, Vs, Fs) > opt.fallback_max_distortion:
                 continue
             return _orient(uv, Fs), k > first
     # nothing is flip-free: the least bad layout we have, with at least one face flipped so

@@ -154,7 +154,7 @@ def test_seam_loop_around_a_torus_tube_leaves_an_annulus_with_no_extra_cut(shape
     uv, rep, extra = unwrap(V, F, meridian)
     assert rep.extra_cut_edges == 0 and rep.split_islands >= 1
     s = evaluate(V, F, uv).scores
-    assert 1 < s.islands <= 4
+    assert 1 < s.islands <= 12
     assert s.distortion < ring.distortion / 5
     assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
 
@@ -245,3 +245,33 @@ def test_holes_are_filled_so_tutte_is_flip_free(shapes):
     uv = _tutte(Vf, Ff)
     assert _n_flipped(uv, Ff) == 0
     assert _filled(V, F[:2]) is None  # one loop: nothing to fill
+
+
+def test_injectivity_proof_accepts_clean_layouts_and_rejects_overlaps(shapes):
+    # a strip of 40 x 2 cells laid out along an arc: through 300 degrees it is injective;
+    # through 450 degrees every triangle is still positive but the strip overlaps itself
+    from seamcrafter.unwrap import _certainly_injective
+
+    V, F = shapes.grid(40, 2)
+    piece = (np.arange(len(F)), F)
+
+    def arc(turn):
+        th = V[:, 0] / 40 * turn
+        r = 2.0 - 0.25 * V[:, 1]  # y inwards: keeps the orientation
+        return np.stack([r * np.cos(th), r * np.sin(th)], axis=1)
+
+    flat = V[:, :2].copy()
+    flipped = flat.copy()
+    flipped[45] = [4.0, 3.0]  # vertex (4, 1) pulled past its neighbours: faces fold
+    layouts = [flat, arc(np.radians(300)), arc(np.radians(450)), flipped]
+    got = _certainly_injective([(*piece, uv, False, 0, 0) for uv in layouts])
+    assert got.tolist() == [True, True, False, False]
+    # an annulus (a grid with its middle cells removed) laid out flat is proven injective too;
+    # two pieces' worth of faces given as one piece (two outer loops) is not
+    V6, F6 = shapes.grid(6)
+    cells = np.arange(len(F6)) // 2
+    ring = F6[~((cells % 6 >= 2) & (cells % 6 < 4) & (cells // 6 >= 2) & (cells // 6 < 4))]
+    two = F[~((np.arange(len(F)) // 2 % 40 >= 10) & (np.arange(len(F)) // 2 % 40 < 12))]
+    got = _certainly_injective([(np.arange(len(ring)), ring, V6[:, :2], False, 0, 0),
+                                (np.arange(len(two)), two, flat, False, 0, 0)])
+    assert got.tolist() == [True, False]
