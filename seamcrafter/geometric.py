@@ -97,8 +97,9 @@ def edge_costs(V: np.ndarray, F: np.ndarray, topo, opt: GeometricOptions | None 
 
 
 def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | None = None,
-                    unwrap_options: UnwrapOptions | None = None):
-    """Seam edges (k, 2) for a mesh, and a dict of what was done.
+                    unwrap_options: UnwrapOptions | None = None, return_flat: bool = False):
+    """Seam edges (k, 2) for a mesh, and a dict of what was done; with ``return_flat`` also the
+    conformal (LSCM) FlatIslands of the seams, or None, for ``unwrap(..., reuse=)``.
 
     V (n, 3) float64, F (m, 3) int64. Big meshes (more than ``proxy_above`` faces) are searched
     on a decimated proxy (see GeometricOptions).
@@ -111,18 +112,19 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         if proxy is not None:
             t0 = time.perf_counter()
             keep, Fp = proxy
-            edges_p, info = _search(V[keep], Fp, opt, unwrap_options)
+            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options)
             topo = edge_topology(F)
             cost = edge_costs(V, F, topo, opt)
             edges = trace_edges(V, F, topo, keep[edges_p], cost)
             seam = np.zeros(topo.n_edges, dtype=bool)
             seam[edge_lookup(topo.E, len(V))(edges)] = True
-            info["collapse_splits"] = split_collapsed(V, F, topo, seam, opt)
+            info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
             edges = topo.E[seam]
             info["proxy_faces"] = int(len(Fp))
             info["seconds"] = time.perf_counter() - t0
-            return edges, info
-    return _search(V, F, opt, unwrap_options)
+            return (edges, info, flat) if return_flat else (edges, info)
+    edges, info, flat = _search(V, F, opt, unwrap_options)
+    return (edges, info, flat) if return_flat else (edges, info)
 
 
 def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
@@ -171,7 +173,8 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     scale crosses the middle of that range (regions under ``collapse_min_share`` of the island
     stay with their surroundings). A split is undone when its parts don't flatten with less
     distortion than the island, unless the range exceeded ``collapse_force_range`` decades.
-    Updates ``seam`` (k,) in place; returns the number of splits.
+    Updates ``seam`` (k,) in place; returns (number of splits, the conformal FlatIslands of the
+    final seams, or None) -- the final unwrap can reuse the latter's islands.
     """
     uopt = UnwrapOptions(method="lscm", fallbacks=False)
     m = len(F)
@@ -181,8 +184,10 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     splits = 0
     pending = []  # (cut edge ids, faces, distortion before) of the last round's splits
     find = edge_lookup(topo.E, len(V))
+    st = None
     for _round in range(opt.collapse_split_rounds + 1):
-        st = flatten_islands(V, F, topo.E[seam], uopt)
+        # islands no split touched keep their layout from the round before
+        st = flatten_islands(V, F, topo.E[seam], uopt, reuse=st)
         # keep the cuts that made closed islands and handles disks: no need to find them again
         seam[find(st.extra)] = True
         uv = st.corner_uv(m)
@@ -201,6 +206,8 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
                 undone = True
         pending = []
         if undone:
+            if _round == opt.collapse_split_rounds:
+                st = None  # no flattening of the seams as they end up
             continue  # flattened again next round with the cuts undone
         if _round == opt.collapse_split_rounds:
             break
@@ -249,7 +256,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
             pending.append((two[mine], faces, _weighted(d, area, faces), bool(extreme[int(i)])))
             seam[two[mine]] = True
             splits += 1
-    return splits
+    return splits, st
 
 
 def _plain_distortion(V, F, st):
@@ -333,9 +340,9 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None):
     if opt.merge:
         info["merges"] = _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget)
     # 4. the final map is conformal: split islands where it would shrink a region to nothing
-    info["collapse_splits"] = split_collapsed(V, F, topo, seam, opt)
+    info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
     info["seconds"] = time.perf_counter() - t0
-    return topo.E[seam], info
+    return topo.E[seam], info, flat
 
 
 class _Budget:

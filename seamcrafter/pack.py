@@ -59,13 +59,15 @@ def _shelf(sizes: np.ndarray, width: float, gap: float):
     return pos, used_w, y + shelf_h
 
 
-def pack_islands(islands, gap: float = 0.004, rotate: bool = True):
+def pack_islands(islands, gap: float = 0.004, rotate: bool = True, rotations: dict | None = None):
     """Lay out islands in [0, 1]^2.
 
     islands: list of (uv (k, 2), F (f, 3) local faces, area3d (f,)) -- a flattened island, its
     faces, and their 3D areas. Returns a list of packed uv arrays (k, 2), same order.
     ``gap`` is the space left between islands, as a fraction of the final square's side;
     ``rotate=False`` skips the bounding-rectangle rotation (a quicker, looser layout).
+    ``rotations``: a dict kept between calls that pack many of the same islands again; each
+    island's rotation is remembered by its uv array (the array is held, so it stays the same).
     """
     if not islands:
         return []
@@ -79,7 +81,14 @@ def pack_islands(islands, gap: float = 0.004, rotate: bool = True):
         s = np.sqrt(a3 / area_uv) if area_uv > 0 and a3 > 0 else 1.0
         p = (uv - np.nanmean(uv, axis=0)) * s
         if rotate:
-            p = p @ min_area_rotation(p).T
+            hit = rotations.get(id(uv)) if rotations is not None else None
+            if hit is not None and hit[0] is uv:
+                R = hit[1]
+            else:
+                R = min_area_rotation(p)  # of the rescaled points: the same as of uv's
+                if rotations is not None:
+                    rotations[id(uv)] = (uv, R)
+            p = p @ R.T
         p = np.nan_to_num(p)
         lo = p.min(axis=0)
         p = p - lo

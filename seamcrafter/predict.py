@@ -67,6 +67,11 @@ def predict_seams(V: np.ndarray, F: np.ndarray, options: PredictOptions | None =
     return geometric_seams(V, F, opt.geometric)
 
 
+def _reusable_flat(flat, opt: PredictOptions):
+    """The generator's conformal flattening, when the final unwrap's method is LSCM too."""
+    return flat if opt.unwrap.method == "lscm" else None
+
+
 def predict_uv(mesh, options: PredictOptions | None = None):
     """Seams and UV map for a :class:`seamcrafter.mesh.Mesh`.
 
@@ -77,9 +82,9 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     """
     opt = options or PredictOptions()
     t = time.perf_counter()
-    edges, gen = predict_seams(mesh.V, mesh.F, opt)
+    edges, gen, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True)
     t_gen = time.perf_counter() - t
-    uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap)
+    uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt))
     all_edges = np.concatenate([edges, extra]) if len(extra) else edges
     info = {
         "method": "geometric",

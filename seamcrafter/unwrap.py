@@ -115,9 +115,13 @@ class FlatIslands:
         return lab
 
 
-def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None) -> FlatIslands:
+def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
+                    reuse: FlatIslands | None = None) -> FlatIslands:
     """Steps 1-3 of unwrap: cut along the seams, make disks, flatten each island on its own.
 
+    reuse: an earlier result on the same mesh, by a flattening that gives what ``options``
+    would (the same method; fallbacks aside): its islands that are still there, cut the same
+    way and flip-free, keep their layouts instead of being flattened again.
     Raises ValueError if a seam edge is not an edge of the mesh.
     """
     opt = options or UnwrapOptions()
@@ -160,14 +164,24 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     order = np.argsort(island, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(np.bincount(island, minlength=n_isl))])
     pieces = [order[bounds[i] : bounds[i + 1]] for i in range(n_isl)]
-    flat = _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, geo.degenerate, opt)
+    kept = _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse, opt) if reuse is not None else {}
+    todo = [i for i in range(n_isl) if i not in kept]
+    fresh = _flatten_pieces(V, [pieces[i] for i in todo], wedge_of_corner, wedge_vertex, geo.degenerate, opt)
+    flat = [None] * n_isl
+    for i, x in kept.items():
+        flat[i] = x
+    for i, x in zip(todo, fresh):
+        flat[i] = x
     rep.flip_fallbacks = sum(int(x[3]) for x in flat)
     rep.seconds["flatten"] = time.perf_counter() - t
     return FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, geo.degenerate, geo.area, extra, rep)
 
 
-def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None):
+def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
+           reuse: FlatIslands | None = None):
     """Cut a mesh along seams and compute a packed, flip-free UV map.
+
+    reuse: see :func:`flatten_islands` (islands an earlier flattening already laid out).
 
     V (n, 3) float64, F (m, 3) int64, seam_edges (s, 2) vertex pairs that are edges of F.
     Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, UnwrapReport, extra_cuts (c, 2)).
@@ -178,7 +192,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     F = np.asarray(F, dtype=np.int64)
     m = len(F)
     t0 = time.perf_counter()
-    st = flatten_islands(V, F, seam_edges, opt)
+    st = flatten_islands(V, F, seam_edges, opt, reuse)
     rep, flat, links, joined, extra = st.report, st.pieces, st.links, st.joined, st.extra
     wedge_of_corner, wedge_vertex = st.wedge_of_corner, st.wedge_vertex
     degenerate, area = st.degenerate, st.area
@@ -190,6 +204,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     centroids = V[F].mean(axis=1)
     t_pack = 0.0
     final_attempts = 6
+    rotations = {}  # islands kept from one packing attempt to the next keep their rotation
     for attempt in range(final_attempts):
         for _round in range(opt.max_split_rounds + 1):
             if not unchecked:
@@ -207,7 +222,8 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         # pack, then look once more at the final layout: its pixel grid falls differently, and
         # an overlap smaller than a pixel of the check may show there
         t0p = time.perf_counter()
-        placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap)
+        placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap,
+                              rotations=rotations)
         corner_uv = np.empty((m, 3, 2))
         for (faces, Fl, *_), uv_p in zip(flat, placed):
             corner_uv[faces] = uv_p[Fl]
@@ -455,6 +471,34 @@ def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, lev
     solid = Fl[~degenerate[faces]]
     flipped = _n_flipped(uv_l, solid) if len(solid) else 0
     return faces, Fl, uv_l, fell_back, flipped, level
+
+
+def _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse: FlatIslands, opt) -> dict:
+    """{index in pieces: reuse's piece tuple} for pieces of ``reuse`` that are still there with
+    the same faces and wedges, flip-free (and, with fallbacks, not wildly stretched)."""
+    def key(faces):
+        return (len(faces), int(faces[0]), int(faces[-1]), int(faces.sum())) if len(faces) else None
+
+    prev = {key(x[0]): x for x in reuse.pieces if x[4] == 0 and not x[3] and x[5] == 0}
+    kept = {}
+    for i, faces in enumerate(pieces):
+        x = prev.get(key(faces))
+        if x is None or not np.array_equal(x[0], faces):
+            continue
+        _, Fl = np.unique(wedge_of_corner[faces], return_inverse=True)
+        if np.array_equal(Fl.reshape(-1, 3), x[1]):
+            kept[i] = x
+    if opt.fallbacks and kept:
+        # the cascade would not have kept an insane layout: check it as _flatten_pieces does
+        idx = list(kept)
+        uv = np.concatenate([kept[i][2] for i in idx])
+        nw = np.cumsum([0] + [len(kept[i][2]) for i in idx])
+        Fl = np.concatenate([kept[i][1] + nw[k] for k, i in enumerate(idx)])
+        Vw = np.concatenate([V[wedge_vertex[np.unique(wedge_of_corner[pieces[i]])]] for i in idx])
+        fp = np.repeat(np.arange(len(idx)), [len(kept[i][1]) for i in idx])
+        sane = _sane_stretch_grouped(uv, Vw, Fl, fp, len(idx))
+        kept = {i: kept[i] for k, i in enumerate(idx) if sane[k]}
+    return kept
 
 
 def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, level=0):
