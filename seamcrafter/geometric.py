@@ -421,10 +421,11 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         num = np.bincount(lab, weights=d * w, minlength=len(ids))
         den = np.bincount(lab, weights=w, minlength=len(ids))
         dist = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
+        # the best so far moves only on a real gain (small gains add up until they are one)
+        improved = dist < best[ids] * (1 - opt.min_gain)
         if not first:
-            improved = dist < best[ids] * (1 - opt.min_gain)
             misses[ids] = np.where(improved, 0, misses[ids] + 1)
-        best[ids] = np.minimum(best[ids], dist)
+        best[ids] = np.where(improved, dist, best[ids])
         first = False
         go = (dist > opt.target_distortion) & (misses[ids] < opt.patience) & (cuts[ids] < opt.max_cuts)
         live[ids[~go]] = False

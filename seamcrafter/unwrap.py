@@ -58,6 +58,7 @@ class UnwrapOptions:
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
     fallback_max_distortion: float = 0.5
+    distortion_split_budget: int = 64  # ... until this many splits (or 2x the islands) are made
     # False: one solve per island (``method``), flips and all -- for searches that only rank
     # layouts; the flip-free fallbacks (Tutte + SLIM above all) cost many times a solve
     fallbacks: bool = True
@@ -205,6 +206,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     t_pack = 0.0
     final_attempts = 6
     rotations = {}  # islands kept from one packing attempt to the next keep their rotation
+    split_budget = max(opt.distortion_split_budget, 2 * len(flat))
     for attempt in range(final_attempts):
         for _round in range(opt.max_split_rounds + 1):
             if not unchecked:
@@ -218,7 +220,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
                 rep.notes.append(f"{len(bad)} islands still flip or overlap after {opt.max_split_rounds} rounds of splitting")
                 break
             flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
-                V, F, flat, bad, _round, links, joined, degenerate, opt, rep, m)
+                V, F, flat, bad, _round, links, joined, degenerate, opt, rep, m, split_budget=split_budget)
         # pack, then look once more at the final layout: its pixel grid falls differently, and
         # an overlap smaller than a pixel of the check may show there
         t0p = time.perf_counter()
@@ -254,7 +256,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         # split in two first; if that keeps failing, cut the overlapping faces loose
         flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
             V, F, flat, bad, opt.voronoi_split_rounds + 1, links, joined, degenerate, opt, rep, m, force_split=True,
-            isolate=attempt >= final_attempts // 2)
+            isolate=attempt >= final_attempts // 2, split_budget=split_budget)
     rep.seconds["repair"] = time.perf_counter() - t - t_pack
     rep.seconds["pack"] = t_pack
     n_isl = len(flat)
@@ -264,8 +266,16 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
 
 
 def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep, m, force_split=False,
-                  isolate=False):
-    """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges)."""
+                  isolate=False, split_budget=None):
+    """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges).
+
+    Once ``split_budget`` splits have been made, fallback maps are kept whatever their
+    distortion: on a noisy surface every piece keeps folding somewhere, and splitting for
+    distortion would never end (a noisy 82k-face sphere went to 4,642 islands)."""
+    if split_budget is not None and rep.split_islands >= split_budget:
+        from dataclasses import replace
+
+        opt = replace(opt, fallback_max_distortion=float("inf"))
     new_parts, retry = [], []
     for i, (fa, fb, offenders) in bad.items():
         level = flat[i][5]
@@ -1043,9 +1053,11 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
     for k in range(first, len(FLATTEN_LEVELS)):
         uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
         if uv is not None and _n_flipped(uv, Fs) == 0 and _sane_stretch(uv, Vs, Fs):
-            # fallbacks (Tutte's maps above all) are flip-free but can stretch a piece far more
-            # than splitting it would: past fallback_max_distortion it's left to the repair loop
-            if k > first and _distortion(uv, Vs, Fs) > opt.fallback_max_distortion:
+            # fallbacks on a piece with holes (its holes filled: Tutte's maps above all) are
+            # flip-free but can stretch it far more than splitting it would: past
+            # fallback_max_distortion the piece is left to the repair loop. (A disk's Tutte +
+            # SLIM map is kept: on noisy surfaces every split piece would fold again.)
+            if (k > first and cache.get("holes", True) and _distortion(uv, Vs, Fs) > opt.fallback_max_distortion):
                 continue
             return _orient(uv, Fs), k > first
     # nothing is flip-free: the least bad layout we have, with at least one face flipped so
@@ -1098,6 +1110,7 @@ def _flatten_with(name, Vs, Fs, opt, cache):
         # LSCM's free boundary folds most easily around holes: closed by fill faces (dropped
         # afterwards), they stay open and flat. Only worth a solve when there are holes.
         filled = _filled(Vs, Fs)
+        cache["holes"] = filled is not None
         uvf = _lscm(*filled) if filled is not None else None
         uv = None if uvf is None else uvf[: len(Vs)]
     elif name == "arap":
@@ -1112,6 +1125,7 @@ def _flatten_with(name, Vs, Fs, opt, cache):
         # Tutte's embedding is a bijection only for a disk: holes are closed first (a fan
         # around a new vertex each), and their fill faces dropped afterwards
         filled = _filled(Vs, Fs)
+        cache["holes"] = filled is not None
         Vf, Ff = filled if filled is not None else (Vs, Fs)
         uvf = _tutte(Vf, Ff)
         cache["tutte_filled"] = (Vf, Ff, uvf)
