@@ -6,6 +6,11 @@ scored alike, chosen by seamcrafter.predict.choose_candidate) and count the winn
 
     python benchmarks/best_of_k.py --checkpoint runs/small --tokens data/tokens -k 5 --out bench-out/best_of_k.json
 
+Each sample is a candidate as it is and refined by the geometric search (--no-refine: as it is
+only). --control adds, per sample, random seams of about the same size (random vertex pairs
+joined by their cheapest edge paths) refined the same way: if those win as often, the wins come
+from the refinement, not from the model.
+
 Prints a Markdown summary; --out gets every mesh's candidates as JSON.
 """
 
@@ -35,12 +40,15 @@ def main():
     ap.add_argument("--top-p", type=float, default=0.95)
     ap.add_argument("--limit", type=int, default=0)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--no-refine", action="store_true")
+    ap.add_argument("--control", action="store_true")
     a = ap.parse_args()
 
     rows = [r for r in iter_tokens(a.tokens, split=a.split, with_mesh=False)]
     if a.limit:
         rows = rows[: a.limit]
-    opt = PredictOptions(checkpoint=a.checkpoint, k=a.k, seed=a.seed, temperature=a.temperature, top_p=a.top_p)
+    opt = PredictOptions(checkpoint=a.checkpoint, k=a.k, seed=a.seed, temperature=a.temperature, top_p=a.top_p,
+                         refine=not a.no_refine)
     records = []
     with Progress() as prog:
         task = prog.add_task("best-of-K", total=len(rows))
@@ -48,13 +56,16 @@ def main():
             mesh = load_mesh(r.source)
             t = time.perf_counter()
             _, info = predict_uv(mesh, opt)
-            records.append({"mesh": Path(r.source).name, "faces": mesh.n_faces, "winner": info["winner"],
-                            "why": info["why"], "candidates": info["candidates"],
-                            "seconds": round(time.perf_counter() - t, 3)})
+            rec = {"mesh": Path(r.source).name, "faces": mesh.n_faces, "winner": info["winner"],
+                   "why": info["why"], "candidates": info["candidates"], "seconds": round(time.perf_counter() - t, 3)}
+            if a.control:
+                rec["control"] = _control(mesh, info, opt)
+            records.append(rec)
             prog.advance(task)
     wins = sum(rec["winner"] != "geometric" for rec in records)
     geo = [rec["candidates"][0] for rec in records]
-    model = [c for rec in records for c in rec["candidates"][1:]]
+    model = [c for rec in records for c in rec["candidates"][1:] if "refined" not in c["candidate"]]
+    refined = [c for rec in records for c in rec["candidates"][1:] if "refined" in c["candidate"]]
     kept = [next(c for c in rec["candidates"] if c["candidate"] == rec["winner"]) for rec in records]
 
     def med(xs, key):
@@ -68,11 +79,58 @@ def main():
     print("|---|---:|---:|---:|")
     print(f"| geometric | {len(geo)} | {med(geo, 'islands')} | {med(geo, 'distortion'):.4f} |")
     print(f"| model samples | {len(model)} | {med(model, 'islands')} | {med(model, 'distortion'):.4f} |")
+    if refined:
+        print(f"| model samples, refined | {len(refined)} | {med(refined, 'islands')} | {med(refined, 'distortion'):.4f} |")
+    if a.control:
+        ctrl = [c for rec in records for c in rec["control"]["candidates"]]
+        cwins = sum(rec["control"]["wins"] for rec in records)
+        print(f"| control: random seams, refined | {len(ctrl)} | {med(ctrl, 'islands')} | {med(ctrl, 'distortion'):.4f} |")
     print(f"| kept (best of K+1) | {len(kept)} | {med(kept, 'islands')} | {med(kept, 'distortion'):.4f} |")
+    if a.control:
+        print(f"\nControl: random seams of the samples' size, refined, beat the geometric seams on "
+              f"**{sum(rec['control']['wins'] > 0 for rec in records)} of {len(records)}** meshes "
+              f"({cwins} candidates).")
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps({"checkpoint": a.checkpoint, "k": a.k, "seed": a.seed, "split": a.split,
                                            "wins": wins, "meshes": records}, indent=1))
+
+
+def _control(mesh, info, opt):
+    """Per model sample: random vertex pairs joined by their cheapest edge paths until about as
+    many seam edges as the sample has, refined and scored like a model candidate."""
+    import numpy as np
+
+    from seamcrafter.geometric import edge_costs, geometric_seams
+    from seamcrafter.metrics import evaluate
+    from seamcrafter.predict import _reusable_flat
+    from seamcrafter.topology import edge_topology, shortest_edge_paths
+    from seamcrafter.unwrap import unwrap
+
+    rng = np.random.default_rng(opt.seed)
+    topo = edge_topology(mesh.F)
+    cost = edge_costs(mesh.V, mesh.F, topo, opt.geometric)
+    base = info["candidates"][0]
+    out = []
+    for c in info["candidates"]:
+        if not c["candidate"].startswith("model:"):
+            continue
+        want = max(1, c["seam_edges"])
+        edges = np.zeros((0, 2), dtype=np.int64)
+        for _ in range(64):
+            pairs = rng.integers(0, len(mesh.V), size=(4, 2))
+            edges = np.unique(np.sort(np.concatenate([edges, shortest_edge_paths(mesh.V, topo.E, cost, pairs)]), axis=1),
+                              axis=0)
+            if len(edges) >= want:
+                break
+        seams, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
+        uv, _, _ = unwrap(mesh.V, mesh.F, seams, opt.unwrap, reuse=_reusable_flat(flat, opt))
+        s = evaluate(mesh.V, mesh.F, uv).scores
+        # predict.choose_candidate's rule: fewer islands, lower distortion, no flip, no overlap
+        win = (s.flipped_fraction == 0 and s.overlap_fraction == 0 and s.islands < base["islands"]
+               and s.distortion < base["distortion"])
+        out.append({"islands": s.islands, "distortion": s.distortion, "seam_edges": int(len(edges)), "wins": bool(win)})
+    return {"candidates": out, "wins": sum(x["wins"] for x in out)}
 
 
 if __name__ == "__main__":

@@ -97,9 +97,15 @@ def edge_costs(V: np.ndarray, F: np.ndarray, topo, opt: GeometricOptions | None 
 
 
 def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | None = None,
-                    unwrap_options: UnwrapOptions | None = None, return_flat: bool = False):
+                    unwrap_options: UnwrapOptions | None = None, return_flat: bool = False,
+                    initial_seams: np.ndarray | None = None):
     """Seam edges (k, 2) for a mesh, and a dict of what was done; with ``return_flat`` also the
     conformal (LSCM) FlatIslands of the seams, or None, for ``unwrap(..., reuse=)``.
+
+    initial_seams (s, 2): start from these seams (a model's candidate) instead of the creases:
+    the search then only adds relief cuts, glues islands back across the given seams where the
+    union stays under the target, and splits collapsed islands ("refining" the candidate). The
+    whole mesh is searched then, not a proxy.
 
     V (n, 3) float64, F (m, 3) int64. Big meshes (more than ``proxy_above`` faces) are searched
     on a decimated proxy (see GeometricOptions).
@@ -107,6 +113,9 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     opt = options or GeometricOptions()
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
+    if initial_seams is not None:
+        edges, info, flat = _search(V, F, opt, unwrap_options, initial_seams)
+        return (edges, info, flat) if return_flat else (edges, info)
     if opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F):
         proxy = decimate_in_place(V, F, opt.proxy_faces)
         if proxy is not None:
@@ -281,8 +290,9 @@ def _face_regions(m, a, b):
     return connected_components(g, directed=False)
 
 
-def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None):
-    """geometric_seams on the mesh as given (no proxy)."""
+def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, initial=None):
+    """geometric_seams on the mesh as given (no proxy); ``initial`` seam edges (s, 2) replace the
+    creases as the starting cut and as the places merges may glue back."""
     # the search only needs to rank layouts: a few ARAP iterations are enough for that
     uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
                                            fallbacks=False)
@@ -314,14 +324,25 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None):
     if many or (crease.sum() > opt.noise_islands and slit_share > opt.noise_slit_share):
         info["creases_ignored_as_noise"] = int(crease.sum())
         crease = np.zeros_like(crease)
+    if initial is not None:
+        ids = find(np.asarray(initial, dtype=np.int64).reshape(-1, 2))
+        if (ids < 0).any():
+            raise ValueError(f"{int((ids < 0).sum())} initial seam edges are not edges of the mesh")
+        crease = np.zeros_like(crease)
+        crease[ids] = True
+        info["initial_seam_edges"] = int(crease.sum())
+        info.pop("creases_ignored_as_noise", None)
     seam |= crease
-    info["crease_edges"] = int(crease.sum())
+    info["crease_edges"] = int(crease.sum()) if initial is None else 0
 
     # 1. open closed components along a cheap path between two far-apart vertices
     boundary = topo.face_count == 1
     comp_has_boundary = np.zeros(n_comp, dtype=bool)
     bf = topo.order[topo.start[:-1][boundary]] // 3
     comp_has_boundary[comp[bf]] = True
+    # (a component the initial seams already cut is open: unwrap makes it a disk if need be)
+    if initial is not None:
+        comp_has_boundary[comp[seam[topo.EMAP].any(axis=1)]] = True
     closed = np.flatnonzero(~comp_has_boundary & (np.bincount(comp, minlength=n_comp) >= 2))
     for path in _far_paths(graph_all, F, comp, closed):
         if len(path) >= 2:

@@ -32,9 +32,13 @@ class PredictOptions:
     seed: int = 0
     temperature: float = 1.0
     top_p: float = 0.95
+    # each model sample is also refined by the geometric search (relief cuts where it stretches,
+    # islands glued back across its seams where that stays flat, collapsed islands split): both
+    # the raw sample and the refined one are candidates
+    refine: bool = True
 
 
-def choose_candidate(scores: list[Scores]) -> tuple[int, str]:
+def choose_candidate(scores: list[Scores], names: list[str] | None = None) -> tuple[int, str]:
     """Index of the candidate to keep, and why. ``scores[0]`` is the geometric generator's.
 
     The rule (the paper's preference, applied to choosing): a candidate can replace the
@@ -57,6 +61,9 @@ def choose_candidate(scores: list[Scores]) -> tuple[int, str]:
         return 0, (f"no model candidate has both fewer islands and lower distortion than the geometric one"
                    f" ({len(beaten)} of {len(scores) - 1} lose on both)")
     s = scores[best]
+    if names is not None:
+        return best, (f"{names[best]} has fewer islands ({s.islands} vs {base.islands}) and lower "
+                      f"distortion ({s.distortion:.4f} vs {base.distortion:.4f}) than the geometric one")
     return best, (f"model candidate {best - 1} has fewer islands ({s.islands} vs {base.islands}) and lower "
                   f"distortion ({s.distortion:.4f} vs {base.distortion:.4f}) than the geometric one")
 
@@ -109,14 +116,21 @@ def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
     info["seconds"]["sample"] = time.perf_counter() - t
     t = time.perf_counter()
     layouts = [(uv_geo, info["seam_edges"], info["unwrap"])]
-    for edges in sampled:
+    names = ["geometric"]
+    for i, edges in enumerate(sampled):
         uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap)
         layouts.append((uv, np.concatenate([edges, extra]) if len(extra) else edges, rep.as_dict()))
+        names.append(f"model:{i}")
+        if opt.refine:
+            refined, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
+            uv, rep, extra = unwrap(mesh.V, mesh.F, refined, opt.unwrap, reuse=_reusable_flat(flat, opt))
+            layouts.append((uv, np.concatenate([refined, extra]) if len(extra) else refined, rep.as_dict()))
+            names.append(f"model+refined:{i}")
     scores = [evaluate(mesh.V, mesh.F, uv).scores for uv, _, _ in layouts]
     info["seconds"]["candidates"] = time.perf_counter() - t
-    win, why = choose_candidate(scores)
+    win, why = choose_candidate(scores, names)
     info["candidates"] = [
-        {"candidate": "geometric" if i == 0 else f"model:{i - 1}", "islands": s.islands, "distortion": s.distortion,
+        {"candidate": names[i], "islands": s.islands, "distortion": s.distortion,
          "seam_edges": int(len(layouts[i][1]))}
         for i, s in enumerate(scores)
     ]

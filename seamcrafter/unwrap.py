@@ -58,6 +58,8 @@ class UnwrapOptions:
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
     fallback_max_distortion: float = 0.5
+    fallback_max_ratio: float = 3.0  # ... or this x the first solve's distortion, if that is more
+    fallback_noise_cap: float = 4.0  # ... but never more than this (a first solve that broken is no noise floor)
     distortion_split_budget: int = 64  # ... until this many splits (or 2x the islands) are made
     # False: one solve per island (``method``), flips and all -- for searches that only rank
     # layouts; the flip-free fallbacks (Tutte + SLIM above all) cost many times a solve
@@ -269,13 +271,15 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
                   isolate=False, split_budget=None):
     """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges).
 
-    Once ``split_budget`` splits have been made, fallback maps are kept whatever their
+    Once ``split_budget`` splits have been made, the bare Tutte map is kept whatever its
     distortion: on a noisy surface every piece keeps folding somewhere, and splitting for
-    distortion would never end (a noisy 82k-face sphere went to 4,642 islands)."""
+    distortion would never end (a noisy 82k-face sphere went to 4,642 islands). Bare, because
+    SLIM can fold a noisy piece's boundary over itself, which splits it again; Tutte's map of a
+    disk onto a circle can't overlap."""
     if split_budget is not None and rep.split_islands >= split_budget:
         from dataclasses import replace
 
-        opt = replace(opt, fallback_max_distortion=float("inf"))
+        opt = replace(opt, fallback_max_distortion=float("inf"), slim_iterations=0)
     new_parts, retry = [], []
     for i, (fa, fb, offenders) in bad.items():
         level = flat[i][5]
@@ -1057,7 +1061,7 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
             # flip-free but can stretch it far more than splitting it would: past
             # fallback_max_distortion the piece is left to the repair loop. (A disk's Tutte +
             # SLIM map is kept: on noisy surfaces every split piece would fold again.)
-            if (k > first and cache.get("holes", True) and _distortion(uv, Vs, Fs) > opt.fallback_max_distortion):
+            if k > first and _distortion(uv, Vs, Fs) > _fallback_bar(Vs, Fs, opt, cache, first):
                 continue
             return _orient(uv, Fs), k > first
     # nothing is flip-free: the least bad layout we have, with at least one face flipped so
@@ -1069,6 +1073,19 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
             return _orient(min(flipped, key=lambda uv: (not _sane_stretch(uv, Vs, Fs), _n_flipped(uv, Fs))), Fs), True
         return _flip_smallest(_orient(tried[0], Fs), Fs), True
     return _orient(_planar_projection(Vs), Fs), True
+
+
+def _fallback_bar(Vs, Fs, opt, cache, first) -> float:
+    """The most distortion a fallback map may have: fallback_max_distortion, or, on a surface
+    where the first solve itself is that distorted (noise: every piece folds somewhere and
+    splitting can't get below the noise), fallback_max_ratio x the first solve's, up to
+    fallback_noise_cap. Measured: a 2%-noise sphere's LSCM has 1.1 and its Tutte map 2.4 (kept,
+    one island); a makehuman body piece's LSCM 0.09 and its Tutte map 3.9 (split)."""
+    first_uv = cache.get(FLATTEN_LEVELS[first])
+    if first_uv is None or not np.isfinite(first_uv).all():
+        return opt.fallback_max_distortion
+    noise = min(opt.fallback_max_ratio * _distortion(first_uv, Vs, Fs), opt.fallback_noise_cap)
+    return max(opt.fallback_max_distortion, noise)
 
 
 def _distortion(uv, Vs, Fs) -> float:

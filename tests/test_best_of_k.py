@@ -73,11 +73,19 @@ def test_predict_scores_every_candidate_and_applies_the_rule(cli, tiny_run, tmp_
     assert result.exit_code == 0, result.output
     rec = json.loads([line for line in result.output.splitlines() if line.startswith("{")][0])
     cands = rec["candidates"]
-    assert [c["candidate"] for c in cands] == ["geometric", "model:0", "model:1", "model:2"]
+    # each sample raw, then refined by the geometric search
+    assert [c["candidate"] for c in cands] == ["geometric", "model:0", "model+refined:0", "model:1",
+                                               "model+refined:1", "model:2", "model+refined:2"]
     got = choose_candidate([S(c["islands"], c["distortion"]) for c in cands])[0]
     assert rec["winner"] == cands[got]["candidate"] and rec["why"]
     # what was written is the winner's layout
     assert rec["islands"] == cands[got]["islands"]
+    # --no-refine: the samples as they are
+    result = cli("predict", mesh, "-o", tmp_path / "raw", "--checkpoint", tiny_run, "-k", 2, "--no-refine", "--json",
+                 "--no-preview")
+    assert result.exit_code == 0, result.output
+    rec = json.loads([line for line in result.output.splitlines() if line.startswith("{")][0])
+    assert [c["candidate"] for c in rec["candidates"]] == ["geometric", "model:0", "model:1"]
     seams = json.loads((out / f"{MESHES[1]}.seams.json").read_text())
     assert seams["source"] == ("geometric" if got == 0 else "model")
     # the same seed gives the same candidates

@@ -195,3 +195,28 @@ def test_big_meshes_are_searched_on_a_proxy_and_unwrap_cleanly(shapes):
     from seamcrafter.topology import edge_lookup, edge_topology
 
     assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
+
+
+def test_refining_a_candidate_glues_flat_halves_back_and_relieves_a_closed_sphere(shapes):
+    # a flat 8 x 8 sheet cut in two by a straight candidate seam: the union of the halves is
+    # flat (distortion 0), so refinement glues them back across the candidate's seam
+    from seamcrafter.unwrap import unwrap
+
+    V, F = shapes.grid(8)
+    line = np.array([[j * 9 + 4, (j + 1) * 9 + 4] for j in range(8)])  # the column x = 4
+    edges, info = geometric_seams(V, F, initial_seams=line)
+    assert info["initial_seam_edges"] == 8 and info["merges"] == 1
+    assert len(edges) == 0
+    # a closed sphere given a short candidate cut: opened by it (no other opening cut) and
+    # relieved where it stretches; the candidate's own seam is kept
+    Vs, Fs = shapes.icosphere(3)
+    topo = edge_topology(Fs)
+    cut = topo.E[:1]
+    edges, info = geometric_seams(Vs, Fs, initial_seams=cut)
+    assert info["opening_cuts"] == 0 and info["relief_cuts"] > 0
+    assert {tuple(e) for e in cut.tolist()} <= {tuple(e) for e in np.sort(edges, axis=1).tolist()}
+    uv, rep, _ = unwrap(Vs, Fs, edges)
+    s = evaluate(Vs, Fs, uv).scores
+    assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
+    with pytest.raises(ValueError, match="not edges of the mesh"):
+        geometric_seams(V, F, initial_seams=np.array([[0, 80]]))
