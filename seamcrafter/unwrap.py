@@ -58,9 +58,8 @@ class UnwrapOptions:
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
     fallback_max_distortion: float = 0.5
-    fallback_max_ratio: float = 3.0  # ... or this x the first solve's distortion, if that is more
+    fallback_max_ratio: float = 8.0  # ... or this x the first solve's median face distortion, if more
     fallback_noise_cap: float = 4.0  # ... but never more than this (a first solve that broken is no noise floor)
-    distortion_split_budget: int = 64  # ... until this many splits (or 2x the islands) are made
     # False: one solve per island (``method``), flips and all -- for searches that only rank
     # layouts; the flip-free fallbacks (Tutte + SLIM above all) cost many times a solve
     fallbacks: bool = True
@@ -208,7 +207,6 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     t_pack = 0.0
     final_attempts = 6
     rotations = {}  # islands kept from one packing attempt to the next keep their rotation
-    split_budget = max(opt.distortion_split_budget, 2 * len(flat))
     for attempt in range(final_attempts):
         for _round in range(opt.max_split_rounds + 1):
             if not unchecked:
@@ -222,7 +220,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
                 rep.notes.append(f"{len(bad)} islands still flip or overlap after {opt.max_split_rounds} rounds of splitting")
                 break
             flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
-                V, F, flat, bad, _round, links, joined, degenerate, opt, rep, m, split_budget=split_budget)
+                V, F, flat, bad, _round, links, joined, degenerate, opt, rep, m)
         # pack, then look once more at the final layout: its pixel grid falls differently, and
         # an overlap smaller than a pixel of the check may show there
         t0p = time.perf_counter()
@@ -258,7 +256,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         # split in two first; if that keeps failing, cut the overlapping faces loose
         flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
             V, F, flat, bad, opt.voronoi_split_rounds + 1, links, joined, degenerate, opt, rep, m, force_split=True,
-            isolate=attempt >= final_attempts // 2, split_budget=split_budget)
+            isolate=attempt >= final_attempts // 2)
     rep.seconds["repair"] = time.perf_counter() - t - t_pack
     rep.seconds["pack"] = t_pack
     n_isl = len(flat)
@@ -268,18 +266,8 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
 
 
 def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep, m, force_split=False,
-                  isolate=False, split_budget=None):
-    """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges).
-
-    Once ``split_budget`` splits have been made, the bare Tutte map is kept whatever its
-    distortion: on a noisy surface every piece keeps folding somewhere, and splitting for
-    distortion would never end (a noisy 82k-face sphere went to 4,642 islands). Bare, because
-    SLIM can fold a noisy piece's boundary over itself, which splits it again; Tutte's map of a
-    disk onto a circle can't overlap."""
-    if split_budget is not None and rep.split_islands >= split_budget:
-        from dataclasses import replace
-
-        opt = replace(opt, fallback_max_distortion=float("inf"), slim_iterations=0)
+                  isolate=False):
+    """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges)."""
     new_parts, retry = [], []
     for i, (fa, fb, offenders) in bad.items():
         level = flat[i][5]
@@ -1079,17 +1067,19 @@ def _fallback_bar(Vs, Fs, opt, cache, first) -> float:
     """The most distortion a fallback map may have: fallback_max_distortion, or, on a surface
     where the first solve itself is that distorted (noise: every piece folds somewhere and
     splitting can't get below the noise), fallback_max_ratio x the first solve's, up to
-    fallback_noise_cap. Measured: a 2%-noise sphere's LSCM has 1.1 and its Tutte map 2.4 (kept,
-    one island); a makehuman body piece's LSCM 0.09 and its Tutte map 3.9 (split)."""
+    fallback_noise_cap. The noise is the first solve's median face distortion: spread over the
+    whole surface it is noise, piled on a few faces it is a collapse that splitting fixes.""" 
     first_uv = cache.get(FLATTEN_LEVELS[first])
     if first_uv is None or not np.isfinite(first_uv).all():
         return opt.fallback_max_distortion
-    noise = min(opt.fallback_max_ratio * _distortion(first_uv, Vs, Fs), opt.fallback_noise_cap)
+    noise = min(opt.fallback_max_ratio * _distortion(first_uv, Vs, Fs, median=True), opt.fallback_noise_cap)
     return max(opt.fallback_max_distortion, noise)
 
 
-def _distortion(uv, Vs, Fs) -> float:
-    """The paper's area-weighted |s1^2 - s2^2| of one piece's layout (scaled to its 3D area)."""
+def _distortion(uv, Vs, Fs, median: bool = False) -> float:
+    """The paper's area-weighted |s1^2 - s2^2| of one piece's layout (scaled to its 3D area);
+    with ``median``, the area-weighted median face's instead of the mean: what most of the
+    surface has (noise spreads distortion everywhere; a collapse piles it on a few faces)."""
     from .metrics import jacobians, singular_values
 
     geo = face_geometry(Vs, Fs)
@@ -1099,6 +1089,11 @@ def _distortion(uv, Vs, Fs) -> float:
     with np.errstate(invalid="ignore", over="ignore"):
         s1, s2, _ = singular_values(jacobians(geo, _area_matched(uv, Vs, Fs)[Fs]))
         d = np.abs(s1**2 - s2**2)
+    if median:
+        d, w = np.nan_to_num(d[ok], nan=np.inf), geo.area[ok]
+        o = np.argsort(d)
+        c = np.cumsum(w[o])
+        return float(d[o][min(int(np.searchsorted(c, c[-1] / 2)), len(o) - 1)])
     return float(np.nansum(np.where(ok, d * geo.area, 0.0)) / geo.area[ok].sum())
 
 
