@@ -31,7 +31,8 @@ from seamcrafter.tokenizer import iter_tokens
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--checkpoint", default=None, help="without one: the geometric seams and --restarts only")
+    ap.add_argument("--restarts", type=int, default=0, help="also restart the search from random seams")
     ap.add_argument("--tokens", default="data/tokens")
     ap.add_argument("--split", default="val", choices=["val", "train"])
     ap.add_argument("-k", type=int, default=5)
@@ -48,7 +49,7 @@ def main():
     if a.limit:
         rows = rows[: a.limit]
     opt = PredictOptions(checkpoint=a.checkpoint, k=a.k, seed=a.seed, temperature=a.temperature, top_p=a.top_p,
-                         refine=not a.no_refine)
+                         refine=not a.no_refine, restarts=a.restarts)
     records = []
     with Progress() as prog:
         task = prog.add_task("best-of-K", total=len(rows))
@@ -64,8 +65,9 @@ def main():
             prog.advance(task)
     wins = sum(rec["winner"] != "geometric" for rec in records)
     geo = [rec["candidates"][0] for rec in records]
-    model = [c for rec in records for c in rec["candidates"][1:] if "refined" not in c["candidate"]]
-    refined = [c for rec in records for c in rec["candidates"][1:] if "refined" in c["candidate"]]
+    model = [c for rec in records for c in rec["candidates"] if c["candidate"].startswith("model:")]
+    refined = [c for rec in records for c in rec["candidates"] if c["candidate"].startswith("model+refined:")]
+    restarts = [c for rec in records for c in rec["candidates"] if c["candidate"].startswith("restart:")]
     kept = [next(c for c in rec["candidates"] if c["candidate"] == rec["winner"]) for rec in records]
 
     def med(xs, key):
@@ -73,12 +75,21 @@ def main():
         return statistics.median(vals) if vals else float("nan")
 
     print(f"## Best-of-K on {len(records)} {a.split} meshes (checkpoint {a.checkpoint}, k={a.k}, seed {a.seed})\n")
-    print(f"A model candidate won (fewer islands and lower distortion than the geometric seams) on "
-          f"**{wins} of {len(records)}** meshes.\n")
+    by_kind = {}
+    for rec in records:
+        if rec["winner"] != "geometric":
+            kind = rec["winner"].split(":")[0]
+            by_kind[kind] = by_kind.get(kind, 0) + 1
+    kinds = ", ".join(f"{k} {v}" for k, v in sorted(by_kind.items())) or "none"
+    print(f"A candidate other than the default geometric seams won (fewer islands and lower distortion) on "
+          f"**{wins} of {len(records)}** meshes (by kind: {kinds}).\n")
     print("| candidates | n | median islands | median distortion |")
     print("|---|---:|---:|---:|")
     print(f"| geometric | {len(geo)} | {med(geo, 'islands')} | {med(geo, 'distortion'):.4f} |")
-    print(f"| model samples | {len(model)} | {med(model, 'islands')} | {med(model, 'distortion'):.4f} |")
+    if model:
+        print(f"| model samples | {len(model)} | {med(model, 'islands')} | {med(model, 'distortion'):.4f} |")
+    if restarts:
+        print(f"| random restarts, refined | {len(restarts)} | {med(restarts, 'islands')} | {med(restarts, 'distortion'):.4f} |")
     if refined:
         print(f"| model samples, refined | {len(refined)} | {med(refined, 'islands')} | {med(refined, 'distortion'):.4f} |")
     if a.control:
@@ -97,32 +108,18 @@ def main():
 
 
 def _control(mesh, info, opt):
-    """Per model sample: random vertex pairs joined by their cheapest edge paths until about as
-    many seam edges as the sample has, refined and scored like a model candidate."""
-    import numpy as np
-
-    from seamcrafter.geometric import edge_costs, geometric_seams
+    """Per model sample: random seams of about its size (seamcrafter.geometric.random_seams),
+    refined and scored like a model candidate."""
+    from seamcrafter.geometric import geometric_seams, random_seams
     from seamcrafter.metrics import evaluate
     from seamcrafter.predict import _reusable_flat
-    from seamcrafter.topology import edge_topology, shortest_edge_paths
     from seamcrafter.unwrap import unwrap
 
-    rng = np.random.default_rng(opt.seed)
-    topo = edge_topology(mesh.F)
-    cost = edge_costs(mesh.V, mesh.F, topo, opt.geometric)
     base = info["candidates"][0]
     out = []
-    for c in info["candidates"]:
-        if not c["candidate"].startswith("model:"):
-            continue
-        want = max(1, c["seam_edges"])
-        edges = np.zeros((0, 2), dtype=np.int64)
-        for _ in range(64):
-            pairs = rng.integers(0, len(mesh.V), size=(4, 2))
-            edges = np.unique(np.sort(np.concatenate([edges, shortest_edge_paths(mesh.V, topo.E, cost, pairs)]), axis=1),
-                              axis=0)
-            if len(edges) >= want:
-                break
+    for j, c in enumerate(x for x in info["candidates"] if x["candidate"].startswith("model:")):
+        edges = random_seams(mesh.V, mesh.F, max(1, c["seam_edges"]), seed=10_000 + opt.seed * 100 + j,
+                             options=opt.geometric)
         seams, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
         uv, _, _ = unwrap(mesh.V, mesh.F, seams, opt.unwrap, reuse=_reusable_flat(flat, opt))
         s = evaluate(mesh.V, mesh.F, uv).scores

@@ -35,11 +35,13 @@ from .common import EXIT_INPUT, fail, handle_errors
 @click.option("--top-p", default=0.95, show_default=True, type=click.FloatRange(0.0, 1.0, min_open=True), help="Nucleus sampling.")
 @click.option("--refine/--no-refine", default=True, show_default=True,
               help="With --checkpoint: also refine each model sample by the geometric search (both are candidates).")
+@click.option("--restarts", default=0, show_default=True, type=click.IntRange(0, 64),
+              help="Also restart the search from this many random seams; one replaces the default only if it wins on both metrics.")
 @click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per mesh instead of a line.")
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, flatten, checkpoint, k, seed,
-                temperature, top_p, refine, no_preview, as_json):
+                temperature, top_p, refine, restarts, no_preview, as_json):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 
@@ -50,7 +52,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
     its seams, collapsed islands split; --no-refine skips that); every candidate is unwrapped and
     scored alike, and a model candidate replaces the
     geometric one only if it has both fewer islands and lower distortion (the smallest product
-    of the two ratios among several; docs/predict.md). Each line says which won and why.
+    of the two ratios among several; docs/predict.md). --restarts N, with or without a model, adds
+    N searches started from random seams, chosen by the same rule. Each line says which won and why.
     A mesh that fails is reported and the others go on; the exit code is 1 if any failed.
 
     \b
@@ -67,7 +70,7 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
                                                       max_cuts=max_cuts),
                           unwrap=UnwrapOptions(method=flatten), checkpoint=checkpoint, k=k, seed=seed,
-                          temperature=temperature, top_p=top_p, refine=refine)
+                          temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
     if checkpoint:
         from seamcrafter.train import resolve_checkpoint
 

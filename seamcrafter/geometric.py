@@ -136,6 +136,26 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     return (edges, info, flat) if return_flat else (edges, info)
 
 
+def random_seams(V: np.ndarray, F: np.ndarray, n_edges: int, seed: int = 0,
+                 options: GeometricOptions | None = None) -> np.ndarray:
+    """Seam edges (k, 2), k >= min(n_edges, what paths can reach): random vertex pairs joined by
+    their cheapest edge paths (the generator's cut costs), a few pairs at a time. A random start
+    for the search (``geometric_seams(..., initial_seams=)``), and the control that tells what a
+    model's seams add over chance."""
+    opt = options or GeometricOptions()
+    rng = np.random.default_rng(seed)
+    topo = edge_topology(F)
+    cost = edge_costs(V, F, topo, opt)
+    edges = np.zeros((0, 2), dtype=np.int64)
+    for _ in range(64):
+        pairs = rng.integers(0, len(V), size=(4, 2))
+        new = np.sort(shortest_edge_paths(V, topo.E, cost, pairs), axis=1)
+        edges = np.unique(np.concatenate([edges, new]), axis=0)
+        if len(edges) >= n_edges:
+            break
+    return edges
+
+
 def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
     """A coarser copy of the mesh whose vertices are a subset of V: (keep (p,) indices into V,
     Fp (q, 3) faces over them), or None when decimation fails or changes the topology.

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometric import GeometricOptions, geometric_seams
+from .geometric import GeometricOptions, geometric_seams, random_seams
 from .metrics import Scores, dominates, evaluate
 from .unwrap import UnwrapOptions, unwrap
 
@@ -36,6 +36,9 @@ class PredictOptions:
     # islands glued back across its seams where that stays flat, collapsed islands split): both
     # the raw sample and the refined one are candidates
     refine: bool = True
+    # random restarts (no model needed): the search started again from random seams the size of
+    # the geometric ones, this many times; a restart replaces the default by the same rule
+    restarts: int = 0
 
 
 def choose_candidate(scores: list[Scores], names: list[str] | None = None) -> tuple[int, str]:
@@ -58,7 +61,7 @@ def choose_candidate(scores: list[Scores], names: list[str] | None = None) -> tu
             best, best_key = i, key
     if best == 0:
         beaten = [i for i, s in enumerate(scores[1:], start=1) if dominates(base, s)]
-        return 0, (f"no model candidate has both fewer islands and lower distortion than the geometric one"
+        return 0, (f"no other candidate has both fewer islands and lower distortion than the geometric one"
                    f" ({len(beaten)} of {len(scores) - 1} lose on both)")
     s = scores[best]
     if names is not None:
@@ -100,32 +103,42 @@ def predict_uv(mesh, options: PredictOptions | None = None):
         "unwrap": rep.as_dict(),
         "seconds": {"seams": t_gen, "unwrap": rep.seconds.get("total", 0.0)},
     }
-    if opt.checkpoint:
+    if opt.checkpoint or opt.restarts:
         uv, info = _best_of_k(mesh, opt, uv, info)
     info["seconds"]["total"] = time.perf_counter() - t
     return uv, info
 
 
 def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
-    """Add the model's k candidates to the geometric one, score all, keep the best."""
-    from .sample import sample_seams
-
-    t = time.perf_counter()
-    sampled = sample_seams(mesh, opt.checkpoint, k=opt.k, seed=opt.seed, temperature=opt.temperature,
-                           top_p=opt.top_p)
-    info["seconds"]["sample"] = time.perf_counter() - t
+    """Add the model's k candidates (raw and refined) and the random restarts to the geometric
+    one, score all, keep the best."""
     t = time.perf_counter()
     layouts = [(uv_geo, info["seam_edges"], info["unwrap"])]
     names = ["geometric"]
-    for i, edges in enumerate(sampled):
-        uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap)
+
+    def add(name, edges, refine):
+        if refine:
+            edges, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
+        else:
+            flat = None
+        uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt))
         layouts.append((uv, np.concatenate([edges, extra]) if len(extra) else edges, rep.as_dict()))
-        names.append(f"model:{i}")
-        if opt.refine:
-            refined, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
-            uv, rep, extra = unwrap(mesh.V, mesh.F, refined, opt.unwrap, reuse=_reusable_flat(flat, opt))
-            layouts.append((uv, np.concatenate([refined, extra]) if len(extra) else refined, rep.as_dict()))
-            names.append(f"model+refined:{i}")
+        names.append(name)
+
+    if opt.checkpoint:
+        from .sample import sample_seams
+
+        sampled = sample_seams(mesh, opt.checkpoint, k=opt.k, seed=opt.seed, temperature=opt.temperature,
+                               top_p=opt.top_p)
+        info["seconds"]["sample"] = time.perf_counter() - t
+        t = time.perf_counter()
+        for i, edges in enumerate(sampled):
+            add(f"model:{i}", edges, False)
+            if opt.refine:
+                add(f"model+refined:{i}", edges, True)
+    size = max(1, len(info["seam_edges"]))
+    for i in range(opt.restarts):
+        add(f"restart:{i}", random_seams(mesh.V, mesh.F, size, seed=opt.seed * 1000 + i, options=opt.geometric), True)
     scores = [evaluate(mesh.V, mesh.F, uv).scores for uv, _, _ in layouts]
     info["seconds"]["candidates"] = time.perf_counter() - t
     win, why = choose_candidate(scores, names)
@@ -137,7 +150,7 @@ def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
     info["winner"] = info["candidates"][win]["candidate"]
     info["why"] = why
     if win:
-        info["method"] = "model"
+        info["method"] = "model" if names[win].startswith("model") else "geometric"
         info["seam_edges"] = layouts[win][1]
         info["unwrap"] = layouts[win][2]
     return layouts[win][0], info

@@ -514,7 +514,6 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
     parts, a failed solve) and, with ``opt.fallbacks``, pieces that flip or stretch wildly go
     through ``_flatten_piece`` (which reuses the batch's solve as its first attempt).
     """
-    import igl
 
     out = [None] * len(pieces)
     first = level if opt.method == "arap" else max(level, 1)
@@ -864,7 +863,7 @@ def _certainly_injective(pieces) -> np.ndarray:
     # collinear segments meet only where their extents overlap
     lo_p, hi_p = np.minimum(p1, p2), np.maximum(p1, p2)
     lo_q, hi_q = np.minimum(q1, q2), np.maximum(q1, q2)
-    overlap = ((np.maximum(lo_p, lo_q) <= np.minimum(hi_p, hi_q))).all(axis=1)
+    overlap = (np.maximum(lo_p, lo_q) <= np.minimum(hi_p, hi_q)).all(axis=1)
     cross &= ~((o1 == 0) & (o2 == 0)) | overlap
     ok[seg_p[A[cross]]] = False
     return ok

@@ -220,3 +220,33 @@ def test_refining_a_candidate_glues_flat_halves_back_and_relieves_a_closed_spher
     assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
     with pytest.raises(ValueError, match="not edges of the mesh"):
         geometric_seams(V, F, initial_seams=np.array([[0, 80]]))
+
+
+def test_random_restarts_are_candidates_chosen_by_the_rule(cli, tmp_path, shapes):
+    # a bumpy closed sphere: the default seams and 3 searches restarted from random seams; the
+    # kept one is what the rule picks among the scored candidates, and reruns agree
+    from seamcrafter.geometric import random_seams
+    from seamcrafter.metrics import Scores
+    from seamcrafter.predict import choose_candidate
+
+    V, F = shapes.icosphere(3)
+    V = V * (1 + 0.15 * np.sin(4 * V[:, :1]) * np.cos(3 * V[:, 1:2]))
+    seams = random_seams(V, F, 30, seed=1)
+    E = {tuple(e) for e in edge_topology(F).E.tolist()}
+    assert len(seams) >= 30 and all(tuple(e) in E for e in seams.tolist())
+    np.testing.assert_array_equal(seams, random_seams(V, F, 30, seed=1))
+    path = shapes.write_obj(tmp_path / "bumpy.obj", V, F)
+    runs = []
+    for out in ("a", "b"):
+        result = cli("predict", path, "-o", tmp_path / out, "--restarts", 3, "--json", "--no-preview")
+        assert result.exit_code == 0, result.output
+        runs.append(json.loads([line for line in result.output.splitlines() if line.startswith("{")][0]))
+    rec = runs[0]
+    names = [c["candidate"] for c in rec["candidates"]]
+    assert names == ["geometric", "restart:0", "restart:1", "restart:2"]
+    got = choose_candidate([Scores(faces=len(F), uv_coverage=1.0, islands=c["islands"], distortion=c["distortion"],
+                                   symmetric_dirichlet=4.0, flipped_fraction=0.0, overlap_fraction=0.0, seam_length=1.0,
+                                   seam_edges=c["seam_edges"], degenerate_faces=0, degenerate_islands=0,
+                                   zero_area_uv_faces=0) for c in rec["candidates"]])[0]
+    assert rec["winner"] == names[got] and rec["islands"] == rec["candidates"][got]["islands"]
+    assert runs[1]["candidates"] == rec["candidates"]
