@@ -10,7 +10,8 @@ Methods (``docs/bench.md`` says exactly what each one runs):
 
 - ``artist``     the mesh's own UVs (no runtime: nothing is computed);
 - ``xatlas``     xatlas' chart generation + packing on the welded mesh;
-- ``geometric``  :func:`seamcrafter.predict.predict_uv`;
+- ``geometric``  :func:`seamcrafter.predict.predict_uv`; ``geometric:restarts=N`` adds N random
+  restarts (``predict --restarts N``);
 - ``model:CKPT`` one sample of the learned model (:func:`seamcrafter.sample.sample_uv`), unwrapped;
 - ``blender``    Blender's Smart UV Project in an interpreter with ``bpy``.
 
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+import functools
 import importlib.metadata
 import importlib.util
 import io
@@ -159,11 +161,16 @@ def map_back_corners(F: np.ndarray, vmapping: np.ndarray, indices: np.ndarray, u
     return out, "matched"
 
 
-def _geometric(mesh: Mesh, ctx: MethodContext):
-    from .predict import predict_uv  # lazy: written separately, and may pull in heavy modules
+def _geometric(mesh: Mesh, ctx: MethodContext, restarts: int = 0):
+    from .predict import PredictOptions, predict_uv  # lazy: may pull in heavy modules
 
     _seed(ctx.seed)
-    uv, info = predict_uv(mesh, ctx.options.get("geometric"))
+    opt = ctx.options.get("geometric")
+    if restarts:
+        from dataclasses import replace
+
+        opt = replace(opt or PredictOptions(), restarts=restarts, seed=ctx.seed)
+    uv, info = predict_uv(mesh, opt)
     return uv, info
 
 
@@ -335,7 +342,7 @@ def unregister_method(name: str) -> None:
 
 
 def method_names() -> list[str]:
-    return list(_METHODS) + ["model:CKPT"]
+    return list(_METHODS) + ["geometric:restarts=N", "model:CKPT"]
 
 
 @dataclass
@@ -363,6 +370,14 @@ def parse_methods(spec: str, blender_python: str | None = None) -> list[MethodSp
 
             resolve_checkpoint(ckpt)  # a run folder or RUN/ckpt-<step>; raises naming what is missing
             out.append(MethodSpec(raw, Method(raw, _model, prepare=_importer("seamcrafter.sample")), checkpoint=ckpt))
+            continue
+        if raw.startswith("geometric:"):
+            key, _, val = raw[len("geometric:"):].partition("=")
+            if key != "restarts" or not val.isdigit() or not 1 <= int(val) <= 64:
+                raise BenchUsageError(f"'{raw}': the geometric method takes restarts=N (1-64), e.g. geometric:restarts=4")
+            base = _METHODS["geometric"]
+            out.append(MethodSpec(raw, Method(raw, functools.partial(_geometric, restarts=int(val)),
+                                              available=base.available, prepare=base.prepare)))
             continue
         m = _METHODS.get(raw)
         if m is None:

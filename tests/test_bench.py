@@ -348,3 +348,22 @@ def test_geometric_runs_through_the_bench(cli, meshes, tmp_path):
     assert all(row["runtime_s"] > 0 and row["uv_coverage"] == 1.0 and row["islands"] >= 1 for row in geo.values())
     assert geo["grid.obj"]["info"]["method"] == "geometric"
     assert "Per-mesh ratios to artist" in (out / "report.md").read_text()
+
+
+def test_geometric_with_restarts_is_a_method_of_its_own(cli, meshes, tmp_path):
+    from seamcrafter.bench import BenchUsageError, parse_methods
+
+    assert [m.name for m in parse_methods("geometric,geometric:restarts=2")] == ["geometric", "geometric:restarts=2"]
+    for bad in ("geometric:restarts=0", "geometric:restarts=x", "geometric:foo=2"):
+        with pytest.raises(BenchUsageError, match="restarts=N"):
+            parse_methods(bad)
+    out = tmp_path / "report"
+    result = cli("bench", meshes, "--methods", "geometric,geometric:restarts=2", "-o", out, "--limit-s", "60")
+    assert result.exit_code == 0, result.output
+    got = by_pair(read_csv(out / "results.csv"))
+    for mesh in ("cube.obj", "grid.obj"):
+        plain, restarted = got[mesh, "geometric"], got[mesh, "geometric:restarts=2"]
+        assert plain["status"] == restarted["status"] == "ok"
+        # a restart replaces the default only if it wins on both metrics: never worse on either
+        assert int(restarted["islands"]) <= int(plain["islands"])
+        assert float(restarted["distortion"]) <= float(plain["distortion"]) + 1e-12
