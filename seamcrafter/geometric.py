@@ -642,6 +642,18 @@ def _dihedral(V, F, topo) -> np.ndarray:
     return out
 
 
+def _far_path(graph, verts):
+    """Cheapest path between two far-apart vertices among ``verts`` (a double sweep)."""
+    d0 = dijkstra(graph, indices=int(verts[0]))
+    a = int(verts[np.argmax(np.where(np.isfinite(d0[verts]), d0[verts], -1))])
+    da, pred = dijkstra(graph, indices=a, return_predecessors=True)
+    b = int(verts[np.argmax(np.where(np.isfinite(da[verts]), da[verts], -1))])
+    path = [b]
+    while path[-1] != a and pred[path[-1]] >= 0:
+        path.append(int(pred[path[-1]]))
+    return np.array(path[::-1], dtype=np.int64)
+
+
 def _far_paths(graph, F, comp, which):
     """For each component in ``which``: the cheapest path (vertex ids) between two far-apart
     vertices of it (a double sweep). The components are disjoint, so each sweep is one
@@ -649,12 +661,17 @@ def _far_paths(graph, F, comp, which):
     if len(which) == 0:
         return []
     n = graph.shape[0]
-    v_comp = np.full(n, -1, dtype=np.int64)
-    v_comp[F.reshape(-1)] = np.repeat(comp, 3)
     sel = np.zeros(int(comp.max()) + 1, dtype=bool)
     sel[which] = True
-    verts = np.flatnonzero((v_comp >= 0) & sel[np.maximum(v_comp, 0)])
-    vc = v_comp[verts]
+    faces = np.flatnonzero(sel[comp])
+    pairs = np.unique(np.stack([np.repeat(comp[faces], 3), F[faces].reshape(-1)], axis=1), axis=0)
+    if len(np.unique(pairs[:, 1])) != len(pairs):
+        # components sharing a vertex (faces a link can't join): their sweeps would meet, so
+        # each gets its own, as a loop
+        return [_far_path(graph, pairs[pairs[:, 0] == c, 1]) for c in np.unique(pairs[:, 0])]
+    verts, vc = pairs[:, 1], pairs[:, 0]
+    o = np.argsort(verts)
+    verts, vc = verts[o], vc[o]
 
     def farthest(dist):
         # per component, its vertex farthest from the sweep's source (lowest id on ties)

@@ -250,3 +250,22 @@ def test_random_restarts_are_candidates_chosen_by_the_rule(cli, tmp_path, shapes
                                    zero_area_uv_faces=0) for c in rec["candidates"]])[0]
     assert rec["winner"] == names[got] and rec["islands"] == rec["candidates"][got]["islands"]
     assert runs[1]["candidates"] == rec["candidates"]
+
+
+def test_closed_components_sharing_vertices_are_opened_each(shapes):
+    # two closed spheres on the same vertices (one the other's faces, offset by a rotation of
+    # each face's corners so they're distinct faces): every edge is non-manifold, sheets are
+    # paired, and the components share every vertex -- the opening sweeps must not meet
+    from seamcrafter.geometric import _far_paths
+    from seamcrafter.topology import weighted_graph
+
+    V, F = shapes.icosphere(1)
+    comp = np.repeat([0, 1], len(F))
+    F2 = np.concatenate([F, F[:, [1, 2, 0]]])
+    E = edge_topology(F2).E
+    graph = weighted_graph(len(V), E[:, 0], E[:, 1], np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1))
+    paths = _far_paths(graph, F2, comp, np.array([0, 1]))
+    assert len(paths) == 2 and all(len(p) >= 2 for p in paths)
+    # far apart: each path joins two vertices about a diameter apart (unit sphere, geodesic ~ pi)
+    for p in paths:
+        assert np.linalg.norm(V[p[0]] - V[p[-1]]) > 1.9
