@@ -1044,10 +1044,10 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
     for k in range(first, len(FLATTEN_LEVELS)):
         uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
         if uv is not None and _n_flipped(uv, Fs) == 0 and _sane_stretch(uv, Vs, Fs):
-            # fallbacks on a piece with holes (its holes filled: Tutte's maps above all) are
-            # flip-free but can stretch it far more than splitting it would: past
-            # fallback_max_distortion the piece is left to the repair loop. (A disk's Tutte +
-            # SLIM map is kept: on noisy surfaces every split piece would fold again.)
+            # fallbacks (Tutte's maps above all) are flip-free but can stretch a piece far more
+            # than splitting it would: past the bar (_fallback_bar: fallback_max_distortion, or
+            # the noise floor on a noisy surface, where split pieces would fold again) the
+            # piece is left to the repair loop
             if k > first and _distortion(uv, Vs, Fs) > _fallback_bar(Vs, Fs, opt, cache, first):
                 continue
             return _orient(uv, Fs), k > first
@@ -1148,7 +1148,8 @@ def _flatten_with(name, Vs, Fs, opt, cache):
         Vf, Ff, startf = cache["tutte_filled"]
         iterations = min(opt.slim_iterations, max(3, opt.slim_iterations * opt.slim_max_faces // max(len(Ff), 1)))
         # SLIM's few iterations take a Tutte map's distortion down by 2-3x, not more (measured
-        # on makehuman pieces): from far past the limit it can't get under it, so don't try
+        # on makehuman pieces): from far past fallback_max_distortion it can't get under it, so
+        # don't try (on a noisy surface the bare Tutte map may still pass the noise bar)
         if (start is not None and _n_flipped(startf, Ff) == 0 and opt.slim_iterations > 0
                 and len(Ff) <= opt.slim_cap_faces
                 and _distortion(start, Vs, Fs) <= 3 * opt.fallback_max_distortion):
