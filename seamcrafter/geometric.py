@@ -121,8 +121,13 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         if proxy is not None:
             t0 = time.perf_counter()
             keep, Fp = proxy
-            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options)
             topo = edge_topology(F)
+            links = face_links(V, F, topo)
+            n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
+            crease, _ = design_creases(V, F, topo, links, opt, n_comp)
+            on_crease = np.zeros(len(V), dtype=bool)
+            on_crease[topo.E[crease].reshape(-1)] = True
+            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=on_crease[keep])
             cost = edge_costs(V, F, topo, opt)
             edges = trace_edges(V, F, topo, keep[edges_p], cost)
             seam = np.zeros(topo.n_edges, dtype=bool)
@@ -310,9 +315,11 @@ def _face_regions(m, a, b):
     return connected_components(g, directed=False)
 
 
-def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, initial=None):
+def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, initial=None,
+            crease_vertices=None):
     """geometric_seams on the mesh as given (no proxy); ``initial`` seam edges (s, 2) replace the
-    creases as the starting cut and as the places merges may glue back."""
+    creases as the starting cut and as the places merges may glue back. ``crease_vertices``
+    (n,) bool: when searching a proxy, the vertices on a design crease of the original mesh."""
     # the search only needs to rank layouts: a few ARAP iterations are enough for that
     uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
                                            fallbacks=False)
@@ -332,18 +339,12 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
     info["components"] = int(n_comp)
     # hard creases are where an artist cuts a hard-surface model: cut them from the start --
     # unless they shatter the surface, which is noise (a scanned or jittered mesh), not design
-    crease = _dihedral(V, F, topo) > np.radians(opt.crease_angle)
-    n_crease_isl, crease_isl = face_components(m, links, ~crease)
-    # Designed creases close into loops around parts; noise makes scattered sharp edges that
-    # mostly end in the middle of a surface (slits)
-    two, c1, c2 = topo.manifold_pairs()
-    slit = np.zeros_like(crease)
-    slit[two] = crease_isl[c1 // 3] == crease_isl[c2 // 3]
-    slit_share = float(slit.sum() / max(1, crease.sum()))
-    many = n_crease_isl > n_comp + max(opt.noise_islands, opt.noise_island_share * m)
-    if many or (crease.sum() > opt.noise_islands and slit_share > opt.noise_slit_share):
-        info["creases_ignored_as_noise"] = int(crease.sum())
-        crease = np.zeros_like(crease)
+    # (on a proxy, decimation bends smooth surfaces into sharp-looking edges: only edges between
+    # vertices on a crease of the original mesh count)
+    allowed = None if crease_vertices is None else crease_vertices[topo.E].all(axis=1)
+    crease, noise = design_creases(V, F, topo, links, opt, n_comp, allowed)
+    if noise:
+        info["creases_ignored_as_noise"] = noise
     if initial is not None:
         ids = find(np.asarray(initial, dtype=np.int64).reshape(-1, 2))
         if (ids < 0).any():
@@ -630,6 +631,30 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
         faces_of[ia] = faces
         merges += 1
     return merges
+
+
+def design_creases(V, F, topo, links, opt: GeometricOptions, n_components: int, allowed=None):
+    """((k,) bool crease edges to cut from the start, number of crease edges ignored as noise).
+
+    A crease is an edge bent more than ``opt.crease_angle``. Designed creases close into loops
+    around parts; noise (a scanned or jittered mesh) makes scattered sharp edges that shatter
+    the surface into many pieces or mostly end in the middle of a surface (slits: both faces of
+    the edge lie in the same crease-bounded region). Either way they are all ignored.
+    allowed (k,) bool: only these edges may be creases.
+    """
+    m = len(F)
+    crease = _dihedral(V, F, topo) > np.radians(opt.crease_angle)
+    if allowed is not None:
+        crease &= allowed
+    n_regions, region = face_components(m, links, ~crease)
+    two, c1, c2 = topo.manifold_pairs()
+    slit = np.zeros_like(crease)
+    slit[two] = crease[two] & (region[c1 // 3] == region[c2 // 3])
+    slit_share = float(slit.sum() / max(1, crease.sum()))
+    many = n_regions > n_components + max(opt.noise_islands, opt.noise_island_share * m)
+    if many or (crease.sum() > opt.noise_islands and slit_share > opt.noise_slit_share):
+        return np.zeros_like(crease), int(crease.sum())
+    return crease, 0
 
 
 def _dihedral(V, F, topo) -> np.ndarray:

@@ -10,11 +10,11 @@ import json
 import numpy as np
 import pytest
 
-from seamcrafter.geometric import GeometricOptions, geometric_seams
+from seamcrafter.geometric import GeometricOptions, design_creases, geometric_seams
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
 from seamcrafter.predict import PredictOptions, predict_uv
-from seamcrafter.topology import edge_topology
+from seamcrafter.topology import edge_topology, face_links
 
 
 @pytest.fixture
@@ -84,6 +84,32 @@ def test_jittered_sphere_creases_are_treated_as_noise(shapes):
     Vn = V * (1 + 0.05 * rng.standard_normal((len(V), 1)))
     _, info = geometric_seams(Vn, F)
     assert info.get("creases_ignored_as_noise", 0) > 0 and info["crease_edges"] == 0
+
+
+def _subdivided_cube(shapes, times=2):
+    import trimesh
+
+    V, F, _ = shapes.cube()
+    for _ in range(times):
+        V, F = trimesh.remesh.subdivide(V, F)
+    return np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
+
+
+def test_creases_closing_into_loops_are_design_not_noise(shapes):
+    # a cube split 16 ways per face: its 12 edges are 48 crease edges bounding 6 regions, no
+    # crease ends mid-surface; more creases than noise_islands must not make them noise
+    V, F = _subdivided_cube(shapes)
+    topo = edge_topology(F)
+    opt = GeometricOptions(noise_islands=10)
+    crease, ignored = design_creases(V, F, topo, face_links(V, F, topo), opt, 1)
+    assert crease.sum() == 48 and ignored == 0
+    # only the allowed edges may be creases (a proxy's: those on the original mesh's creases)
+    allowed = np.zeros(topo.n_edges, dtype=bool)
+    allowed[np.flatnonzero(crease)[:4]] = True
+    crease2, _ = design_creases(V, F, topo, face_links(V, F, topo), opt, 1, allowed)
+    assert crease2.sum() == 4
+    _, info = geometric_seams(V, F, opt)
+    assert info["crease_edges"] == 48 and "creases_ignored_as_noise" not in info
 
 
 def test_seams_are_mesh_edges(shapes):
