@@ -60,6 +60,9 @@ class UnwrapOptions:
     fallback_max_distortion: float = 0.5
     fallback_max_ratio: float = 8.0  # ... or this x the first solve's median face distortion, if more
     fallback_noise_cap: float = 4.0  # ... but never more than this (a first solve that broken is no noise floor)
+    # a map with at most this share of its faces flipped is first untangled locally (the faces
+    # around the flips relaid by Tutte's weights) before anything else is tried
+    untangle_max_share: float = 0.02
     # False: one solve per island (``method``), flips and all -- for searches that only rank
     # layouts; the flip-free fallbacks (Tutte + SLIM above all) cost many times a solve
     fallbacks: bool = True
@@ -1027,7 +1030,7 @@ def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0, cach
 
 # Flattening methods, tried in this order until one gives no flipped face. A piece that
 # overlaps itself under ARAP is flattened again from LSCM on (see unwrap's repair loop).
-FLATTEN_LEVELS = ("arap", "lscm", "lscm+filled", "tutte+slim", "tutte")
+FLATTEN_LEVELS = ("arap", "lscm", "lscm+untangled", "lscm+filled", "tutte+slim", "tutte")
 
 
 def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
@@ -1117,6 +1120,13 @@ def _flatten_with(name, Vs, Fs, opt, cache):
     uv = None
     if name == "lscm":
         uv = _lscm(Vs, Fs)
+    elif name == "lscm+untangled":
+        # a few flipped faces in an otherwise good map (slivers, a fold at one vertex): relaid
+        # locally, the rest of the map kept -- far cheaper than splitting the piece, and no
+        # extra island
+        start = _flatten_with("lscm", Vs, Fs, opt, cache)
+        if start is not None and np.isfinite(start).all():
+            uv = _untangle(_orient(start, Fs), Vs, Fs, opt.untangle_max_share)
     elif name == "lscm+filled":
         # LSCM's free boundary folds most easily around holes: closed by fill faces (dropped
         # afterwards), they stay open and flat. Only worth a solve when there are holes.
@@ -1290,6 +1300,74 @@ def _tutte(Vs, Fs):
     if not np.isfinite(uv).all():
         return None
     return uv
+
+
+def _untangle(uv, Vs, Fs, max_share: float, rings=(2, 6)):
+    """The layout uv (n, 2) of faces Fs (f, 3) over Vs (n, 3) with its flipped faces relaid: the vertices
+    around them (a few rings of faces, growing until it works) placed by Tutte's uniform
+    weights inside the ring of vertices that stay where they are. None when that leaves a face
+    flipped or wildly stretched (``_sane_stretch``), or more than ``max_share`` of the faces
+    flip (then it isn't a local fold).
+
+    Tutte's embedding is flip-free when the fixed ring is convex; around a local fold it is
+    usually close enough, and the result is checked, never assumed.
+    """
+    from scipy.sparse.linalg import spsolve
+
+    bad = ~(_signed_areas(uv, Fs) > 0)
+    if not bad.any() or bad.sum() > max(1, max_share * len(Fs)):
+        return None
+    n = len(uv)
+    vf = sp.csr_matrix((np.ones(3 * len(Fs)), (Fs.reshape(-1), np.repeat(np.arange(len(Fs)), 3))),
+                       shape=(n, len(Fs)))
+    region = bad.copy()
+    done = 0
+    for r in rings:
+        for _ in range(r - done):  # grow the region by one ring of faces
+            verts = np.unique(Fs[region])
+            region[vf[verts].indices] = True
+        done = r
+        # everything below is local to the region: the rest of the layout stays as it is
+        faces = np.flatnonzero(region)
+        verts, Fr = np.unique(Fs[faces], return_inverse=True)
+        Fr = Fr.reshape(-1, 3)
+        # vertices with a face outside the region stay fixed
+        touching = vf[verts]
+        outside = np.bincount(np.repeat(np.arange(len(verts)), np.diff(touching.indptr)),
+                              weights=~region[touching.indices], minlength=len(verts)) > 0
+        t = edge_topology(Fr)
+        border = t.E[t.face_count == 1]
+        on_boundary = np.zeros(len(verts), dtype=bool)  # of the piece (a region-only border
+        on_boundary[border.reshape(-1)] = True          # edge has a fixed end: no matter)
+        # interior vertices average all their neighbours; boundary vertices only their two
+        # neighbours along the boundary (a fold of the free boundary is straightened, not
+        # pulled in)
+        A_in = weighted_graph(len(verts), t.E[:, 0], t.E[:, 1], np.ones(len(t.E)))
+        A_b = weighted_graph(len(verts), border[:, 0], border[:, 1], np.ones(len(border)))
+        A = (sp.diags(on_boundary.astype(float)) @ A_b + sp.diags((~on_boundary).astype(float)) @ A_in).tocsr()
+        uv_r = uv[verts]
+        # free: vertices whose faces are all in the region (on the boundary: a second try)
+        for with_boundary in (False, True):
+            free = np.flatnonzero(~outside & (with_boundary | ~on_boundary))
+            if len(free) == 0 or (with_boundary and not on_boundary[free].any()):
+                continue
+            fixed_uv = uv_r.copy()
+            fixed_uv[free] = 0.0
+            Af = A[free]
+            L = sp.diags(np.asarray(Af.sum(axis=1)).ravel()) - Af[:, free]
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    sol = np.asarray(spsolve(L.tocsc(), Af @ fixed_uv)).reshape(-1, 2)
+            except Exception:
+                return None
+            out_r = uv_r.copy()
+            out_r[free] = sol
+            if np.isfinite(out_r).all() and (_signed_areas(out_r, Fr) > 0).all() and _sane_stretch(out_r, Vs[verts], Fr):
+                out = uv.copy()
+                out[verts] = out_r
+                return out
+    return None
 
 
 def _filled(Vs, Fs):

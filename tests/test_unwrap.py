@@ -275,3 +275,52 @@ def test_injectivity_proof_accepts_clean_layouts_and_rejects_overlaps(shapes):
     got = _certainly_injective([(np.arange(len(ring)), ring, V6[:, :2], False, 0, 0),
                                 (np.arange(len(two)), two, flat, False, 0, 0)])
     assert got.tolist() == [True, False]
+
+
+# ---------------------------------------------------------------------------------------------
+# untangling a local fold
+# ---------------------------------------------------------------------------------------------
+
+
+def _fold(shapes, vertex, to):
+    from seamcrafter.unwrap import _signed_areas
+
+    V, F = shapes.grid(10)
+    uv = V[:, :2].copy()
+    uv[vertex] = to
+    assert (_signed_areas(uv, F) <= 0).any()  # the move folds faces over
+    return V, F, uv
+
+
+def test_untangle_relays_an_interior_fold_and_keeps_the_rest(shapes):
+    from seamcrafter.unwrap import _signed_areas, _untangle
+
+    # vertex (5, 5) of a 10 x 10 grid dragged past its neighbour (7, 5): its faces fold over
+    V, F, uv = _fold(shapes, 5 * 11 + 5, (7.5, 5.2))
+    out = _untangle(uv, V, F, max_share=0.02)
+    assert out is not None and (_signed_areas(out, F) > 0).all()
+    moved = np.flatnonzero(np.linalg.norm(out - uv, axis=1) > 0)
+    # the vertices moved are near the fold: within a few rings, the grid's far side untouched
+    assert len(moved) > 0 and np.abs(V[moved, :2] - [5, 5]).max() <= 8
+    assert np.allclose(out[0], uv[0]) and np.allclose(out[120], uv[120])
+    # on a regular grid Tutte's uniform weights put the freed vertices back where they were
+    assert np.allclose(out, V[:, :2], atol=1e-9)
+
+
+def test_untangle_straightens_a_folded_boundary(shapes):
+    from seamcrafter.unwrap import _signed_areas, _untangle
+
+    # boundary vertex (5, 0) pulled up through the row above: the boundary folds over itself
+    V, F, uv = _fold(shapes, 5, (5.0, 1.6))
+    out = _untangle(uv, V, F, max_share=0.02)
+    assert out is not None and (_signed_areas(out, F) > 0).all()
+    assert abs(out[5, 1]) < 1e-9  # back on the straight boundary between its neighbours
+
+
+def test_untangle_refuses_what_is_not_a_local_fold(shapes):
+    from seamcrafter.unwrap import _untangle
+
+    V, F = shapes.grid(10)
+    mirrored = V[:, :2] * [-1.0, 1.0]  # every face flipped: nothing local about it
+    assert _untangle(mirrored, V, F, max_share=0.02) is None
+    assert _untangle(V[:, :2].copy(), V, F, max_share=0.02) is None  # nothing to untangle
