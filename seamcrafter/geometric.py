@@ -219,6 +219,9 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     pending = []  # (cut edge ids, faces, distortion before) of the last round's splits
     find = edge_lookup(topo.E, len(V))
     st = None
+    # faces of islands whose split was undone: the same split would be found again (and undone
+    # again) every round after
+    kept_whole = np.zeros(m, dtype=bool)
     for _round in range(opt.collapse_split_rounds + 1):
         # islands no split touched keep their layout from the round before
         st = flatten_islands(V, F, topo.E[seam], uopt, reuse=st)
@@ -238,6 +241,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
                 seam[edges] = False
                 splits -= 1
                 undone = True
+                kept_whole[faces] = True
         pending = []
         if undone:
             if _round == opt.collapse_split_rounds:
@@ -251,7 +255,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
         split = np.zeros(m, dtype=bool)
         extreme = np.zeros(len(st.pieces), dtype=bool)
         for i, (faces, *_rest) in enumerate(st.pieces):
-            if len(faces) < opt.collapse_min_faces:
+            if len(faces) < opt.collapse_min_faces or kept_whole[faces].all():
                 continue
             ok = area[faces] > 0
             lo, hi = np.percentile(logscale[faces][ok], [1, 99]) if ok.sum() > 10 else (0.0, 0.0)

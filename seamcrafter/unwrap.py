@@ -282,7 +282,7 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             # stretches far too much to be worth it; splitting is better then)
             retry.append((flat[i][0], 1))
         elif round_no < opt.voronoi_split_rounds + 1 or force_split:
-            new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb)))
+            new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None))
             rep.split_islands += 1
         else:  # splitting in two didn't settle it: cut the offending faces loose
             new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
@@ -933,9 +933,14 @@ def _isolate_faces(faces, offenders, links, joined, m):
     return [faces[p] for p in np.split(order, np.cumsum(np.bincount(lab, minlength=k))[:-1])]
 
 
-def _split_faces(V, F, faces, links, joined, seeds=(None, None)):
-    """Split an island in two by growing regions from two seed faces (graph distance over face
-    centroids); cuts the edges between the parts in ``joined``. Returns the parts' face sets.
+SPLIT_MIN_SHARE = 0.25
+
+
+def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool = False):
+    """Split an island in two between two seed faces, along the level set of (graph distance
+    over face centroids to the first seed - to the second): 0, or with ``balance`` the level
+    nearest 0 that gives each side at least a quarter of the faces. Cuts the edges between the
+    parts in ``joined``. Returns the parts' face sets.
 
     seeds: global face ids; a missing second seed is the face farthest from the first, a
     missing first seed the face farthest from an arbitrary one."""
@@ -964,8 +969,14 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None)):
     if s1 == s0:
         s1 = (s0 + 1) % n
     d2 = _dijkstra(G, indices=s1)
-    d1 = np.where(np.isfinite(d1), d1, np.inf)
-    side = d2 < d1  # True: closer to s1
+    # the bisector of the two seeds (d1 = d2), with balance moved along d1 - d2 as far as it
+    # takes for each side to get at least a quarter of the faces: the plain bisector can leave
+    # a tenth of a body on one side where the faces are coarse, and peeling a tenth off per
+    # round takes the repair ten rounds, not two or three
+    both = np.isfinite(d1) & np.isfinite(d2)
+    t = np.where(both, d1 - d2, np.where(np.isfinite(d1), -np.inf, np.inf))
+    level = float(np.clip(0.0, *np.quantile(t, [SPLIT_MIN_SHARE, 1 - SPLIT_MIN_SHARE]))) if balance else 0.0
+    side = t > level  # True: nearer s1
     side[s0], side[s1] = False, True
     joined[e_ids[side[a] != side[b]]] = False
     # ties in distance can leave a half in several pieces: return connected parts

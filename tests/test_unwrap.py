@@ -324,3 +324,24 @@ def test_untangle_refuses_what_is_not_a_local_fold(shapes):
     mirrored = V[:, :2] * [-1.0, 1.0]  # every face flipped: nothing local about it
     assert _untangle(mirrored, V, F, max_share=0.02) is None
     assert _untangle(V[:, :2].copy(), V, F, max_share=0.02) is None  # nothing to untangle
+
+
+def test_split_with_balance_gives_each_side_a_quarter_of_the_faces(shapes):
+    from seamcrafter.topology import edge_topology as _et
+    from seamcrafter.topology import face_links
+    from seamcrafter.unwrap import _split_faces
+
+    # a 40 x 2 strip whose first 36 columns are squeezed into 4 units and last 4 stretched
+    # over 36: the bisector of its two ends (x = 20) leaves the far end's side ~1.6 columns
+    V, F = shapes.grid(40, 2)
+    col = V[:, 0].copy()
+    V[:, 0] = np.where(col <= 36, col / 9.0, 4.0 + (col - 36) * 9.0)
+    links = face_links(V, F, _et(F))
+    first = int(np.argmin(V[F].mean(axis=1)[:, 0]))
+    faces = np.arange(len(F))
+    for balance, lo, hi in ((False, 0.0, 0.1), (True, 0.24, 0.5)):
+        joined = np.ones(_et(F).n_edges, dtype=bool)
+        parts = _split_faces(V, F, faces, links, joined, (first, None), balance=balance)
+        assert len(parts) == 2 and sum(len(p) for p in parts) == len(F)
+        small = min(len(p) for p in parts) / len(F)
+        assert lo <= small <= hi, (balance, small)
