@@ -236,8 +236,9 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         # two grids: one point grid can miss a sliver thinner than its spacing that the other,
         # offset by a fraction of a pixel, catches (1024 is also score's default)
         # pieces proven injective need no raster (packing moves each rigidly and scales it)
-        found = {}
-        unsure = np.flatnonzero(~_certainly_injective(flat))
+        proven, crossings = _certainly_injective(flat, witnesses=True)
+        found = {i: [[(fa, fb)], set(off.tolist())] for i, (fa, fb, off) in _split_seeds(crossings, centroids).items()}
+        unsure = np.flatnonzero(~proven & ~np.isin(np.arange(len(flat)), list(found)))
         if len(unsure):
             sub_faces = np.concatenate([flat[i][0] for i in unsure])
             sub = [(np.arange(len(flat[i][0])) + off,) for i, off in
@@ -722,17 +723,38 @@ def _bad_pieces(group, area, m, opt, centroids):
     # only flip-free pieces are rastered: a broken one (flipped, maybe flung far) would dwarf
     # the others in the shared frame and hide their overlaps
     clean = [i for i, x in enumerate(group) if x[4] == 0]
-    # of those, the ones proven injective need no raster either
-    proven = _certainly_injective([group[i] for i in clean]) if clean else np.zeros(0, dtype=bool)
-    clean = [i for i, ok in zip(clean, proven) if not ok]
+    # of those, the ones proven injective need no raster either, nor do the ones the proof
+    # shows to overlap (two of their boundary edges cross)
+    bad = {}
+    if clean:
+        proven, crossings = _certainly_injective([group[i] for i in clean], witnesses=True)
+        bad = {clean[k]: v for k, v in _split_seeds(crossings, centroids).items()}
+        clean = [i for i, ok in zip(clean, proven) if not ok and i not in bad]
     found = _overlap_in_group([group[i] for i in clean], area, opt, centroids) if clean else {}
-    bad = {clean[i]: v for i, v in found.items()}
+    bad.update({clean[i]: v for i, v in found.items()})
     for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
         if n_flipped and i not in bad:
             s = _signed_areas(uv_l, Fl)
             s = s if s.sum() >= 0 else -s
             bad[i] = (int(faces[int(np.argmin(s))]), None, faces[s <= 0])
     return bad
+
+
+def _split_seeds(crossings, centroids) -> dict:
+    """{piece: (face, face, offending faces)} from the proof's crossings (c, 3) (piece, face,
+    face): per piece, the pair of faces farthest apart on the surface (the two layers that fold
+    over one another, as the raster's pairs are chosen), and all faces of crossing edges."""
+    out = {}
+    if len(crossings) == 0:
+        return out
+    gap = np.linalg.norm(centroids[crossings[:, 1]] - centroids[crossings[:, 2]], axis=1)
+    o = np.lexsort((-gap, crossings[:, 0]))
+    c = crossings[o]
+    starts = np.flatnonzero(np.concatenate([[True], c[1:, 0] != c[:-1, 0]]))
+    for k, st in enumerate(starts):
+        end = starts[k + 1] if k + 1 < len(starts) else len(c)
+        out[int(c[st, 0])] = (int(c[st, 1]), int(c[st, 2]), np.unique(c[st:end, 1:]))
+    return out
 
 
 def _overlap_in_group(group, area, opt, centroids):
@@ -759,8 +781,12 @@ def _overlap_in_group(group, area, opt, centroids):
     return bad
 
 
-def _certainly_injective(pieces) -> np.ndarray:
+def _certainly_injective(pieces, witnesses: bool = False):
     """(p,) True for each piece whose layout provably doesn't overlap itself (False: not known).
+    With ``witnesses``, also the proof that some overlap: (ok, witnesses (c, 3) rows of (piece,
+    face, face): two faces (global ids, ``piece[0]``) that overlap -- those of two boundary
+    edges crossing each other properly, or the first and last faces around a boundary vertex
+    whose (all positive) faces wind more than once around it).
 
     A piecewise-linear map with every triangle positively oriented is locally injective where
     each interior vertex's angles sum to 2 pi and each boundary vertex's to at most 2 pi. It is
@@ -772,8 +798,9 @@ def _certainly_injective(pieces) -> np.ndarray:
     """
     P = len(pieces)
     ok = np.ones(P, dtype=bool)
+    none = np.zeros((0, 3), dtype=np.int64)
     if P == 0:
-        return ok
+        return (ok, none) if witnesses else ok
     nw = np.array([len(x[2]) for x in pieces], dtype=np.int64)
     woff = np.concatenate([[0], np.cumsum(nw)])
     Fl = np.concatenate([x[1] + woff[i] for i, x in enumerate(pieces)])
@@ -787,6 +814,7 @@ def _certainly_injective(pieces) -> np.ndarray:
     uv = uv - uv[woff[:-1]][wp] if len(uv) else uv
     s = _signed_areas(uv, Fl)
     ok[fp[~(s > 0)]] = False
+    positive = ok.copy()
     # angle sums
     a = uv[Fl]
     u = a[:, [1, 2, 0]] - a
@@ -804,13 +832,25 @@ def _certainly_injective(pieces) -> np.ndarray:
     bnd_bad = on_b & (total > 2 * np.pi * (1 + 1e-9))
     ok[wp[inner_bad | bnd_bad]] = False
     if len(bnd) == 0:
-        return ok
+        return (ok, none) if witnesses else ok
     deg = np.bincount(t.E[bnd].reshape(-1), minlength=len(uv))
     ok[wp[on_b & (deg != 2)]] = False
     # boundary half-edges as the faces run them, and each loop's signed area
     corner = t.order[t.start[:-1][bnd]]
     f, k = corner // 3, corner % 3
     ha, hb = Fl[f, k], Fl[f, (k + 1) % 3]
+    glob = np.concatenate([np.asarray(x[0], dtype=np.int64) for x in pieces]) if witnesses else None
+    fans = none
+    if witnesses:
+        # a boundary vertex wound more than once: the faces of its boundary edges overlap
+        wound = np.flatnonzero(bnd_bad & positive[wp] & (deg == 2))
+        f_in = np.full(len(uv), -1, dtype=np.int64)
+        f_in[hb] = f
+        f_out = np.full(len(uv), -1, dtype=np.int64)
+        f_out[ha] = f
+        keep = (f_in[wound] >= 0) & (f_out[wound] >= 0) & (f_in[wound] != f_out[wound])
+        wound = wound[keep]
+        fans = np.stack([wp[wound], glob[f_in[wound]], glob[f_out[wound]]], axis=1)
     n_loops, loop = _components(len(uv), ha, hb)
     contrib = 0.5 * (uv[ha, 0] * uv[hb, 1] - uv[ha, 1] * uv[hb, 0])
     larea = np.bincount(loop[ha], weights=contrib, minlength=n_loops)
@@ -832,7 +872,7 @@ def _certainly_injective(pieces) -> np.ndarray:
     ok[seg_p[many]] = False
     live = np.flatnonzero(ok[seg_p] & ~many)
     if len(live) == 0:
-        return ok
+        return (ok, fans) if witnesses else ok
     cnt = (nx * ny)[live]
     seg = np.repeat(live, cnt)
     r = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
@@ -850,7 +890,7 @@ def _certainly_injective(pieces) -> np.ndarray:
     after = np.repeat(size, size) - pos_in - 1
     if int(after.sum()) > 5_000_000:
         ok[:] = False
-        return ok
+        return (ok, fans) if witnesses else ok
     i = np.repeat(np.arange(len(key)), after)
     j = i + 1 + (np.arange(len(i)) - np.repeat(np.cumsum(after) - after, after))
     A, B = seg[i], seg[j]
@@ -869,7 +909,13 @@ def _certainly_injective(pieces) -> np.ndarray:
     overlap = (np.maximum(lo_p, lo_q) <= np.minimum(hi_p, hi_q)).all(axis=1)
     cross &= ~((o1 == 0) & (o2 == 0)) | overlap
     ok[seg_p[A[cross]]] = False
-    return ok
+    if not witnesses:
+        return ok
+    # proper crossings only: segments that merely touch bound layers that may not overlap
+    strict = ((o1 * o2 < 0) & (orient(q1, q2, p1) * orient(q1, q2, p2) < 0))
+    fa, fb = f[A[strict]], f[B[strict]]
+    pc = fp[fa]
+    return ok, np.concatenate([fans, np.stack([pc, glob[fa], glob[fb]], axis=1)])
 
 
 def _overlapping_pieces(corner_uv, flat, resolution, frame=None):

@@ -277,6 +277,44 @@ def test_injectivity_proof_accepts_clean_layouts_and_rejects_overlaps(shapes):
     assert got.tolist() == [True, False]
 
 
+def test_injectivity_proof_names_overlapping_faces(shapes):
+    from matplotlib.path import Path as _Path
+
+    from seamcrafter.unwrap import _certainly_injective
+
+    # a fan of 8 positive triangles around boundary vertex 0, 50 degrees each: 400 degrees in
+    # all, so its first face (sector 50-100) and its last (400-450, i.e. 40-90) overlap
+    th = np.radians(50.0 * np.arange(1, 10))
+    uv = np.concatenate([[[0.0, 0.0]], np.stack([np.cos(th), np.sin(th)], axis=1)])
+    fan = np.array([[0, i, i + 1] for i in range(1, 9)])
+    ids = np.arange(100, 108)  # global face ids of the piece's faces
+    ok, wit = _certainly_injective([(ids, fan, uv, False, 0, 0)], witnesses=True)
+    assert ok.tolist() == [False]
+    assert sorted(wit[0].tolist()) == [0, 100, 107]
+    # a 40 x 2 strip wound as a spiral through 450 degrees, narrowing inwards: its end lies
+    # across its start, so boundary edges cross; a plain 300-degree arc has no witness
+    V, F = shapes.grid(40, 2)
+
+    def spiral(turn, shrink):
+        t = V[:, 0] / 40 * turn
+        r = 2.0 - 0.25 * V[:, 1] - shrink * t / (2 * np.pi)
+        return np.stack([r * np.cos(t), r * np.sin(t)], axis=1)
+
+    pieces = [(np.arange(len(F)), F, spiral(np.radians(450), 0.3), False, 0, 0),
+              (np.arange(len(F)), F, spiral(np.radians(300), 0.0), False, 0, 0)]
+    ok, wit = _certainly_injective(pieces, witnesses=True)
+    assert ok.tolist() == [False, True]
+    assert len(wit) > 0 and set(wit[:, 0].tolist()) == {0}
+    # each witness pair really overlaps: a point inside both triangles
+    uv0 = pieces[0][2]
+    for _, fa, fb in wit:
+        ta, tb = uv0[F[fa]], uv0[F[fb]]
+        pts = np.concatenate([ta, tb, ta.mean(0, keepdims=True), tb.mean(0, keepdims=True)])
+        grid = np.stack(np.meshgrid(np.linspace(pts[:, 0].min(), pts[:, 0].max(), 60),
+                                    np.linspace(pts[:, 1].min(), pts[:, 1].max(), 60)), -1).reshape(-1, 2)
+        assert (_Path(ta).contains_points(grid) & _Path(tb).contains_points(grid)).any()
+
+
 # ---------------------------------------------------------------------------------------------
 # untangling a local fold
 # ---------------------------------------------------------------------------------------------
