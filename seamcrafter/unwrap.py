@@ -236,8 +236,8 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         # two grids: one point grid can miss a sliver thinner than its spacing that the other,
         # offset by a fraction of a pixel, catches (1024 is also score's default)
         # pieces proven injective need no raster (packing moves each rigidly and scales it)
-        proven, crossings = _certainly_injective(flat, witnesses=True)
-        found = {i: [[(fa, fb)], set(off.tolist())] for i, (fa, fb, off) in _split_seeds(crossings, centroids).items()}
+        proven, shown = _certainly_injective(flat, witnesses=True)
+        found = {i: [[(fa, fb)], set(off.tolist())] for i, (fa, fb, off) in _split_seeds(shown, centroids).items()}
         unsure = np.flatnonzero(~proven & ~np.isin(np.arange(len(flat)), list(found)))
         if len(unsure):
             sub_faces = np.concatenate([flat[i][0] for i in unsure])
@@ -724,11 +724,11 @@ def _bad_pieces(group, area, m, opt, centroids):
     # the others in the shared frame and hide their overlaps
     clean = [i for i, x in enumerate(group) if x[4] == 0]
     # of those, the ones proven injective need no raster either, nor do the ones the proof
-    # shows to overlap (two of their boundary edges cross)
+    # shows to overlap (a boundary fan wound past 2 pi)
     bad = {}
     if clean:
-        proven, crossings = _certainly_injective([group[i] for i in clean], witnesses=True)
-        bad = {clean[k]: v for k, v in _split_seeds(crossings, centroids).items()}
+        proven, shown = _certainly_injective([group[i] for i in clean], witnesses=True)
+        bad = {clean[k]: v for k, v in _split_seeds(shown, centroids).items()}
         clean = [i for i, ok in zip(clean, proven) if not ok and i not in bad]
     found = _overlap_in_group([group[i] for i in clean], area, opt, centroids) if clean else {}
     bad.update({clean[i]: v for i, v in found.items()})
@@ -740,16 +740,16 @@ def _bad_pieces(group, area, m, opt, centroids):
     return bad
 
 
-def _split_seeds(crossings, centroids) -> dict:
-    """{piece: (face, face, offending faces)} from the proof's crossings (c, 3) (piece, face,
-    face): per piece, the pair of faces farthest apart on the surface (the two layers that fold
-    over one another, as the raster's pairs are chosen), and all faces of crossing edges."""
+def _split_seeds(witnesses, centroids) -> dict:
+    """{piece: (face, face, offending faces)} from the proof's witnesses (c, 3) (piece, face,
+    face): per piece, the pair of faces farthest apart on the surface (as the raster's pairs
+    are chosen), and all faces of its witnesses."""
     out = {}
-    if len(crossings) == 0:
+    if len(witnesses) == 0:
         return out
-    gap = np.linalg.norm(centroids[crossings[:, 1]] - centroids[crossings[:, 2]], axis=1)
-    o = np.lexsort((-gap, crossings[:, 0]))
-    c = crossings[o]
+    gap = np.linalg.norm(centroids[witnesses[:, 1]] - centroids[witnesses[:, 2]], axis=1)
+    o = np.lexsort((-gap, witnesses[:, 0]))
+    c = witnesses[o]
     starts = np.flatnonzero(np.concatenate([[True], c[1:, 0] != c[:-1, 0]]))
     for k, st in enumerate(starts):
         end = starts[k + 1] if k + 1 < len(starts) else len(c)
@@ -784,9 +784,11 @@ def _overlap_in_group(group, area, opt, centroids):
 def _certainly_injective(pieces, witnesses: bool = False):
     """(p,) True for each piece whose layout provably doesn't overlap itself (False: not known).
     With ``witnesses``, also the proof that some overlap: (ok, witnesses (c, 3) rows of (piece,
-    face, face): two faces (global ids, ``piece[0]``) that overlap -- those of two boundary
-    edges crossing each other properly, or the first and last faces around a boundary vertex
-    whose (all positive) faces wind more than once around it).
+    face, face): two faces (global ids, ``piece[0]``) that overlap -- the first and last faces
+    around a boundary vertex whose (all positive) faces wind more than once around it; they
+    cover the same sector next to it. (Boundary edges that cross are an overlap too, but often
+    one far below a pixel of the checks: those islands are left to the raster, which judges
+    what shows.)
 
     A piecewise-linear map with every triangle positively oriented is locally injective where
     each interior vertex's angles sum to 2 pi and each boundary vertex's to at most 2 pi. It is
@@ -909,13 +911,7 @@ def _certainly_injective(pieces, witnesses: bool = False):
     overlap = (np.maximum(lo_p, lo_q) <= np.minimum(hi_p, hi_q)).all(axis=1)
     cross &= ~((o1 == 0) & (o2 == 0)) | overlap
     ok[seg_p[A[cross]]] = False
-    if not witnesses:
-        return ok
-    # proper crossings only: segments that merely touch bound layers that may not overlap
-    strict = ((o1 * o2 < 0) & (orient(q1, q2, p1) * orient(q1, q2, p2) < 0))
-    fa, fb = f[A[strict]], f[B[strict]]
-    pc = fp[fa]
-    return ok, np.concatenate([fans, np.stack([pc, glob[fa], glob[fb]], axis=1)])
+    return (ok, fans) if witnesses else ok
 
 
 def _overlapping_pieces(corner_uv, flat, resolution, frame=None):

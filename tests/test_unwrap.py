@@ -278,8 +278,6 @@ def test_injectivity_proof_accepts_clean_layouts_and_rejects_overlaps(shapes):
 
 
 def test_injectivity_proof_names_overlapping_faces(shapes):
-    from matplotlib.path import Path as _Path
-
     from seamcrafter.unwrap import _certainly_injective
 
     # a fan of 8 positive triangles around boundary vertex 0, 50 degrees each: 400 degrees in
@@ -291,8 +289,14 @@ def test_injectivity_proof_names_overlapping_faces(shapes):
     ok, wit = _certainly_injective([(ids, fan, uv, False, 0, 0)], witnesses=True)
     assert ok.tolist() == [False]
     assert sorted(wit[0].tolist()) == [0, 100, 107]
-    # a 40 x 2 strip wound as a spiral through 450 degrees, narrowing inwards: its end lies
-    # across its start, so boundary edges cross; a plain 300-degree arc has no witness
+    # the two faces really overlap: a point inside both triangles
+    from matplotlib.path import Path as _Path
+
+    grid = np.stack(np.meshgrid(np.linspace(-1, 1, 200), np.linspace(-1, 1, 200)), -1).reshape(-1, 2)
+    fa, fb = wit[0, 1] - 100, wit[0, 2] - 100
+    assert (_Path(uv[fan[fa]]).contains_points(grid) & _Path(uv[fan[fb]]).contains_points(grid)).any()
+    # a 40 x 2 strip wound as a spiral through 450 degrees: boundary edges cross but no fan
+    # winds -- not proven, and left to the raster (no witness); a 300-degree arc is proven
     V, F = shapes.grid(40, 2)
 
     def spiral(turn, shrink):
@@ -303,16 +307,7 @@ def test_injectivity_proof_names_overlapping_faces(shapes):
     pieces = [(np.arange(len(F)), F, spiral(np.radians(450), 0.3), False, 0, 0),
               (np.arange(len(F)), F, spiral(np.radians(300), 0.0), False, 0, 0)]
     ok, wit = _certainly_injective(pieces, witnesses=True)
-    assert ok.tolist() == [False, True]
-    assert len(wit) > 0 and set(wit[:, 0].tolist()) == {0}
-    # each witness pair really overlaps: a point inside both triangles
-    uv0 = pieces[0][2]
-    for _, fa, fb in wit:
-        ta, tb = uv0[F[fa]], uv0[F[fb]]
-        pts = np.concatenate([ta, tb, ta.mean(0, keepdims=True), tb.mean(0, keepdims=True)])
-        grid = np.stack(np.meshgrid(np.linspace(pts[:, 0].min(), pts[:, 0].max(), 60),
-                                    np.linspace(pts[:, 1].min(), pts[:, 1].max(), 60)), -1).reshape(-1, 2)
-        assert (_Path(ta).contains_points(grid) & _Path(tb).contains_points(grid)).any()
+    assert ok.tolist() == [False, True] and len(wit) == 0
 
 
 # ---------------------------------------------------------------------------------------------
