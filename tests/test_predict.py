@@ -112,6 +112,33 @@ def test_creases_closing_into_loops_are_design_not_noise(shapes):
     assert info["crease_edges"] == 48 and "creases_ignored_as_noise" not in info
 
 
+def test_a_scale_split_that_does_not_help_is_undone_once(shapes, monkeypatch):
+    # a trumpet (radius e^-z over 8 units, cut open along one line): its conformal map's area
+    # scale spans 3.6 decades, so it is split at mid-scale. Told that no split lowers the
+    # distortion, the split is undone -- and then not tried again
+    import seamcrafter.geometric as geo
+    from seamcrafter.topology import edge_lookup
+
+    nu, nv = 24, 40
+    F = shapes.grid_faces(nu, nv, wrap_u=True)
+    j, i = np.divmod(np.arange(nu * (nv + 1)), nu)
+    z = 8.0 * j / nv
+    r = np.exp(-z)
+    V = np.stack([r * np.cos(2 * np.pi * i / nu), r * np.sin(2 * np.pi * i / nu), z], axis=1)
+    topo = edge_topology(F)
+    seam = np.zeros(topo.n_edges, dtype=bool)
+    line = np.array([[k * nu, (k + 1) * nu] for k in range(nv)])
+    seam[edge_lookup(topo.E, len(V))(line)] = True
+    calls = []
+    real = geo.flatten_islands
+    monkeypatch.setattr(geo, "flatten_islands", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(geo, "_weighted", lambda *a: 1.0)  # every island's distortion: 1
+    before = seam.copy()
+    splits, st = geo.split_collapsed(V, F, topo, seam, GeometricOptions())
+    assert splits == 0 and (seam == before).all() and st is not None
+    assert len(calls) == 3  # split, undo, done (it was 9: split and undo every round)
+
+
 def test_seams_are_mesh_edges(shapes):
     V, F = shapes.icosphere(2)
     edges, _ = geometric_seams(V, F)
