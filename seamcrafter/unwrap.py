@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -66,6 +66,10 @@ class UnwrapOptions:
     # False: one solve per island (``method``), flips and all -- for searches that only rank
     # layouts; the flip-free fallbacks (Tutte + SLIM above all) cost many times a solve
     fallbacks: bool = True
+    # False: no Tutte (+ SLIM) fallback. The repair loop flattens the parts of an island whose
+    # every fallback failed without them: on a part of such an island they fail again (measured:
+    # a 200k-face sphere spent 4 s a round on them), and the parts are split further anyway
+    tutte_fallbacks: bool = True
 
 
 @dataclass
@@ -273,8 +277,10 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
                   isolate=False):
     """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges)."""
     new_parts, retry = [], []
+    hopeless = []  # per new part: its island had tried every fallback, and still flipped
     for i, (fa, fb, offenders) in bad.items():
         level = flat[i][5]
+        n_before = len(new_parts)
         if isolate:
             new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
             rep.split_islands += 1
@@ -288,12 +294,17 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
         else:  # splitting in two didn't settle it: cut the offending faces loose
             new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
             rep.split_islands += 1
+        hopeless += [bool(flat[i][3] and flat[i][4] > 0)] * (len(new_parts) - n_before)
     _, wedge_of_corner = cut_wedges(F, links, joined)
     wedge_vertex = np.empty(wedge_of_corner.max() + 1, dtype=np.int64)
     wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
     flat = [x for i, x in enumerate(flat) if i not in bad]
     unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
-    flat += _flatten_pieces(V, new_parts, wedge_of_corner, wedge_vertex, degenerate, opt)
+    new_parts = [f for f, _ in sorted(zip(new_parts, hopeless), key=lambda x: x[1])]
+    n_ok = len(hopeless) - sum(hopeless)
+    flat += _flatten_pieces(V, new_parts[:n_ok], wedge_of_corner, wedge_vertex, degenerate, opt)
+    flat += _flatten_pieces(V, new_parts[n_ok:], wedge_of_corner, wedge_vertex, degenerate,
+                            replace(opt, tutte_fallbacks=False))
     flat += _flatten_pieces(V, [f for f, _ in retry], wedge_of_corner, wedge_vertex, degenerate, opt, 1)
     return flat, unchecked, wedge_of_corner, wedge_vertex
 
@@ -1098,6 +1109,8 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
         if uv is not None and np.isfinite(uv).all():
             return _orient(uv, Fs), False
     for k in range(first, len(FLATTEN_LEVELS)):
+        if FLATTEN_LEVELS[k].startswith("tutte") and not opt.tutte_fallbacks:
+            break
         uv = _flatten_with(FLATTEN_LEVELS[k], Vs, Fs, opt, cache)
         if uv is not None and _n_flipped(uv, Fs) == 0 and _sane_stretch(uv, Vs, Fs):
             # fallbacks (Tutte's maps above all) are flip-free but can stretch a piece far more

@@ -157,6 +157,10 @@ def test_seam_loop_around_a_torus_tube_leaves_an_annulus_with_no_extra_cut(shape
     assert 1 < s.islands <= 12
     assert s.distortion < ring.distortion / 5
     assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
+    # without Tutte fallbacks (what the repair loop uses on parts of islands whose every
+    # fallback failed) the ring can't be kept whole even when any distortion would do
+    uv, rep, extra = unwrap(V, F, meridian, UnwrapOptions(fallback_max_distortion=np.inf, tutte_fallbacks=False))
+    assert rep.split_islands >= 1 and evaluate(V, F, uv).scores.islands > 1
 
 
 def test_packed_islands_do_not_overlap_each_other(shapes):
