@@ -173,10 +173,18 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     order = np.argsort(island, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(np.bincount(island, minlength=n_isl))])
     pieces = [order[bounds[i] : bounds[i + 1]] for i in range(n_isl)]
-    kept = _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse, opt) if reuse is not None else {}
+    kept, flipped = _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse, opt) if reuse is not None else ({}, {})
+    flat = [None] * n_isl
+    if opt.fallbacks and opt.method == "lscm":
+        # an island the earlier (conformal) flattening folded goes straight to the fallbacks,
+        # that flattening standing for their first solve (on 200k faces, a 2 s LSCM solve)
+        for i, x in flipped.items():
+            faces = pieces[i]
+            cache = {"lscm": x[2][np.unique(x[1][~geo.degenerate[faces]])]}
+            flat[i] = _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, geo.degenerate, opt, 0, cache)
+            kept[i] = flat[i]
     todo = [i for i in range(n_isl) if i not in kept]
     fresh = _flatten_pieces(V, [pieces[i] for i in todo], wedge_of_corner, wedge_vertex, geo.degenerate, opt)
-    flat = [None] * n_isl
     for i, x in kept.items():
         flat[i] = x
     for i, x in zip(todo, fresh):
@@ -490,21 +498,22 @@ def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, lev
     return faces, Fl, uv_l, fell_back, flipped, level
 
 
-def _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse: FlatIslands, opt) -> dict:
-    """{index in pieces: reuse's piece tuple} for pieces of ``reuse`` that are still there with
-    the same faces and wedges, flip-free (and, with fallbacks, not wildly stretched)."""
+def _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse: FlatIslands, opt):
+    """({index in pieces: reuse's piece tuple} for pieces of ``reuse`` that are still there with
+    the same faces and wedges, flip-free (and, with fallbacks, not wildly stretched); the same
+    for those that are there but flip: their layout is the fallback cascade's first solve)."""
     def key(faces):
         return (len(faces), int(faces[0]), int(faces[-1]), int(faces.sum())) if len(faces) else None
 
-    prev = {key(x[0]): x for x in reuse.pieces if x[4] == 0 and not x[3] and x[5] == 0}
-    kept = {}
+    prev = {key(x[0]): x for x in reuse.pieces if not x[3] and x[5] == 0}
+    kept, flipped = {}, {}
     for i, faces in enumerate(pieces):
         x = prev.get(key(faces))
         if x is None or not np.array_equal(x[0], faces):
             continue
         _, Fl = np.unique(wedge_of_corner[faces], return_inverse=True)
         if np.array_equal(Fl.reshape(-1, 3), x[1]):
-            kept[i] = x
+            (kept if x[4] == 0 else flipped)[i] = x
     if opt.fallbacks and kept:
         # the cascade would not have kept an insane layout: check it as _flatten_pieces does
         idx = list(kept)
@@ -515,7 +524,7 @@ def _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse: FlatIslands, opt)
         fp = np.repeat(np.arange(len(idx)), [len(kept[i][1]) for i in idx])
         sane = _sane_stretch_grouped(uv, Vw, Fl, fp, len(idx))
         kept = {i: kept[i] for k, i in enumerate(idx) if sane[k]}
-    return kept
+    return kept, flipped
 
 
 def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, level=0):
