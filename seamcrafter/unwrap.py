@@ -54,6 +54,7 @@ class UnwrapOptions:
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
+    slit_rounds: int = 2  # ... but in the first rounds an island folding at boundary vertices is slit there first
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for (4x score's default)
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
@@ -286,6 +287,9 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
     """Re-flatten or split the ``bad`` pieces; returns (flat, indices of new pieces, wedges)."""
     new_parts, retry = [], []
     hopeless = []  # per new part: its island had tried every fallback, and still flipped
+    corner_link = np.full(3 * m, -1, dtype=np.int64)
+    corner_link[links.a] = np.arange(len(links.a))
+    corner_link[links.b] = np.arange(len(links.b))
     for i, (fa, fb, offenders) in bad.items():
         level = flat[i][5]
         n_before = len(new_parts)
@@ -296,6 +300,11 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             # overlaps itself: try a conformal map first (Tutte's would not overlap but
             # stretches far too much to be worth it; splitting is better then)
             retry.append((flat[i][0], 1))
+        elif (not force_split and flat[i][4] == 0 and round_no < opt.slit_rounds
+              and _slit_wound_fans(flat[i], links, joined, degenerate, corner_link) > 0):
+            # its boundary folds over at a few vertices: a slit into each of them lets the fold
+            # open, and the island stays whole (flattened again next round, and checked)
+            new_parts.append(flat[i][0])
         elif round_no < opt.voronoi_split_rounds + 1 or force_split:
             new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None))
             rep.split_islands += 1
@@ -996,6 +1005,51 @@ def _isolate_faces(faces, offenders, links, joined, m):
 
 
 SPLIT_MIN_SHARE = 0.25
+
+
+def _slit_wound_fans(piece, links, joined, degenerate, corner_link) -> int:
+    """Cut one edge into the piece at each boundary vertex whose fan of faces winds past 2 pi
+    in its layout (LSCM's free boundary folding over a concave corner): the edge in the middle
+    of the fan, by angle, when it leads to an interior vertex. Updates ``joined``; returns the
+    number of edges cut."""
+    faces, Fl, uv = piece[0], piece[1], piece[2]
+    solid = ~degenerate[faces]
+    if not np.isfinite(uv[Fl[solid]]).all():
+        return 0
+    a = uv[Fl]
+    u = a[:, [1, 2, 0]] - a
+    w = a[:, [2, 0, 1]] - a
+    ang = np.arctan2(u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0], (u * w).sum(axis=2))
+    ang = np.where(solid[:, None], ang, 0.0)
+    total = np.bincount(Fl.reshape(-1), weights=ang.reshape(-1), minlength=len(uv))
+    t = edge_topology(Fl)
+    on_b = np.zeros(len(uv), dtype=bool)
+    on_b[t.E[t.face_count == 1].reshape(-1)] = True
+    cut = 0
+    for v in np.flatnonzero(on_b & (total > 2 * np.pi * (1 + 1e-9))):
+        fk = np.argwhere(Fl == v)  # (face, corner) at v
+        nxt = {int(Fl[f, (k + 1) % 3]): (int(f), int(k)) for f, k in fk}  # keyed by p of (v, p, q)
+        q_of = {int(Fl[f, (k + 2) % 3]) for f, k in fk}
+        starts = [key for key in nxt if key not in q_of]  # p of the fan's first face
+        if len(starts) != 1 or len(nxt) != len(fk):
+            continue
+        fan, p = [], starts[0]
+        while p in nxt and len(fan) < len(fk):
+            f, k = nxt[p]
+            fan.append((f, k))
+            p = int(Fl[f, (k + 2) % 3])
+        if len(fan) != len(fk) or len(fan) < 2:
+            continue
+        run = np.cumsum([ang[f, k] for f, k in fan])
+        j = min(int(np.searchsorted(run, run[-1] / 2)), len(fan) - 2)
+        f, k = fan[j]
+        if on_b[Fl[f, (k + 2) % 3]]:
+            continue  # the middle edge runs to the boundary: cutting it would split the piece
+        link = corner_link[3 * faces[f] + (k + 2) % 3]  # the half-edge q -> v of face f
+        if link >= 0 and joined[links.edge[link]]:
+            joined[links.edge[link]] = False
+            cut += 1
+    return cut
 
 
 def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool = False):

@@ -382,3 +382,35 @@ def test_split_with_balance_gives_each_side_a_quarter_of_the_faces(shapes):
         assert len(parts) == 2 and sum(len(p) for p in parts) == len(F)
         small = min(len(p) for p in parts) / len(F)
         assert lo <= small <= hi, (balance, small)
+
+
+def test_a_boundary_fan_wound_past_2pi_is_slit_in_the_middle():
+    from seamcrafter.topology import edge_lookup, edge_topology, face_links
+    from seamcrafter.unwrap import _slit_wound_fans
+
+    # 8 triangles fan around boundary vertex 0, 50 degrees each (400 in all), ringed by a strip
+    # so that rim vertices 2..8 are interior: the middle of the fan is edge (0, 5)
+    th = np.radians(50.0 * np.arange(1, 10))
+    rim = np.stack([np.cos(th), np.sin(th)], axis=1)
+    uv = np.concatenate([[[0.0, 0.0]], rim, 2 * rim])  # 0 | rim 1..9 | outer 10..18
+    fan = [[0, i, i + 1] for i in range(1, 9)]
+    strip = [f for i in range(1, 9) for f in ([i, i + 9, i + 10], [i, i + 10, i + 1])]
+    F = np.array(fan + strip)
+    V = np.concatenate([uv, np.zeros((len(uv), 1))], axis=1)
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    joined = np.ones(topo.n_edges, dtype=bool)
+    corner_link = np.full(3 * len(F), -1, dtype=np.int64)
+    corner_link[links.a] = np.arange(len(links.a))
+    corner_link[links.b] = np.arange(len(links.b))
+    piece = (np.arange(len(F)), F, uv, False, 0, 0)
+    assert _slit_wound_fans(piece, links, joined, np.zeros(len(F), dtype=bool), corner_link) == 1
+    cut = topo.E[~joined]
+    assert cut.tolist() == [[0, 5]]
+    # a fan that doesn't wind past 2 pi (the same, 40 degrees a face: 320) is left alone
+    th = np.radians(40.0 * np.arange(1, 10))
+    rim = np.stack([np.cos(th), np.sin(th)], axis=1)
+    uv2 = np.concatenate([[[0.0, 0.0]], rim, 2 * rim])
+    joined[:] = True
+    assert _slit_wound_fans((piece[0], F, uv2, False, 0, 0), links, joined, np.zeros(len(F), dtype=bool), corner_link) == 0
+    assert joined.all() and edge_lookup(topo.E, len(V))(np.array([[0, 5]]))[0] >= 0
