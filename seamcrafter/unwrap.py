@@ -1090,8 +1090,14 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool =
     # a tenth of a body on one side where the faces are coarse, and peeling a tenth off per
     # round takes the repair ten rounds, not two or three
     both = np.isfinite(d1) & np.isfinite(d2)
-    t = np.where(both, d1 - d2, np.where(np.isfinite(d1), -np.inf, np.inf))
-    level = float(np.clip(0.0, *np.quantile(t, [SPLIT_MIN_SHARE, 1 - SPLIT_MIN_SHARE]))) if balance else 0.0
+    t = np.full(len(d1), np.inf)  # unreachable from s0: s1's side
+    t[np.isfinite(d1) & ~np.isfinite(d2)] = -np.inf
+    t[both] = d1[both] - d2[both]
+    level = 0.0
+    if balance and both.any():
+        # quantiles over the faces reachable from both (infinite ones would make them NaN)
+        lo, hi = np.quantile(t[both], [SPLIT_MIN_SHARE, 1 - SPLIT_MIN_SHARE])
+        level = float(np.clip(0.0, lo, hi))
     side = t > level  # True: nearer s1
     side[s0], side[s1] = False, True
     joined[e_ids[side[a] != side[b]]] = False
