@@ -317,11 +317,10 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
     wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
     flat = [x for i, x in enumerate(flat) if i not in bad]
     unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
-    new_parts = [f for f, _ in sorted(zip(new_parts, hopeless), key=lambda x: x[1])]
-    n_ok = len(hopeless) - sum(hopeless)
-    flat += _flatten_pieces(V, new_parts[:n_ok], wedge_of_corner, wedge_vertex, degenerate, opt)
-    flat += _flatten_pieces(V, new_parts[n_ok:], wedge_of_corner, wedge_vertex, degenerate,
-                            replace(opt, tutte_fallbacks=False))
+    flat += _flatten_pieces(V, [f for f, h in zip(new_parts, hopeless) if not h], wedge_of_corner, wedge_vertex,
+                            degenerate, opt)
+    flat += _flatten_pieces(V, [f for f, h in zip(new_parts, hopeless) if h], wedge_of_corner, wedge_vertex,
+                            degenerate, replace(opt, tutte_fallbacks=False))
     flat += _flatten_pieces(V, [f for f, _ in retry], wedge_of_corner, wedge_vertex, degenerate, opt, 1)
     return flat, unchecked, wedge_of_corner, wedge_vertex
 
@@ -847,10 +846,7 @@ def _certainly_injective(pieces, witnesses: bool = False):
     ok[fp[~(s > 0)]] = False
     positive = ok.copy()
     # angle sums
-    a = uv[Fl]
-    u = a[:, [1, 2, 0]] - a
-    w = a[:, [2, 0, 1]] - a
-    ang = np.arctan2(u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0], (u * w).sum(axis=2))
+    ang = _corner_angles(uv, Fl)
     total = np.bincount(Fl.reshape(-1), weights=ang.reshape(-1), minlength=len(uv))
     t = edge_topology(Fl)
     ok[fp[t.order[t.start[:-1][t.face_count > 2]] // 3]] = False
@@ -1016,10 +1012,7 @@ def _slit_wound_fans(piece, links, joined, degenerate, corner_link) -> int:
     solid = ~degenerate[faces]
     if not np.isfinite(uv[Fl[solid]]).all():
         return 0
-    a = uv[Fl]
-    u = a[:, [1, 2, 0]] - a
-    w = a[:, [2, 0, 1]] - a
-    ang = np.arctan2(u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0], (u * w).sum(axis=2))
+    ang = _corner_angles(uv, Fl)
     ang = np.where(solid[:, None], ang, 0.0)
     total = np.bincount(Fl.reshape(-1), weights=ang.reshape(-1), minlength=len(uv))
     t = edge_topology(Fl)
@@ -1107,6 +1100,15 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool =
     order = np.argsort(lab, kind="stable")
     cuts = np.cumsum(np.bincount(lab, minlength=k))[:-1]
     return [faces[p] for p in np.split(order, cuts)]
+
+
+def _corner_angles(uv, F) -> np.ndarray:
+    """(f, 3) signed angle of each face's corners in the layout uv (n, 2) (negative where the
+    face is flipped): summed around a vertex, how far its faces wind."""
+    a = uv[F]
+    u = a[:, [1, 2, 0]] - a
+    w = a[:, [2, 0, 1]] - a
+    return np.arctan2(u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0], (u * w).sum(axis=2))
 
 
 def _signed_areas(uv, F):
