@@ -16,7 +16,7 @@ sharp creases, concave ones cheaper still.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -45,6 +45,10 @@ class GeometricOptions:
     search_arap_iterations: int = 5  # ARAP iterations while searching, when search_method is arap
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
+    # after unwrap: glue neighbouring islands back where the union lies flat (merge_islands),
+    # trying at most this many flattenings of every face (plus work_faces)
+    final_merge: bool = True
+    final_merge_work: float = 2.0
     # Work budget for cutting and merging, counted in faces flattened (deterministic, unlike a
     # clock; ~100k faces flatten per second here): this, plus ...
     work_faces: int = 100_000
@@ -731,3 +735,146 @@ def _over_target(V, F, st, target):
         if den[i] > 0 and num[i] / den[i] > target and len(faces) > 2:
             out.append((faces, float(num[i] / den[i])))
     return out
+
+
+
+def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | None = None):
+    """Glue neighbouring islands of a finished layout back together where the union still
+    unwraps whole: one piece, no flipped face, no self-overlap, and distortion no higher than
+    max(target, the two islands' together).
+
+    ``unwrap`` splits islands that fold or overlap in two, and again, until each lies flat; the
+    search cut islands under an ARAP proxy of the final map. Many neighbours made so can be
+    glued back once each lies flat on its own (a split's two halves rarely, a half and its
+    other neighbour often). Pairs are tried longest shared seam first, a round of disjoint
+    pairs at a time (one flattening for all of a round's unions), each pair once.
+
+    uv (m, 3, 2): unwrap's layout; islands: its final islands (``unwrap(...,
+    return_islands=True)``); uopt: the options it ran with; work: faces flattened at most
+    (default ``opt.final_merge_work`` x m + ``opt.work_faces``).
+    Returns (seam edges (k, 2), merges, a checked FlatIslands of the merged layout for
+    ``unwrap(..., reuse=)``, which then flattens nothing again).
+    """
+    from .topology import uv_seam_mask
+    from .unwrap import FlatIslands, _bad_pieces
+
+    m = len(F)
+    topo = edge_topology(F)
+    cut = uv_seam_mask(F, uv, topo) & (topo.face_count >= 2)
+    pieces = list(islands.pieces)
+    P = len(pieces)
+    lab = np.full(m, -1, dtype=np.int64)
+    for i, x in enumerate(pieces):
+        lab[x[0]] = i
+    geo = face_geometry(V, F)
+    d, w = _layout_distortion(geo, islands.corner_uv(m), lab, P)
+    dw = np.bincount(lab[lab >= 0], weights=(d * w)[lab >= 0], minlength=P)
+    ww = np.bincount(lab[lab >= 0], weights=w[lab >= 0], minlength=P)
+    two, c1, c2 = topo.manifold_pairs()
+    f1, f2 = c1 // 3, c2 // 3
+    i1, i2 = lab[f1], lab[f2]
+    cand = cut[two] & (i1 != i2) & (i1 >= 0) & (i2 >= 0)
+    merges = 0
+    if not cand.any() or P < 2:
+        return topo.E[cut], merges, FlatIslands(pieces, None, None, None, None, None, None, None, None, checked=True)
+    a, b = np.minimum(i1[cand], i2[cand]), np.maximum(i1[cand], i2[cand])
+    e = two[cand]
+    length = np.linalg.norm(V[topo.E[e, 0]] - V[topo.E[e, 1]], axis=1)
+    keys, inv = np.unique(a * (P + 1) + b, return_inverse=True)
+    ranked = np.argsort(-np.bincount(inv, weights=length), kind="stable")
+    tried = np.zeros(len(keys), dtype=bool)
+    parent = np.arange(P)
+
+    def root(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    piece_of = dict(enumerate(pieces))
+    left = (opt.final_merge_work * m + opt.work_faces) if work is None else work
+    centroids_all = V[F].mean(axis=1)
+    ones = np.ones(topo.n_edges)
+    # a union is tried with the first solve only: one that folds is kept apart (the fallbacks
+    # would cost many solves, and measured on five corpus meshes they add one merge in 130)
+    trial_opt = replace(uopt, fallbacks=False)
+    while left > 0:
+        picked, used = [], set()
+        for k in ranked:
+            if tried[k]:
+                continue
+            ra, rb = root(int(keys[k] // (P + 1))), root(int(keys[k] % (P + 1)))
+            if ra == rb or ra in used or rb in used:
+                tried[k] |= ra == rb
+                continue
+            tried[k] = True
+            size = len(piece_of[ra][0]) + len(piece_of[rb][0])
+            if size > opt.merge_max_faces:
+                continue
+            picked.append((ra, rb))
+            used |= {ra, rb}
+            left -= size
+            if left <= 0:
+                break
+        if not picked:
+            break
+        # every union of the round in one sub-mesh, glued along all of its shared seams
+        roots = np.array([root(i) for i in range(P)])
+        pair_of_root = np.full(P, -1, dtype=np.int64)
+        for j, (ra, rb) in enumerate(picked):
+            pair_of_root[[ra, rb]] = j
+        pair = np.where(lab >= 0, pair_of_root[roots[np.maximum(lab, 0)]], -1)
+        rl = roots[np.maximum(lab, 0)]
+        gm = cut[two] & (pair[f1] >= 0) & (pair[f1] == pair[f2]) & (rl[f1] != rl[f2])
+        glue, glue_pair = two[gm], pair[f1[gm]]
+        trial = cut.copy()
+        trial[glue] = False
+        faces = np.flatnonzero(pair >= 0)
+        sub = _Sub(V, F, faces, topo, trial, ones)
+        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt)
+        pair_sub = pair[faces]
+        size_of = np.bincount(pair_sub, minlength=len(picked))
+        ok = np.zeros(len(picked), dtype=bool)
+        whole = {}
+        for q, x in enumerate(st.pieces):
+            j = int(pair_sub[x[0][0]])
+            if len(x[0]) == size_of[j] and x[4] == 0:
+                ok[j] = True
+                whole[j] = q
+        if len(st.extra):  # the union closed up or grew a handle: it would be cut again
+            ext = sub.find(np.asarray(st.extra).reshape(-1, 2))
+            ef = sub.topo.order[np.concatenate([np.arange(sub.topo.start[x], sub.topo.start[x + 1]) for x in ext])] // 3
+            ok[np.unique(pair_sub[ef])] = False
+        cands = [j for j in range(len(picked)) if ok[j]]
+        if cands:
+            group = [st.pieces[whole[j]] for j in cands]
+            bad = _bad_pieces(group, st.area, len(sub.F), uopt, centroids_all[faces])
+            sl = np.full(len(sub.F), -1, dtype=np.int64)
+            for q in range(len(cands)):
+                sl[group[q][0]] = q
+            du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(cands))
+            for q, j in enumerate(cands):
+                if q in bad:
+                    continue
+                ra, rb = picked[j]
+                wq = float(wu[group[q][0]].sum())
+                dq = float((du * wu)[group[q][0]].sum() / max(wq, 1e-300))
+                if dq > max(opt.target_distortion, (dw[ra] + dw[rb]) / max(ww[ra] + ww[rb], 1e-300)):
+                    continue
+                x = group[q]
+                piece_of[ra] = (faces[x[0]], *x[1:])
+                del piece_of[rb]
+                parent[rb] = ra
+                dw[ra], ww[ra] = dq * wq, wq
+                cut[glue[glue_pair == j]] = False
+                merges += 1
+    return topo.E[cut], merges, FlatIslands(list(piece_of.values()), None, None, None, None, None, None, None, None,
+                                            checked=True)
+
+
+def _layout_distortion(geo, corner_uv, lab, n):
+    """(m,) per-face |s1^2 - s2^2| of a layout, each island normalised; (m,) weights (3D area,
+    0 where not measured)."""
+    norm = normalised_jacobians(geo, np.nan_to_num(corner_uv), lab, n)
+    d = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
+    return d, np.where(norm.measured, geo.area, 0.0)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometric import GeometricOptions, geometric_seams, random_seams
+from .geometric import GeometricOptions, geometric_seams, merge_islands, random_seams
 from .metrics import Scores, dominates, evaluate
 from .unwrap import UnwrapOptions, unwrap
 
@@ -94,8 +94,11 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     t = time.perf_counter()
     edges, gen, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True)
     t_gen = time.perf_counter() - t
-    uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt))
+    uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
+                                     return_islands=True)
     all_edges = np.concatenate([edges, extra]) if len(extra) else edges
+    if opt.geometric.final_merge:
+        uv, rep, all_edges, gen["final_merges"] = _merge_final(mesh, uv, rep, islands, opt)
     info = {
         "method": "geometric",
         "seam_edges": all_edges,
@@ -107,6 +110,25 @@ def predict_uv(mesh, options: PredictOptions | None = None):
         uv, info = _best_of_k(mesh, opt, uv, info)
     info["seconds"]["total"] = time.perf_counter() - t
     return uv, info
+
+
+def _merge_final(mesh, uv, rep, islands, opt: PredictOptions):
+    """unwrap's islands glued back where the union lies flat (:func:`merge_islands`), and the
+    layout packed again: (uv, report, seam edges, merges)."""
+    t = time.perf_counter()
+    edges, merges, reuse = merge_islands(mesh.V, mesh.F, uv, islands, opt.geometric, opt.unwrap)
+    seconds = time.perf_counter() - t
+    if merges == 0:
+        rep.seconds["merge"] = seconds
+        return uv, rep, edges, 0
+    uv, rep2, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=reuse)
+    # the report of the whole job: the first unwrap's repairs, then the merges
+    rep2.split_islands += rep.split_islands
+    rep2.flip_fallbacks += rep.flip_fallbacks
+    rep2.seconds = {**{k: v for k, v in rep.seconds.items() if k != "total"}, "merge": seconds,
+                    "repack": rep2.seconds.get("total", 0.0), "total": rep.seconds.get("total", 0.0) + seconds
+                    + rep2.seconds.get("total", 0.0)}
+    return uv, rep2, np.concatenate([edges, extra]) if len(extra) else edges, merges
 
 
 def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):

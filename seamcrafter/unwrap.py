@@ -99,6 +99,10 @@ class FlatIslands:
 
     pieces: list of (faces (f,), Fl (f, 3) local wedge faces, uv_l (w, 2), used_fallback,
     n_flipped, level); the rest is the cutting state the repair stage keeps working on.
+    checked: the layouts are final -- flip-free and checked for self-overlap by an unwrap with
+    the same options (``unwrap(..., return_islands=True)``, or a merge of its islands): as
+    ``reuse``, they are kept whatever flattening made them, and not checked again.
+    verified: indices of the pieces kept from such a checked ``reuse``.
     """
 
     pieces: list
@@ -110,6 +114,8 @@ class FlatIslands:
     area: np.ndarray
     extra: np.ndarray
     report: UnwrapReport
+    checked: bool = False
+    verified: list = field(default_factory=list)
 
     def corner_uv(self, m: int) -> np.ndarray:
         """(m, 3, 2) per-corner UVs, each island in its own frame (islands may overlap)."""
@@ -192,17 +198,20 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
         flat[i] = x
     rep.flip_fallbacks = sum(int(x[3]) for x in flat)
     rep.seconds["flatten"] = time.perf_counter() - t
-    return FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, geo.degenerate, geo.area, extra, rep)
+    verified = sorted(set(kept) - set(flipped)) if reuse is not None and reuse.checked else []
+    return FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, geo.degenerate, geo.area, extra, rep,
+                       verified=verified)
 
 
 def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
-           reuse: FlatIslands | None = None):
+           reuse: FlatIslands | None = None, return_islands: bool = False):
     """Cut a mesh along seams and compute a packed, flip-free UV map.
 
     reuse: see :func:`flatten_islands` (islands an earlier flattening already laid out).
 
     V (n, 3) float64, F (m, 3) int64, seam_edges (s, 2) vertex pairs that are edges of F.
-    Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, UnwrapReport, extra_cuts (c, 2)).
+    Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, UnwrapReport, extra_cuts (c, 2)), and
+    with ``return_islands`` also the final islands before packing (a checked FlatIslands).
     Raises ValueError if a seam edge is not an edge of the mesh.
     """
     opt = options or UnwrapOptions()
@@ -218,7 +227,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     # flattened again. Self-overlap is a property of an island alone, so each round checks only
     # the pieces made in the round before, packed on their own.
     t = time.perf_counter()
-    unchecked = list(range(len(flat)))
+    unchecked = [i for i in range(len(flat)) if i not in set(st.verified)]
     centroids = V[F].mean(axis=1)
     t_pack = 0.0
     final_attempts = 6
@@ -279,6 +288,10 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     n_isl = len(flat)
     rep.islands = int(n_isl)
     rep.seconds["total"] = time.perf_counter() - t0
+    if return_islands:
+        final = FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, degenerate, area, extra, rep,
+                            checked=True)
+        return corner_uv, rep, extra, final
     return corner_uv, rep, extra
 
 
@@ -508,21 +521,31 @@ def _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, degenerate, opt, lev
 
 def _reusable(V, pieces, wedge_of_corner, wedge_vertex, reuse: FlatIslands, opt):
     """({index in pieces: reuse's piece tuple} for pieces of ``reuse`` that are still there with
-    the same faces and wedges, flip-free (and, with fallbacks, not wildly stretched); the same
-    for those that are there but flip: their layout is the fallback cascade's first solve)."""
+    the same faces, cut so that the layout still fits (corners on one wedge now had one UV then),
+    flip-free (and, with fallbacks, not wildly stretched); the same for those that are there but
+    flip: their layout is the fallback cascade's first solve. A checked ``reuse`` is kept
+    whatever flattening made it, and not checked for stretch again."""
     def key(faces):
         return (len(faces), int(faces[0]), int(faces[-1]), int(faces.sum())) if len(faces) else None
 
-    prev = {key(x[0]): x for x in reuse.pieces if not x[3] and x[5] == 0}
+    prev = {key(x[0]): x for x in reuse.pieces if reuse.checked or (not x[3] and x[5] == 0)}
     kept, flipped = {}, {}
     for i, faces in enumerate(pieces):
         x = prev.get(key(faces))
         if x is None or not np.array_equal(x[0], faces):
             continue
-        _, Fl = np.unique(wedge_of_corner[faces], return_inverse=True)
-        if np.array_equal(Fl.reshape(-1, 3), x[1]):
-            (kept if x[4] == 0 else flipped)[i] = x
-    if opt.fallbacks and kept:
+        w_local, Fl = np.unique(wedge_of_corner[faces], return_inverse=True)
+        Fl = Fl.reshape(-1, 3)
+        if not np.array_equal(Fl, x[1]):
+            # wedges numbered (or cut) otherwise: carry the layout over corner by corner
+            corner = x[2][x[1]].reshape(-1, 2)
+            uv = np.empty((len(w_local), 2))
+            uv[Fl.reshape(-1)] = corner
+            if not np.array_equal(uv[Fl.reshape(-1)], corner):
+                continue  # two corners on one wedge now had two UVs then: glued since
+            x = (x[0], Fl, uv, *x[3:])
+        (kept if x[4] == 0 else flipped)[i] = x
+    if opt.fallbacks and kept and not reuse.checked:
         # the cascade would not have kept an insane layout: check it as _flatten_pieces does
         idx = list(kept)
         uv = np.concatenate([kept[i][2] for i in idx])

@@ -14,7 +14,7 @@ from seamcrafter.geometric import GeometricOptions, design_creases, geometric_se
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
 from seamcrafter.predict import PredictOptions, predict_uv
-from seamcrafter.topology import edge_topology, face_links
+from seamcrafter.topology import edge_topology, face_links, uv_seam_edges
 
 
 @pytest.fixture
@@ -322,3 +322,96 @@ def test_closed_components_sharing_vertices_are_opened_each(shapes):
     # far apart: each path joins two vertices about a diameter apart (unit sphere, geodesic ~ pi)
     for p in paths:
         assert np.linalg.norm(V[p[0]] - V[p[-1]]) > 1.9
+
+
+# ----------------------------------------------------------------------------------------------
+# merging a finished layout's islands back (merge_islands)
+# ----------------------------------------------------------------------------------------------
+
+
+def _cube_six(shapes):
+    from seamcrafter.unwrap import unwrap
+
+    V, F, names = shapes.cube()
+    seams = uv_seam_edges(F, shapes.cube_six_layout(V, F, names))  # the 12 cube edges
+    opt = PredictOptions().unwrap
+    uv, rep, _, islands = unwrap(V, F, seams, opt, return_islands=True)
+    assert rep.islands == 6
+    return V, F, uv, islands, opt
+
+
+def test_six_cube_faces_merge_into_fewer_islands_that_stay_undistorted(shapes):
+    from seamcrafter.geometric import merge_islands
+    from seamcrafter.unwrap import unwrap
+
+    V, F, uv, islands, opt = _cube_six(shapes)
+    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    assert merges >= 1
+    assert len(reuse.pieces) == 6 - merges
+    # two cube faces sharing an edge unfold flat: no union may add distortion (parts have 0)
+    uv2, rep, _ = unwrap(V, F, edges, opt, reuse=reuse)
+    s = evaluate(V, F, uv2).scores
+    assert s.islands == rep.islands == 6 - merges
+    assert s.distortion == pytest.approx(0.0, abs=1e-9)
+    assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
+    # the glued edges are no seams any more; every edge left is one of the cube's edges
+    before = set(map(tuple, np.sort(uv_seam_edges(F, uv), axis=1)))
+    after = set(map(tuple, np.sort(edges, axis=1)))
+    assert after < before and len(before) - len(after) >= merges
+
+
+def test_a_merged_layout_is_reused_as_it_is(shapes):
+    from seamcrafter.geometric import merge_islands
+    from seamcrafter.unwrap import unwrap
+
+    V, F, uv, islands, opt = _cube_six(shapes)
+    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    uv2, _, _, again = unwrap(V, F, edges, opt, reuse=reuse, return_islands=True)
+    # every island came from the merge, none was flattened again: same layouts up to packing
+    layouts = {tuple(x[0]): x[2][x[1]] for x in reuse.pieces}
+    for faces, Fl, uv_l, *_ in again.pieces:
+        assert np.array_equal(uv_l[Fl], layouts[tuple(faces)])
+
+
+def test_two_halves_of_a_folded_sheet_are_glued_back_flat(shapes):
+    """A grid folded 179 degrees about x = 4, its halves apart: glued, the sheet is developable
+    and unfolds without distortion or overlap, so the merge is made."""
+    from seamcrafter.geometric import merge_islands
+    from seamcrafter.unwrap import unwrap
+
+    V, F = shapes.grid(8, 8)
+    right = V[:, 0] > 4 + 1e-9
+    dx, phi = V[right, 0] - 4, np.radians(179.0)
+    V[right, 0], V[right, 2] = 4 + dx * np.cos(phi), dx * np.sin(phi)
+    topo = edge_topology(F)
+    mid = topo.E[(np.abs(V[topo.E, 0] - 4) < 1e-9).all(axis=1)]
+    opt = PredictOptions().unwrap
+    uv, rep, _, islands = unwrap(V, F, mid, opt, return_islands=True)
+    assert rep.islands == 2
+    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    assert merges == 1 and len(edges) == 0
+    uv2, _, _ = unwrap(V, F, edges, opt, reuse=reuse)
+    s = evaluate(V, F, uv2).scores
+    assert s.islands == 1
+    assert s.distortion < 1e-9 and s.overlap_fraction == 0.0
+
+
+def test_halves_that_would_close_up_are_not_glued(shapes):
+    """An icosphere cut at its equator: its two hemispheres glued make a closed surface, which
+    would have to be cut open again -- no merge."""
+    from seamcrafter.geometric import merge_islands
+    from seamcrafter.unwrap import unwrap
+
+    V, F = shapes.icosphere(2)
+    topo = edge_topology(F)
+    up = V[:, 2] > 1e-9
+    # faces above / below the equator: cut the edges between a face with a vertex above and
+    # one with a vertex below (a closed loop of edges)
+    face_up = up[F].sum(axis=1) >= 2
+    two, c1, c2 = topo.manifold_pairs()
+    equator = topo.E[two[face_up[c1 // 3] != face_up[c2 // 3]]]
+    opt = PredictOptions().unwrap
+    uv, rep, _, islands = unwrap(V, F, equator, opt, return_islands=True)
+    assert rep.islands == 2
+    _, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    assert merges == 0 and len(reuse.pieces) == 2
