@@ -46,9 +46,11 @@ class GeometricOptions:
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
     # after unwrap: glue neighbouring islands back where the union lies flat (merge_islands),
-    # trying at most this many flattenings of every face (plus work_faces)
+    # trying at most this many flattenings of every face (plus work_faces), a union being at
+    # most this much (share) more distorted than its parts were in unwrap's layout
     final_merge: bool = True
     final_merge_work: float = 2.0
+    final_merge_slack: float = 0.25
     # Work budget for cutting and merging, counted in faces flattened (deterministic, unlike a
     # clock; ~100k faces flatten per second here): this, plus ...
     work_faces: int = 100_000
@@ -741,13 +743,15 @@ def _over_target(V, F, st, target):
 def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | None = None):
     """Glue neighbouring islands of a finished layout back together where the union still
     unwraps whole: one piece, no flipped face, no self-overlap, and distortion no higher than
-    max(target, the two islands' together).
+    max(target, (1 + final_merge_slack) x what its islands had in that layout, area-weighted).
 
     ``unwrap`` splits islands that fold or overlap in two, and again, until each lies flat; the
     search cut islands under an ARAP proxy of the final map. Many neighbours made so can be
     glued back once each lies flat on its own (a split's two halves rarely, a half and its
     other neighbour often). Pairs are tried longest shared seam first, a round of disjoint
-    pairs at a time (one flattening for all of a round's unions), each pair once.
+    pairs at a time (one flattening for all of a round's unions); a pair is tried again when
+    either side has grown since. Measured on the corpus (against no merging): islands -22%,
+    distortion +13% at the median.
 
     uv (m, 3, 2): unwrap's layout; islands: its final islands (``unwrap(...,
     return_islands=True)``); uopt: the options it ran with; work: faces flattened at most
@@ -755,12 +759,13 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     Returns (seam edges (k, 2), merges, a checked FlatIslands of the merged layout for
     ``unwrap(..., reuse=)``, which then flattens nothing again).
     """
-    from .topology import uv_seam_mask
     from .unwrap import FlatIslands, _bad_pieces
 
     m = len(F)
     topo = edge_topology(F)
-    cut = uv_seam_mask(F, uv, topo) & (topo.face_count >= 2)
+    # the edges unwrap cut (not the layout's UV seams: at a non-manifold edge unwrap pairs
+    # faces into sheets, and cutting the edge instead would split the sheets apart)
+    cut = ~islands.joined & (topo.face_count >= 2)
     pieces = list(islands.pieces)
     P = len(pieces)
     lab = np.full(m, -1, dtype=np.int64)
@@ -770,6 +775,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     d, w = _layout_distortion(geo, islands.corner_uv(m), lab, P)
     dw = np.bincount(lab[lab >= 0], weights=(d * w)[lab >= 0], minlength=P)
     ww = np.bincount(lab[lab >= 0], weights=w[lab >= 0], minlength=P)
+    dw0 = dw.copy()
     two, c1, c2 = topo.manifold_pairs()
     f1, f2 = c1 // 3, c2 // 3
     i1, i2 = lab[f1], lab[f2]
@@ -782,7 +788,8 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     length = np.linalg.norm(V[topo.E[e, 0]] - V[topo.E[e, 1]], axis=1)
     keys, inv = np.unique(a * (P + 1) + b, return_inverse=True)
     ranked = np.argsort(-np.bincount(inv, weights=length), kind="stable")
-    tried = np.zeros(len(keys), dtype=bool)
+    # a pair is tried again once either side has grown by another merge
+    tried = {}  # key -> the (root, root) union last tried for it
     parent = np.arange(P)
 
     def root(x):
@@ -801,13 +808,10 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     while left > 0:
         picked, used = [], set()
         for k in ranked:
-            if tried[k]:
-                continue
             ra, rb = root(int(keys[k] // (P + 1))), root(int(keys[k] % (P + 1)))
-            if ra == rb or ra in used or rb in used:
-                tried[k] |= ra == rb
+            if ra == rb or ra in used or rb in used or tried.get(k) == (ra, rb):
                 continue
-            tried[k] = True
+            tried[k] = (ra, rb)
             size = len(piece_of[ra][0]) + len(piece_of[rb][0])
             if size > opt.merge_max_faces:
                 continue
@@ -859,13 +863,14 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
                 ra, rb = picked[j]
                 wq = float(wu[group[q][0]].sum())
                 dq = float((du * wu)[group[q][0]].sum() / max(wq, 1e-300))
-                if dq > max(opt.target_distortion, (dw[ra] + dw[rb]) / max(ww[ra] + ww[rb], 1e-300)):
+                if dq > max(opt.target_distortion, (1 + opt.final_merge_slack) * (dw0[ra] + dw0[rb]) / max(ww[ra] + ww[rb], 1e-300)):
                     continue
                 x = group[q]
                 piece_of[ra] = (faces[x[0]], *x[1:])
                 del piece_of[rb]
                 parent[rb] = ra
                 dw[ra], ww[ra] = dq * wq, wq
+                dw0[ra] += dw0[rb]
                 cut[glue[glue_pair == j]] = False
                 merges += 1
     return topo.E[cut], merges, FlatIslands(list(piece_of.values()), None, None, None, None, None, None, None, None,

@@ -325,10 +325,19 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
             rep.split_islands += 1
         hopeless += [bool(flat[i][3] and flat[i][4] > 0)] * (len(new_parts) - n_before)
+    # a split side (a level set) can come in several blobs, slits can cut a strip through, and
+    # a cut along a non-manifold edge cuts every sheet on it: each connected part is a piece
+    parts = [_connected_parts(part, links, joined, m) for part in new_parts]
+    new_parts = [p for ps in parts for p in ps]
+    hopeless = [h for ps, h in zip(parts, hopeless) for _ in ps]
     _, wedge_of_corner = cut_wedges(F, links, joined)
     wedge_vertex = np.empty(wedge_of_corner.max() + 1, dtype=np.int64)
     wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
     flat = [x for i, x in enumerate(flat) if i not in bad]
+    if rep.nonmanifold_edges:
+        # a cut along a non-manifold edge cuts every sheet on it: a piece of another sheet
+        # there may have come apart. Its layout still holds, part by part
+        flat = _split_disconnected(flat, links, joined, degenerate, m)
     unchecked = list(range(len(flat), len(flat) + len(new_parts) + len(retry)))
     flat += _flatten_pieces(V, [f for f, h in zip(new_parts, hopeless) if not h], wedge_of_corner, wedge_vertex,
                             degenerate, opt)
@@ -1004,6 +1013,40 @@ def _overlapping_pieces(corner_uv, flat, resolution, frame=None):
             out.setdefault(pa, [[], set()])[1].add(fa)
             out.setdefault(pb, [[], set()])[1].add(fb)
     return out
+
+
+def _split_disconnected(flat, links, joined, degenerate, m):
+    """The pieces of ``flat`` with those whose faces no longer connect (through joined links)
+    replaced by their parts, each keeping its share of the layout."""
+    _, comp = face_components(m, links, joined)
+    out = []
+    for x in flat:
+        faces, Fl, uv_l = x[0], x[1], x[2]
+        c = comp[faces]
+        if (c == c[0]).all():
+            out.append(x)
+            continue
+        for lab in np.unique(c):
+            idx = np.flatnonzero(c == lab)
+            w, Fp = np.unique(Fl[idx], return_inverse=True)
+            Fp = Fp.reshape(-1, 3)
+            uv = uv_l[w]
+            solid = Fp[~degenerate[faces[idx]]]
+            out.append((faces[idx], Fp, uv, x[3], _n_flipped(uv, solid) if len(solid) else 0, x[5]))
+    return out
+
+
+def _connected_parts(faces, links, joined, m):
+    """The connected parts (face sets) of the piece ``faces``, through its joined links."""
+    local = np.full(m, -1, dtype=np.int64)
+    local[faces] = np.arange(len(faces))
+    f1, f2 = links.a // 3, links.b // 3
+    keep = joined[links.edge] & (local[f1] >= 0) & (local[f2] >= 0)
+    k, lab = _components(len(faces), local[f1[keep]], local[f2[keep]])
+    if k == 1:
+        return [faces]
+    order = np.argsort(lab, kind="stable")
+    return [faces[p] for p in np.split(order, np.cumsum(np.bincount(lab, minlength=k))[:-1])]
 
 
 def _isolate_faces(faces, offenders, links, joined, m):
