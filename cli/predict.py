@@ -25,6 +25,10 @@ from .common import EXIT_INPUT, fail, handle_errors
 @click.option("--crease-angle", default=89.0, show_default=True, type=click.FloatRange(0, 180),
               help="Edges bent more than this many degrees start as seams (then merged back where flat enough).")
 @click.option("--max-cuts", default=48, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
+@click.option("--merge/--no-merge", default=True, show_default=True,
+              help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
+@click.option("--max-islands", type=click.IntRange(1, None), default=None,
+              help="Keep gluing islands, past the distortion slack, until there are at most this many (or none glues flat).")
 @click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="lscm", show_default=True,
               help="Final map: lscm (conformal, lowest |s1^2-s2^2|) or arap (keeps areas closer).")
 @click.option("--checkpoint", type=click.Path(path_type=str), default=None,
@@ -40,14 +44,15 @@ from .common import EXIT_INPUT, fail, handle_errors
 @click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per mesh instead of a line.")
 @handle_errors
-def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, flatten, checkpoint, k, seed,
+def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, merge, max_islands, flatten, checkpoint, k, seed,
                 temperature, top_p, refine, restarts, no_preview, as_json):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 
     INPUTS are mesh files or folders (searched recursively). The seams come from the geometric
     generator: hard creases, then cuts where the flattening stretches, then islands glued back
-    along creases where the union stays flat. With --checkpoint, the model samples -k more
+    along creases where the union stays flat; after unwrapping, neighbouring islands are glued
+    back where the union lies flat (--no-merge: not; --max-islands N: more, until at most N). With --checkpoint, the model samples -k more
     candidates, each also refined by the geometric search (relief cuts, islands glued back across
     its seams, collapsed islands split; --no-refine skips that); every candidate is unwrapped and
     scored alike, and a model candidate replaces the
@@ -68,7 +73,7 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         dup = sorted({s for s in stems if stems.count(s) > 1})[0]
         fail(f"two inputs are named '{dup}': their outputs would overwrite each other", 2)
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
-                                                      max_cuts=max_cuts),
+                                                      max_cuts=max_cuts, final_merge=merge, max_islands=max_islands),
                           unwrap=UnwrapOptions(method=flatten), checkpoint=checkpoint, k=k, seed=seed,
                           temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
     if checkpoint:

@@ -23,7 +23,15 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .metrics import face_geometry, normalised_jacobians
-from .topology import edge_lookup, edge_topology, face_components, face_links, shortest_edge_paths, weighted_graph
+from .topology import (
+    _components,
+    edge_lookup,
+    edge_topology,
+    face_components,
+    face_links,
+    shortest_edge_paths,
+    weighted_graph,
+)
 from .unwrap import UnwrapOptions, _signed_areas, flatten_islands
 
 
@@ -51,6 +59,9 @@ class GeometricOptions:
     final_merge: bool = True
     final_merge_work: float = 2.0
     final_merge_slack: float = 0.25
+    # at most this many islands, if it can be done: merging goes on past the slack (x2, x5, then
+    # any union that lies flat, one piece with no flip and no overlap) until there are no more
+    max_islands: int | None = None
     # Work budget for cutting and merging, counted in faces flattened (deterministic, unlike a
     # clock; ~100k faces flatten per second here): this, plus ...
     work_faces: int = 100_000
@@ -740,7 +751,8 @@ def _over_target(V, F, st, target):
 
 
 
-def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | None = None):
+def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | None = None,
+                  slack: float | None = None, stop_at: int = 0):
     """Glue neighbouring islands of a finished layout back together where the union still
     unwraps whole: one piece, no flipped face, no self-overlap, and distortion no higher than
     max(target, (1 + final_merge_slack) x what its islands had in that layout, area-weighted).
@@ -755,7 +767,8 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
 
     uv (m, 3, 2): unwrap's layout; islands: its final islands (``unwrap(...,
     return_islands=True)``); uopt: the options it ran with; work: faces flattened at most
-    (default ``opt.final_merge_work`` x m + ``opt.work_faces``).
+    (default ``opt.final_merge_work`` x m + ``opt.work_faces``); slack: instead of
+    ``opt.final_merge_slack``; stop_at: stop once there are this many islands.
     Returns (seam edges (k, 2), merges, a checked FlatIslands of the merged layout for
     ``unwrap(..., reuse=)``, which then flattens nothing again).
     """
@@ -805,7 +818,8 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     # a union is tried with the first solve only: one that folds is kept apart (the fallbacks
     # would cost many solves, and measured on five corpus meshes they add one merge in 130)
     trial_opt = replace(uopt, fallbacks=False)
-    while left > 0:
+    slack = opt.final_merge_slack if slack is None else slack
+    while left > 0 and P - merges > stop_at:
         picked, used = [], set()
         for k in ranked:
             ra, rb = root(int(keys[k] // (P + 1))), root(int(keys[k] % (P + 1)))
@@ -830,7 +844,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
         pair = np.where(lab >= 0, pair_of_root[roots[np.maximum(lab, 0)]], -1)
         rl = roots[np.maximum(lab, 0)]
         gm = cut[two] & (pair[f1] >= 0) & (pair[f1] == pair[f2]) & (rl[f1] != rl[f2])
-        glue, glue_pair = two[gm], pair[f1[gm]]
+        glue, glue_pair = _longest_runs(V, topo.E, two[gm], pair[f1[gm]])
         trial = cut.copy()
         trial[glue] = False
         faces = np.flatnonzero(pair >= 0)
@@ -863,7 +877,8 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
                 ra, rb = picked[j]
                 wq = float(wu[group[q][0]].sum())
                 dq = float((du * wu)[group[q][0]].sum() / max(wq, 1e-300))
-                if dq > max(opt.target_distortion, (1 + opt.final_merge_slack) * (dw0[ra] + dw0[rb]) / max(ww[ra] + ww[rb], 1e-300)):
+                if P - merges <= stop_at or dq > max(opt.target_distortion,
+                                                         (1 + slack) * (dw0[ra] + dw0[rb]) / max(ww[ra] + ww[rb], 1e-300)):
                     continue
                 x = group[q]
                 piece_of[ra] = (faces[x[0]], *x[1:])
@@ -875,6 +890,30 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
                 merges += 1
     return topo.E[cut], merges, FlatIslands(list(piece_of.values()), None, None, None, None, None, None, None, None,
                                             checked=True)
+
+
+def _longest_runs(V, E, edges, group):
+    """Of the ``edges`` (k,) (ids into E) shared by each group's two islands, the longest run
+    of edges joined end to end: (edge ids, their groups). Two islands meeting along two
+    separate runs glued along both would enclose a hole (a ring around a cube from two
+    bands of faces); glued along one, a disk stays a disk."""
+    if len(edges) == 0:
+        return edges, group
+    n = len(V)
+    # nodes: (group, vertex), so that runs of different groups meeting at a vertex stay apart
+    ends = group[:, None] * n + E[edges]
+    nodes, idx = np.unique(ends.reshape(-1), return_inverse=True)
+    idx = idx.reshape(-1, 2)
+    _, run_of_node = _components(len(nodes), idx[:, 0], idx[:, 1])
+    run = run_of_node[idx[:, 0]]
+    length = np.linalg.norm(V[E[edges, 0]] - V[E[edges, 1]], axis=1)
+    total = np.bincount(run, weights=length)
+    # per group, the run with the most length (ties: the lower run id)
+    run_group = (np.bincount(run, weights=group) / np.bincount(run)).round().astype(np.int64)
+    o = np.lexsort((np.arange(len(total)), -total, run_group))
+    best = o[np.concatenate([[True], run_group[o][1:] != run_group[o][:-1]])]
+    keep = np.isin(run, best)
+    return edges[keep], group[keep]
 
 
 def _layout_distortion(geo, corner_uv, lab, n):

@@ -114,21 +114,37 @@ def predict_uv(mesh, options: PredictOptions | None = None):
 
 def _merge_final(mesh, uv, rep, islands, opt: PredictOptions):
     """unwrap's islands glued back where the union lies flat (:func:`merge_islands`), and the
-    layout packed again: (uv, report, seam edges, merges)."""
+    layout packed again: (uv, report, seam edges, merges). With ``max_islands``, merging goes
+    on with ever more slack until there are no more islands than that, or nothing more glues."""
+    g = opt.geometric
     t = time.perf_counter()
-    edges, merges, reuse = merge_islands(mesh.V, mesh.F, uv, islands, opt.geometric, opt.unwrap)
+    slacks = [g.final_merge_slack]
+    if g.max_islands is not None:
+        slacks += [2.0 * (1 + g.final_merge_slack) - 1, 5.0 * (1 + g.final_merge_slack) - 1, float("inf")]
+    total, first, repack = 0, rep, 0.0
+    for k, slack in enumerate(slacks):
+        if k and len(islands.pieces) <= g.max_islands:
+            break
+        edges, merges, reuse = merge_islands(mesh.V, mesh.F, uv, islands, g, opt.unwrap, slack=slack,
+                                             stop_at=g.max_islands if k else 0)
+        if merges == 0:
+            continue
+        total += merges
+        uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=reuse, return_islands=True)
+        repack += rep.seconds.get("total", 0.0)
+        edges = np.concatenate([edges, extra]) if len(extra) else edges
     seconds = time.perf_counter() - t
-    if merges == 0:
+    if g.max_islands is not None and len(islands.pieces) > g.max_islands:
+        rep.notes.append(f"{len(islands.pieces)} islands: no more neighbours glue flat, above max_islands {g.max_islands}")
+    if total == 0:
         rep.seconds["merge"] = seconds
         return uv, rep, edges, 0
-    uv, rep2, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=reuse)
     # the report of the whole job: the first unwrap's repairs, then the merges
-    rep2.split_islands += rep.split_islands
-    rep2.flip_fallbacks += rep.flip_fallbacks
-    rep2.seconds = {**{k: v for k, v in rep.seconds.items() if k != "total"}, "merge": seconds,
-                    "repack": rep2.seconds.get("total", 0.0), "total": rep.seconds.get("total", 0.0) + seconds
-                    + rep2.seconds.get("total", 0.0)}
-    return uv, rep2, np.concatenate([edges, extra]) if len(extra) else edges, merges
+    rep.split_islands += first.split_islands
+    rep.flip_fallbacks += first.flip_fallbacks
+    rep.seconds = {**{k: v for k, v in first.seconds.items() if k != "total"}, "merge": seconds - repack,
+                   "repack": repack, "total": first.seconds.get("total", 0.0) + seconds}
+    return uv, rep, edges, total
 
 
 def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
@@ -143,8 +159,12 @@ def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
             edges, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
         else:
             flat = None
-        uv, rep, extra = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt))
-        layouts.append((uv, np.concatenate([edges, extra]) if len(extra) else edges, rep.as_dict()))
+        uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
+                                         return_islands=True)
+        edges = np.concatenate([edges, extra]) if len(extra) else edges
+        if refine and opt.geometric.final_merge:  # refined as the geometric candidate is
+            uv, rep, edges, _ = _merge_final(mesh, uv, rep, islands, opt)
+        layouts.append((uv, edges, rep.as_dict()))
         names.append(name)
 
     if opt.checkpoint:

@@ -415,3 +415,35 @@ def test_halves_that_would_close_up_are_not_glued(shapes):
     assert rep.islands == 2
     _, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
     assert merges == 0 and len(reuse.pieces) == 2
+
+
+def test_max_islands_keeps_gluing_past_the_slack(shapes):
+    """The cube's six faces: with the default slack the glued strips stay undistorted (3 or
+    more islands); asked for at most 2, merging goes on past the slack and gets there (every
+    union lies flat without a fold, at the price of distortion)."""
+    from seamcrafter.predict import _merge_final
+    from seamcrafter.unwrap import unwrap
+
+    V, F, names = shapes.cube()
+    seams = uv_seam_edges(F, shapes.cube_six_layout(V, F, names))
+    counts = {}
+    for cap in (None, 2):
+        opt = PredictOptions(geometric=GeometricOptions(max_islands=cap))
+        uv, rep, _, islands = unwrap(V, F, seams, opt.unwrap, return_islands=True)
+        uv, rep, edges, merges = _merge_final(Mesh(V, F), uv, rep, islands, opt)
+        s = evaluate(V, F, uv).scores
+        assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
+        assert s.islands == rep.islands == 6 - merges
+        counts[cap] = (s.islands, s.distortion)
+    assert counts[None][0] >= 3 and counts[None][1] < 1e-9
+    assert counts[2][0] <= 2
+
+
+def test_predict_merge_options(cli, cube_obj, tmp_path):
+    ok = cli("predict", cube_obj, "-o", tmp_path / "a", "--no-merge", "--no-preview", "--json")
+    assert ok.exit_code == 0, ok.output
+    capped = cli("predict", cube_obj, "-o", tmp_path / "b", "--max-islands", "1", "--no-preview", "--json")
+    assert capped.exit_code == 0, capped.output
+    assert json.loads(capped.output.strip().splitlines()[-1])["islands"] == 1
+    bad = cli("predict", cube_obj, "-o", tmp_path / "c", "--max-islands", "0")
+    assert bad.exit_code == 2 and "max-islands" in bad.output
