@@ -59,6 +59,9 @@ class GeometricOptions:
     final_merge: bool = True
     final_merge_work: float = 2.0
     final_merge_slack: float = 0.25
+    # rounds of merging at most: the last ones try a pair or two each (measured on zenith: 29
+    # rounds for 39 merges, 37 of them in the first 10)
+    final_merge_rounds: int = 10
     # at most this many islands, if it can be done: merging goes on past the slack (x2, x5, then
     # any union that lies flat, one piece with no flip and no overlap) until there are no more
     max_islands: int | None = None
@@ -819,7 +822,9 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     # would cost many solves, and measured on five corpus meshes they add one merge in 130)
     trial_opt = replace(uopt, fallbacks=False)
     slack = opt.final_merge_slack if slack is None else slack
-    while left > 0 and P - merges > stop_at:
+    for _round in range(opt.final_merge_rounds):
+        if left <= 0 or P - merges <= stop_at:
+            break
         picked, used = [], set()
         for k in ranked:
             ra, rb = root(int(keys[k] // (P + 1))), root(int(keys[k] % (P + 1)))
