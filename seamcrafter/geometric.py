@@ -763,10 +763,10 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     ``unwrap`` splits islands that fold or overlap in two, and again, until each lies flat; the
     search cut islands under an ARAP proxy of the final map. Many neighbours made so can be
     glued back once each lies flat on its own (a split's two halves rarely, a half and its
-    other neighbour often). Pairs are tried longest shared seam first, a round of disjoint
-    pairs at a time (one flattening for all of a round's unions); a pair is tried again when
-    either side has grown since. Measured on the corpus (against no merging): islands -22%,
-    distortion +13% at the median.
+    other neighbour often). Pairs are tried smallest union first (longest shared seam among
+    equals), a round of disjoint pairs at a time (one flattening for all of a round's unions); a pair is tried again when
+    either side has grown since. Measured on the corpus against no merging, mesh by mesh:
+    islands x0.71, distortion x1.07 (medians).
 
     uv (m, 3, 2): unwrap's layout; islands: its final islands (``unwrap(...,
     return_islands=True)``); uopt: the options it ran with; work: faces flattened at most
@@ -803,7 +803,12 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     e = two[cand]
     length = np.linalg.norm(V[topo.E[e, 0]] - V[topo.E[e, 1]], axis=1)
     keys, inv = np.unique(a * (P + 1) + b, return_inverse=True)
-    ranked = np.argsort(-np.bincount(inv, weights=length), kind="stable")
+    shared = np.bincount(inv, weights=length)
+    # smallest unions first (each merge is one island fewer whatever its size, and a small
+    # union flattens cheaply: on the tea set, 71 islands for half a flattening of the mesh
+    # where longest-seam-first left 92), the longest shared seam first among equals
+    sizes = np.array([len(x[0]) for x in pieces])
+    ranked = np.lexsort((-shared, sizes[keys // (P + 1)] + sizes[keys % (P + 1)]))
     # a pair is tried again once either side has grown by another merge
     tried = {}  # key -> the (root, root) union last tried for it
     parent = np.arange(P)
