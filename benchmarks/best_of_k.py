@@ -110,18 +110,16 @@ def main():
 def _control(mesh, info, opt):
     """Per model sample: random seams of about its size (seamcrafter.geometric.random_seams),
     refined and scored like a model candidate."""
-    from seamcrafter.geometric import geometric_seams, random_seams
+    from seamcrafter.geometric import random_seams
     from seamcrafter.metrics import evaluate
-    from seamcrafter.predict import _reusable_flat
-    from seamcrafter.unwrap import unwrap
+    from seamcrafter.predict import candidate_layout
 
     base = info["candidates"][0]
     out = []
     for j, c in enumerate(x for x in info["candidates"] if x["candidate"].startswith("model:")):
         edges = random_seams(mesh.V, mesh.F, max(1, c["seam_edges"]), seed=10_000 + opt.seed * 100 + j,
                              options=opt.geometric)
-        seams, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
-        uv, _, _ = unwrap(mesh.V, mesh.F, seams, opt.unwrap, reuse=_reusable_flat(flat, opt))
+        uv, _, _ = candidate_layout(mesh, edges, opt, refine=True)  # exactly as a model sample is
         s = evaluate(mesh.V, mesh.F, uv).scores
         # predict.choose_candidate's rule: fewer islands, lower distortion, no flip, no overlap
         win = (s.flipped_fraction == 0 and s.overlap_fraction == 0 and s.islands < base["islands"]

@@ -147,6 +147,22 @@ def _merge_final(mesh, uv, rep, islands, opt: PredictOptions):
     return uv, rep, edges, total
 
 
+def candidate_layout(mesh, edges, opt: PredictOptions, refine: bool = True):
+    """A candidate's seams (k, 2) unwrapped: (uv (m, 3, 2), seam edges, UnwrapReport). With
+    ``refine``, the seams first go through the geometric search (``initial_seams``) and the
+    layout through the final merge, as the geometric candidate's do; without, they are
+    unwrapped as given."""
+    flat = None
+    if refine:
+        edges, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
+    uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
+                                     return_islands=True)
+    edges = np.concatenate([edges, extra]) if len(extra) else edges
+    if refine and opt.geometric.final_merge:
+        uv, rep, edges, _ = _merge_final(mesh, uv, rep, islands, opt)
+    return uv, edges, rep
+
+
 def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
     """Add the model's k candidates (raw and refined) and the random restarts to the geometric
     one, score all, keep the best."""
@@ -155,15 +171,7 @@ def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
     names = ["geometric"]
 
     def add(name, edges, refine):
-        if refine:
-            edges, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
-        else:
-            flat = None
-        uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
-                                         return_islands=True)
-        edges = np.concatenate([edges, extra]) if len(extra) else edges
-        if refine and opt.geometric.final_merge:  # refined as the geometric candidate is
-            uv, rep, edges, _ = _merge_final(mesh, uv, rep, islands, opt)
+        uv, edges, rep = candidate_layout(mesh, edges, opt, refine)
         layouts.append((uv, edges, rep.as_dict()))
         names.append(name)
 
