@@ -414,3 +414,27 @@ def test_a_boundary_fan_wound_past_2pi_is_slit_in_the_middle():
     joined[:] = True
     assert _slit_wound_fans((piece[0], F, uv2, False, 0, 0), links, joined, np.zeros(len(F), dtype=bool), corner_link) == 0
     assert joined.all() and edge_lookup(topo.E, len(V))(np.array([[0, 5]]))[0] >= 0
+
+
+def test_a_piece_that_came_apart_becomes_two_keeping_its_layout(shapes):
+    """A cut through a strip of faces (as a cut along a non-manifold edge does to the other
+    sheets on it) leaves one piece in two parts: each becomes a piece, with the same UVs."""
+    from seamcrafter.unwrap import _connected_parts, _split_disconnected, flatten_islands
+
+    V, F = shapes.grid(6, 1)  # one row of 12 triangles
+    st = flatten_islands(V, F, np.zeros((0, 2), dtype=np.int64), UnwrapOptions(method="lscm"))
+    assert len(st.pieces) == 1
+    before = st.corner_uv(len(F))
+    joined = st.joined.copy()
+    topo = edge_topology(F)
+    middle = np.flatnonzero((V[topo.E, 0] == 3).all(axis=1))  # the edge x = 3 across the strip
+    assert len(middle) == 1
+    joined[middle] = False
+    parts = _connected_parts(st.pieces[0][0], st.links, joined, len(F))
+    assert sorted(len(p) for p in parts) == [6, 6]
+    split = _split_disconnected(st.pieces, st.links, joined, st.degenerate, len(F))
+    assert len(split) == 2
+    for faces, Fl, uv_l, *_ in split:
+        assert np.array_equal(uv_l[Fl], before[faces])
+    # nothing to split: the pieces come back as they were
+    assert _split_disconnected(st.pieces, st.links, st.joined, st.degenerate, len(F))[0] is st.pieces[0]
