@@ -764,8 +764,9 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     search cut islands under an ARAP proxy of the final map. Many neighbours made so can be
     glued back once each lies flat on its own (a split's two halves rarely, a half and its
     other neighbour often). Pairs are tried smallest union first (longest shared seam among
-    equals), a round of disjoint pairs at a time (one flattening for all of a round's unions); a pair is tried again when
-    either side has grown since. Measured on the corpus against no merging, mesh by mesh:
+    equals), a round of disjoint pairs at a time (one flattening for all of a round's unions),
+    glued along the longest run of seam they share; a pair is tried again when either side has
+    grown since. Measured on the corpus against no merging, mesh by mesh:
     islands x0.71, distortion x1.07 (medians).
 
     uv (m, 3, 2): unwrap's layout; islands: its final islands (``unwrap(...,
@@ -789,9 +790,9 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
         lab[x[0]] = i
     geo = face_geometry(V, F)
     d, w = _layout_distortion(geo, islands.corner_uv(m), lab, P)
-    dw = np.bincount(lab[lab >= 0], weights=(d * w)[lab >= 0], minlength=P)
+    # per island: distortion x area in unwrap's layout (what a union is held to) and area
+    dw0 = np.bincount(lab[lab >= 0], weights=(d * w)[lab >= 0], minlength=P)
     ww = np.bincount(lab[lab >= 0], weights=w[lab >= 0], minlength=P)
-    dw0 = dw.copy()
     two, c1, c2 = topo.manifold_pairs()
     f1, f2 = c1 // 3, c2 // 3
     i1, i2 = lab[f1], lab[f2]
@@ -846,7 +847,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
                 break
         if not picked:
             break
-        # every union of the round in one sub-mesh, glued along all of its shared seams
+        # every union of the round in one sub-mesh, each glued along its longest shared run
         roots = np.array([root(i) for i in range(P)])
         pair_of_root = np.full(P, -1, dtype=np.int64)
         for j, (ra, rb) in enumerate(picked):
@@ -894,7 +895,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
                 piece_of[ra] = (faces[x[0]], *x[1:])
                 del piece_of[rb]
                 parent[rb] = ra
-                dw[ra], ww[ra] = dq * wq, wq
+                ww[ra] = wq
                 dw0[ra] += dw0[rb]
                 cut[glue[glue_pair == j]] = False
                 merges += 1
