@@ -101,6 +101,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                        f"{r['seam_edges']} seam edges ({r['seconds']['all']:.2f} s)")
             if "winner" in r:
                 click.echo(f"  kept {r['winner']}: {r['why']}")
+            for note in r.get("notes", []):
+                click.echo(f"  note: {note}")
 
     if len(paths) > 1 and not as_json:
         from rich.console import Console

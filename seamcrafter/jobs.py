@@ -172,6 +172,7 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
         "seam_edges": int(len(info["seam_edges"])),
         "generator": {k: v for k, v in gen.items() if k != "seconds"},
         "split_islands": info["unwrap"]["split_islands"],
+        "notes": list(info["unwrap"].get("notes", [])),
         "seconds": {**{k: round(v, 4) for k, v in info["seconds"].items()}, "all": round(time.perf_counter() - t0, 4)},
         **({k: info[k] for k in ("candidates", "winner", "why")} if "winner" in info else {}),
     }

@@ -447,3 +447,15 @@ def test_predict_merge_options(cli, cube_obj, tmp_path):
     assert json.loads(capped.output.strip().splitlines()[-1])["islands"] == 1
     bad = cli("predict", cube_obj, "-o", tmp_path / "c", "--max-islands", "0")
     assert bad.exit_code == 2 and "max-islands" in bad.output
+
+
+def test_a_max_islands_that_cannot_be_met_is_said(cli, shapes, tmp_path):
+    """Two separate cubes can't be one island: asked for 1, predict gives 2 and says why."""
+    V, F, _ = shapes.cube()
+    path = shapes.write_obj(tmp_path / "two_cubes.obj", np.concatenate([V, V + 3.0]), np.concatenate([F, F + len(V)]))
+    line = cli("predict", path, "-o", tmp_path / "out", "--max-islands", "1", "--no-preview")
+    assert line.exit_code == 0, line.output
+    assert "2 islands" in line.output and "note: 2 islands: no more neighbours glue flat" in line.output
+    rec = cli("predict", path, "-o", tmp_path / "out2", "--max-islands", "1", "--no-preview", "--json")
+    r = json.loads(rec.output.strip().splitlines()[-1])
+    assert r["islands"] == 2 and any("max_islands 1" in n for n in r["notes"])
