@@ -920,7 +920,8 @@ def _longest_runs(V, E, edges, group):
     length = np.linalg.norm(V[E[edges, 0]] - V[E[edges, 1]], axis=1)
     total = np.bincount(run, weights=length)
     # per group, the run with the most length (ties: the lower run id)
-    run_group = (np.bincount(run, weights=group) / np.bincount(run)).round().astype(np.int64)
+    run_group = np.empty(len(total), dtype=np.int64)
+    run_group[run] = group  # a run's edges all belong to one group (nodes carry it)
     o = np.lexsort((np.arange(len(total)), -total, run_group))
     best = o[np.concatenate([[True], run_group[o][1:] != run_group[o][:-1]])]
     keep = np.isin(run, best)

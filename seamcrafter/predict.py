@@ -94,11 +94,9 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     t = time.perf_counter()
     edges, gen, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True)
     t_gen = time.perf_counter() - t
-    uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
-                                     return_islands=True)
-    all_edges = np.concatenate([edges, extra]) if len(extra) else edges
+    uv, rep, all_edges, merges = _unwrap_merged(mesh, edges, flat, opt)
     if opt.geometric.final_merge:
-        uv, rep, all_edges, gen["final_merges"] = _merge_final(mesh, uv, rep, islands, opt)
+        gen["final_merges"] = merges
     info = {
         "method": "geometric",
         "seam_edges": all_edges,
@@ -155,12 +153,19 @@ def candidate_layout(mesh, edges, opt: PredictOptions, refine: bool = True):
     flat = None
     if refine:
         edges, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
+    uv, rep, edges, _ = _unwrap_merged(mesh, edges, flat, opt, merge=refine)
+    return uv, edges, rep
+
+
+def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True):
+    """Seams unwrapped (reusing the generator's flattening ``flat`` where it fits), then, with
+    ``merge`` and ``final_merge``, the islands glued back: (uv, report, seam edges, merges)."""
     uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
                                      return_islands=True)
     edges = np.concatenate([edges, extra]) if len(extra) else edges
-    if refine and opt.geometric.final_merge:
-        uv, rep, edges, _ = _merge_final(mesh, uv, rep, islands, opt)
-    return uv, edges, rep
+    if merge and opt.geometric.final_merge:
+        return _merge_final(mesh, uv, rep, islands, opt)
+    return uv, rep, edges, 0
 
 
 def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):

@@ -227,7 +227,8 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     # flattened again. Self-overlap is a property of an island alone, so each round checks only
     # the pieces made in the round before, packed on their own.
     t = time.perf_counter()
-    unchecked = [i for i in range(len(flat)) if i not in set(st.verified)]
+    verified = set(st.verified)
+    unchecked = [i for i in range(len(flat)) if i not in verified]
     centroids = V[F].mean(axis=1)
     t_pack = 0.0
     final_attempts = 6
@@ -1058,12 +1059,8 @@ def _isolate_faces(faces, offenders, links, joined, m):
     off[offenders] = True
     f1, f2 = links.a // 3, links.b // 3
     inside = joined[links.edge] & (local[f1] >= 0) & (local[f2] >= 0)
-    cut = inside & (off[f1] | off[f2])
-    joined[links.edge[cut]] = False
-    keep = inside & ~cut
-    k, lab = _components(len(faces), local[f1[keep]], local[f2[keep]])
-    order = np.argsort(lab, kind="stable")
-    return [faces[p] for p in np.split(order, np.cumsum(np.bincount(lab, minlength=k))[:-1])]
+    joined[links.edge[inside & (off[f1] | off[f2])]] = False
+    return _connected_parts(faces, links, joined, m)
 
 
 SPLIT_MIN_SHARE = 0.25
