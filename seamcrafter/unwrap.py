@@ -304,11 +304,12 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
     corner_link = np.full(3 * m, -1, dtype=np.int64)
     corner_link[links.a] = np.arange(len(links.a))
     corner_link[links.b] = np.arange(len(links.b))
+    index = _LinkIndex(links, m)
     for i, (fa, fb, offenders) in bad.items():
         level = flat[i][5]
         n_before = len(new_parts)
         if isolate:
-            new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
+            new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m, index))
             rep.split_islands += 1
         elif not force_split and flat[i][4] == 0 and level == 0 and opt.method == "arap":
             # overlaps itself: try a conformal map first (Tutte's would not overlap but
@@ -320,15 +321,16 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             # open, and the island stays whole (flattened again next round, and checked)
             new_parts.append(flat[i][0])
         elif round_no < opt.voronoi_split_rounds + 1 or force_split:
-            new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None))
+            new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None,
+                                          index=index))
             rep.split_islands += 1
         else:  # splitting in two didn't settle it: cut the offending faces loose
-            new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m))
+            new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m, index))
             rep.split_islands += 1
         hopeless += [bool(flat[i][3] and flat[i][4] > 0)] * (len(new_parts) - n_before)
     # a split side (a level set) can come in several blobs, slits can cut a strip through, and
     # a cut along a non-manifold edge cuts every sheet on it: each connected part is a piece
-    parts = [_connected_parts(part, links, joined, m) for part in new_parts]
+    parts = _connected_parts_many(new_parts, links, joined, m, index)
     new_parts = [p for ps in parts for p in ps]
     hopeless = [h for ps, h in zip(parts, hopeless) for _ in ps]
     _, wedge_of_corner = cut_wedges(F, links, joined)
@@ -1037,30 +1039,75 @@ def _split_disconnected(flat, links, joined, degenerate, m):
     return out
 
 
-def _connected_parts(faces, links, joined, m):
+class _LinkIndex:
+    """The links of each face (as the first face of the link), so that a piece's own links are
+    found in time proportional to the piece, not to the mesh: the repair cuts hundreds of
+    small pieces per round on a mesh of many parts."""
+
+    def __init__(self, links, m):
+        self.f1, self.f2 = links.a // 3, links.b // 3
+        self.edge = links.edge
+        self.order = np.argsort(self.f1, kind="stable")
+        self.start = np.concatenate([[0], np.cumsum(np.bincount(self.f1, minlength=m))])
+        self.local = np.full(m, -1, dtype=np.int64)  # scratch, -1 outside the piece being read
+
+    def inside(self, faces, joined):
+        """Link ids (sorted) joining two faces of ``faces`` through a joined edge, and both
+        faces' positions in ``faces``."""
+        lo, hi = self.start[faces], self.start[faces + 1]
+        count = hi - lo
+        total = int(count.sum())
+        offset = np.repeat(lo - np.cumsum(count) + count, count)
+        ids = np.sort(self.order[offset + np.arange(total)])
+        self.local[faces] = np.arange(len(faces))
+        a, b = self.local[self.f1[ids]], self.local[self.f2[ids]]
+        self.local[faces] = -1
+        keep = (b >= 0) & joined[self.edge[ids]]
+        return ids[keep], a[keep], b[keep]
+
+
+def _connected_parts(faces, links, joined, m, index: _LinkIndex | None = None):
     """The connected parts (face sets) of the piece ``faces``, through its joined links."""
-    local = np.full(m, -1, dtype=np.int64)
-    local[faces] = np.arange(len(faces))
-    f1, f2 = links.a // 3, links.b // 3
-    keep = joined[links.edge] & (local[f1] >= 0) & (local[f2] >= 0)
-    k, lab = _components(len(faces), local[f1[keep]], local[f2[keep]])
-    if k == 1:
-        return [faces]
+    return _connected_parts_many([faces], links, joined, m, index)[0]
+
+
+def _connected_parts_many(pieces, links, joined, m, index: _LinkIndex | None = None):
+    """``_connected_parts`` of each of the disjoint ``pieces``, all in one pass: a list of each
+    piece's parts, ordered by their first face in the piece, faces in piece order."""
+    if any(len(p) == 0 for p in pieces):
+        full = [i for i, p in enumerate(pieces) if len(p)]
+        parts = dict(zip(full, _connected_parts_many([pieces[i] for i in full], links, joined, m, index)))
+        return [parts.get(i, []) for i in range(len(pieces))]
+    if not pieces:
+        return []
+    index = index or _LinkIndex(links, m)
+    faces = np.concatenate(pieces)
+    _, a, b = index.inside(faces, joined)
+    sizes = np.array([len(p) for p in pieces])
+    piece = np.repeat(np.arange(len(pieces)), sizes)
+    same = piece[a] == piece[b]  # the pieces are disjoint: a link between two is not theirs
+    k, lab = _components(len(faces), a[same], b[same])
+    # labels follow the first node of each component, and pieces are contiguous: each piece's
+    # parts get consecutive labels, in order of their first face
     order = np.argsort(lab, kind="stable")
-    return [faces[p] for p in np.split(order, np.cumsum(np.bincount(lab, minlength=k))[:-1])]
+    parts = [faces[p] for p in np.split(order, np.cumsum(np.bincount(lab, minlength=k))[:-1])]
+    first_label = np.minimum.reduceat(lab, np.cumsum(sizes) - sizes)
+    n_parts = np.diff(np.append(first_label, k))
+    out, at = [], 0
+    for p, n in zip(pieces, n_parts.tolist()):
+        out.append([p] if n == 1 else parts[at:at + n])
+        at += n
+    return out
 
 
-def _isolate_faces(faces, offenders, links, joined, m):
+def _isolate_faces(faces, offenders, links, joined, m, index: _LinkIndex | None = None):
     """Cut every joined edge of the ``offenders`` faces within the piece ``faces``; return the
     piece's connected parts (each offender becomes an island of its own)."""
-    local = np.full(m, -1, dtype=np.int64)
-    local[faces] = np.arange(len(faces))
-    off = np.zeros(m, dtype=bool)
-    off[offenders] = True
-    f1, f2 = links.a // 3, links.b // 3
-    inside = joined[links.edge] & (local[f1] >= 0) & (local[f2] >= 0)
-    joined[links.edge[inside & (off[f1] | off[f2])]] = False
-    return _connected_parts(faces, links, joined, m)
+    index = index or _LinkIndex(links, m)
+    ids, a, b = index.inside(faces, joined)
+    off = np.isin(faces, offenders)
+    joined[links.edge[ids[off[a] | off[b]]]] = False
+    return _connected_parts(faces, links, joined, m, index)
 
 
 SPLIT_MIN_SHARE = 0.25
@@ -1108,7 +1155,8 @@ def _slit_wound_fans(piece, links, joined, degenerate, corner_link) -> int:
     return cut
 
 
-def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool = False):
+def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool = False,
+                 index: _LinkIndex | None = None):
     """Split an island in two between two seed faces, along the level set of (graph distance
     over face centroids to the first seed - to the second): 0, or with ``balance`` the level
     nearest 0 that gives each side at least a quarter of the faces. Cuts the edges between the
@@ -1118,12 +1166,14 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool =
     missing first seed the face farthest from an arbitrary one."""
     from scipy.sparse.csgraph import dijkstra as _dijkstra
 
-    m = len(F)
-    local = np.full(m, -1, dtype=np.int64)
-    local[faces] = np.arange(len(faces))
-    f1, f2 = links.a // 3, links.b // 3
-    sel = joined[links.edge] & (local[f1] >= 0) & (local[f2] >= 0)
-    a, b, e_ids = local[f1[sel]], local[f2[sel]], links.edge[sel]
+    index = index or _LinkIndex(links, len(F))
+    ids, a, b = index.inside(faces, joined)
+    e_ids = links.edge[ids]
+
+    def local(f):  # a global face id's position in the piece (-1: not in it)
+        at = np.flatnonzero(faces == f)
+        return int(at[0]) if len(at) else -1
+
     cen = V[F[faces]].mean(axis=1)
     w = np.linalg.norm(cen[a] - cen[b], axis=1) + 1e-12
     n = len(faces)
@@ -1132,12 +1182,12 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool =
         d0 = _dijkstra(G, indices=0)
         s0 = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
     else:
-        s0 = int(local[seeds[0]])
+        s0 = local(seeds[0])
     d1 = _dijkstra(G, indices=s0)
-    if seeds[1] is None or local[seeds[1]] == s0:
+    if seeds[1] is None or local(seeds[1]) == s0:
         s1 = int(np.argmax(np.where(np.isfinite(d1), d1, -1)))
     else:
-        s1 = int(local[seeds[1]])
+        s1 = local(seeds[1])
     if s1 == s0:
         s1 = (s0 + 1) % n
     d2 = _dijkstra(G, indices=s1)
@@ -1330,8 +1380,7 @@ def _flatten_with(name, Vs, Fs, opt, cache):
     elif name == "lscm+filled":
         # LSCM's free boundary folds most easily around holes: closed by fill faces (dropped
         # afterwards), they stay open and flat. Only worth a solve when there are holes.
-        filled = _filled(Vs, Fs)
-        cache["holes"] = filled is not None
+        filled = _filled_cached(Vs, Fs, cache)
         uvf = _lscm(*filled) if filled is not None else None
         uv = None if uvf is None else uvf[: len(Vs)]
     elif name == "arap":
@@ -1345,8 +1394,7 @@ def _flatten_with(name, Vs, Fs, opt, cache):
     elif name == "tutte":
         # Tutte's embedding is a bijection only for a disk: holes are closed first (a fan
         # around a new vertex each), and their fill faces dropped afterwards
-        filled = _filled(Vs, Fs)
-        cache["holes"] = filled is not None
+        filled = _filled_cached(Vs, Fs, cache)
         Vf, Ff = filled if filled is not None else (Vs, Fs)
         uvf = _tutte(Vf, Ff)
         cache["tutte_filled"] = (Vf, Ff, uvf)
@@ -1568,6 +1616,14 @@ def _untangle(uv, Vs, Fs, max_share: float, rings=(2, 6)):
                 out[verts] = out_r
                 return out
     return None
+
+
+def _filled_cached(Vs, Fs, cache):
+    """``_filled``, computed once per piece (LSCM's and Tutte's fallbacks both want it)."""
+    if "filled" not in cache:
+        cache["filled"] = _filled(Vs, Fs)
+        cache["holes"] = cache["filled"] is not None
+    return cache["filled"]
 
 
 def _filled(Vs, Fs):

@@ -438,3 +438,39 @@ def test_a_piece_that_came_apart_becomes_two_keeping_its_layout(shapes):
         assert np.array_equal(uv_l[Fl], before[faces])
     # nothing to split: the pieces come back as they were
     assert _split_disconnected(st.pieces, st.links, st.joined, st.degenerate, len(F))[0] is st.pieces[0]
+
+
+def test_connected_parts_of_many_pieces_match_a_plain_component_search(shapes):
+    from scipy.sparse.csgraph import connected_components
+    import scipy.sparse as sp
+
+    from seamcrafter.topology import face_links
+    from seamcrafter.unwrap import _connected_parts, _connected_parts_many, _LinkIndex
+
+    V, F = shapes.icosphere(3)
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    rng = np.random.default_rng(7)
+    for trial in range(5):
+        joined = rng.random(topo.n_edges) > 0.3  # cut 30% of the edges: many small parts
+        pieces = np.array_split(rng.permutation(len(F)), 6)  # disjoint, scattered pieces
+        got = _connected_parts_many(pieces, links, joined, len(F))
+        assert len(got) == len(pieces)
+        for faces, parts in zip(pieces, got):
+            # the plain way: the piece's own links, through joined edges, and their components
+            pos = {int(f): i for i, f in enumerate(faces)}
+            a, b = [], []
+            for k in range(len(links.a)):
+                fa, fb = int(links.a[k] // 3), int(links.b[k] // 3)
+                if fa in pos and fb in pos and joined[links.edge[k]]:
+                    a.append(pos[fa])
+                    b.append(pos[fb])
+            n, lab = connected_components(sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(faces),) * 2),
+                                          directed=False)
+            assert len(parts) == n
+            assert np.array_equal(np.concatenate(parts), faces[np.argsort(lab, kind="stable")])
+            for p in parts:  # each part is one component, its faces in piece order
+                assert len(np.unique(lab[[pos[int(f)] for f in p]])) == 1
+                assert np.all(np.diff([pos[int(f)] for f in p]) > 0)
+            assert [list(x) for x in _connected_parts(faces, links, joined, len(F), _LinkIndex(links, len(F)))] == \
+                [list(x) for x in parts]
