@@ -441,8 +441,8 @@ def test_a_piece_that_came_apart_becomes_two_keeping_its_layout(shapes):
 
 
 def test_connected_parts_of_many_pieces_match_a_plain_component_search(shapes):
-    from scipy.sparse.csgraph import connected_components
     import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
 
     from seamcrafter.topology import face_links
     from seamcrafter.unwrap import _connected_parts, _connected_parts_many, _LinkIndex
@@ -451,7 +451,7 @@ def test_connected_parts_of_many_pieces_match_a_plain_component_search(shapes):
     topo = edge_topology(F)
     links = face_links(V, F, topo)
     rng = np.random.default_rng(7)
-    for trial in range(5):
+    for _trial in range(5):
         joined = rng.random(topo.n_edges) > 0.3  # cut 30% of the edges: many small parts
         pieces = np.array_split(rng.permutation(len(F)), 6)  # disjoint, scattered pieces
         got = _connected_parts_many(pieces, links, joined, len(F))
