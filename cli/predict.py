@@ -32,7 +32,7 @@ from .common import EXIT_INPUT, fail, handle_errors
 @click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="lscm", show_default=True,
               help="Final map: lscm (conformal, lowest |s1^2-s2^2|) or arap (keeps areas closer).")
 @click.option("--checkpoint", type=click.Path(path_type=str), default=None,
-              help="A trained checkpoint (seamcraft pretrain/dpo): its model adds -k candidates; the best is kept.")
+              help="A trained checkpoint (seamcraft pretrain): its model adds -k candidates; the best is kept.")
 @click.option("-k", "k", default=5, show_default=True, type=click.IntRange(1, 64), help="Model candidates per mesh (with --checkpoint).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Sampling seed (with --checkpoint).")
 @click.option("--temperature", default=1.0, show_default=True, type=click.FloatRange(0.0, None), help="Sampling temperature (0: greedy).")

@@ -52,12 +52,18 @@ def edge_topology(F: np.ndarray) -> EdgeTopology:
     b = F[:, [1, 2, 0]].reshape(-1)
     n = int(F.max()) + 1 if m else 0
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    # one int64 key per undirected edge: much faster to sort than rows
-    keys, inverse = np.unique(lo * n + hi, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    # one int64 key per undirected edge: much faster to sort than rows. One stable sort gives
+    # the edges (its distinct keys), each corner's edge, and the corners in edge order
+    key = lo * n + hi
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    new = np.ones(len(key), dtype=bool)
+    new[1:] = sorted_key[1:] != sorted_key[:-1]
+    keys = sorted_key[new]
+    inverse = np.empty(len(key), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
     E = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
     EMAP = inverse.reshape(m, 3)
-    order = np.argsort(inverse, kind="stable")
     face_count = np.bincount(inverse, minlength=len(E))
     start = np.concatenate([[0], np.cumsum(face_count)])
     return EdgeTopology(E=E.astype(np.int64), EMAP=EMAP, face_count=face_count, order=order, start=start)
