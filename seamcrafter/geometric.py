@@ -25,6 +25,7 @@ from scipy.sparse.csgraph import dijkstra
 from .metrics import face_geometry, normalised_jacobians
 from .topology import (
     _components,
+    edge_lengths,
     edge_lookup,
     edge_topology,
     face_components,
@@ -191,6 +192,11 @@ def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
     import pymeshlab
     from scipy.spatial import cKDTree
 
+    # decimated at unit size: MeshLab's collapse has thresholds of its own in absolute units
+    # (measured: the same mesh at 16x its size decimated differently), and the same mesh in
+    # other units should get the same proxy
+    size = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    V = V / size if size > 0 else V
     try:
         ms = pymeshlab.MeshSet()
         ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F.astype(np.int32)))
@@ -445,8 +451,7 @@ class _Sub:
         """The sub-mesh's edges as a graph weighted by length (built once)."""
         if getattr(self, "_lengths", None) is None:
             E = self.topo.E
-            self._lengths = weighted_graph(len(self.V), E[:, 0], E[:, 1],
-                                           np.linalg.norm(self.V[E[:, 0]] - self.V[E[:, 1]], axis=1) + 1e-12)
+            self._lengths = weighted_graph(len(self.V), E[:, 0], E[:, 1], edge_lengths(self.V, E))
         return self._lengths
 
     def flatten(self, uopt):
@@ -546,7 +551,10 @@ def _relief_paths(sub, d, lab, want, taken):
     smax = np.zeros(J)
     np.maximum.at(smax, v_isl[cand], score[cand])
     folded = dmax[np.maximum(v_isl, 0)] >= FLIP_DISTORTION
-    score = np.where(folded, vmax + score / np.maximum(smax[np.maximum(v_isl, 0)], 1e-300), score)
+    # (vertices that are no candidate may exceed their island's smax, or sit on an island with
+    # none: their ratio is never read)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        score = np.where(folded, vmax + score / np.maximum(smax[np.maximum(v_isl, 0)], 1e-300), score)
     c = np.flatnonzero(cand)
     ci = v_isl[c]
     o = np.lexsort((c, -score[c], ci))

@@ -88,6 +88,14 @@ def edge_lookup(E: np.ndarray, n_vertices: int):
     return find
 
 
+def edge_lengths(V: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """(k,) length of each edge (k, 2), kept above zero for graph searches (a zero weight is no
+    edge to scipy's csgraph) by a margin relative to the mesh's own scale, so that the same mesh
+    in other units takes the same paths."""
+    length = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    return length + 1e-12 * (float(length.mean()) if len(length) else 0.0)
+
+
 def weighted_graph(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> sp.csr_matrix:
     """Symmetric sparse (n, n) graph with an edge of weight w[k] between i[k] and j[k]."""
     return sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)).tocsr()

@@ -33,6 +33,7 @@ from .raster import layout_transform
 from .topology import (
     _components,
     cut_wedges,
+    edge_lengths,
     edge_lookup,
     edge_topology,
     face_components,
@@ -451,7 +452,7 @@ def _sphere_cut(Vl, Fl):
     """A closed genus-0 island: cut the shortest path between two far-apart vertices."""
     t = edge_topology(Fl)
     E = t.E
-    w = np.linalg.norm(Vl[E[:, 0]] - Vl[E[:, 1]], axis=1) + 1e-12
+    w = edge_lengths(Vl, E)
     n = len(Vl)
     G = weighted_graph(n, E[:, 0], E[:, 1], w)
     d0 = dijkstra(G, indices=0)
@@ -645,7 +646,12 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
             sv = np.unique(Fs)
             Fs_l = np.searchsorted(sv, Fs)
             start = _area_matched_grouped(lscm_w[sv], Vw[sv], Fs_l, sp_face, w_piece[sv], P)
-            uv_a = _arap(Vw[sv], Fs_l, start, opt.arap_iterations)
+            # each piece at its own scale, as alone (its mean edge length)
+            t = edge_topology(Fs_l)
+            ell = np.linalg.norm(Vw[sv][t.E[:, 0]] - Vw[sv][t.E[:, 1]], axis=1)
+            e_piece = w_piece[sv][t.E[:, 0]]
+            mean_edge = np.bincount(e_piece, weights=ell, minlength=P) / np.maximum(np.bincount(e_piece, minlength=P), 1)
+            uv_a = _arap(Vw[sv], Fs_l, start, opt.arap_iterations, scale=mean_edge[w_piece[sv]])
             if uv_a is None:
                 ok[:] = False  # per piece, as before, finds which piece broke the solve
             else:
@@ -1175,7 +1181,8 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool =
         return int(at[0]) if len(at) else -1
 
     cen = V[F[faces]].mean(axis=1)
-    w = np.linalg.norm(cen[a] - cen[b], axis=1) + 1e-12
+    w = np.linalg.norm(cen[a] - cen[b], axis=1)
+    w = w + 1e-12 * (float(w.mean()) if len(w) else 0.0)  # no zero weights, whatever the units
     n = len(faces)
     G = weighted_graph(n, a, b, w)
     if seeds[0] is None:
@@ -1485,15 +1492,35 @@ def _lscm(Vs, Fs):
     return uv
 
 
-def _arap(Vs, Fs, uv0, iterations):
+# ARAP's working scale: each piece's mean edge length (a power of two keeps rescaling exact).
+# Measured on the corpus against the mean edge at 1 (dynamics at full weight): median
+# distortion 0.026 against 0.036, the same islands
+ARAP_EDGE = 2.0**-8
+
+
+def _arap(Vs, Fs, uv0, iterations, scale=None):
+    """``iterations`` of ARAP from uv0 (n, 2); None when the solve fails.
+
+    libigl's ARAP without pins needs its dynamics term (an inertia that keeps the global step
+    well posed), whose weight against the elastic energy grows with the square of the mesh's
+    units: in millimetres the iterations would barely move, in kilometres the term vanishes.
+    So each piece is solved at a scale where its mean edge is ``ARAP_EDGE``, small enough for
+    the inertia to be negligible, and scaled back: the same surface in other units gets the
+    same layout, scaled. scale (n,): each vertex's piece's mean edge length (default: one
+    piece, Fs's)."""
     import igl
 
+    if scale is None:
+        t = edge_topology(Fs)
+        ell = np.linalg.norm(Vs[t.E[:, 0]] - Vs[t.E[:, 1]], axis=1)
+        scale = np.full(len(Vs), float(ell.mean()) if len(ell) else 1.0)
+    scale = (np.where(scale > 0, scale, 1.0) / ARAP_EDGE)[:, None]
     try:
         data = igl.ARAPData()
         data.with_dynamics = True
         data.max_iter = int(iterations)
-        igl.arap_precomputation(Vs, Fs, 2, np.zeros(0, dtype=np.int32), data)
-        uv = np.asarray(igl.arap_solve(np.zeros((0, 2)), data, np.ascontiguousarray(uv0)))
+        igl.arap_precomputation(np.ascontiguousarray(Vs / scale), Fs, 2, np.zeros(0, dtype=np.int32), data)
+        uv = np.asarray(igl.arap_solve(np.zeros((0, 2)), data, np.ascontiguousarray(uv0 / scale))) * scale
     except Exception:
         return None
     if uv.shape != uv0.shape or not np.isfinite(uv).all():

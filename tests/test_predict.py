@@ -459,3 +459,28 @@ def test_a_max_islands_that_cannot_be_met_is_said(cli, shapes, tmp_path):
     rec = cli("predict", path, "-o", tmp_path / "out2", "--max-islands", "1", "--no-preview", "--json")
     r = json.loads(rec.output.strip().splitlines()[-1])
     assert r["islands"] == 2 and any("max_islands 1" in n for n in r["notes"])
+
+
+def test_the_same_mesh_in_other_units_gets_the_same_seams_and_layout(shapes):
+    # scaling by a power of two is exact in floating point, so any difference would come from
+    # a length compared with a constant somewhere (libigl's ARAP dynamics did: the icosphere
+    # got 1 to 3 islands depending on its units)
+    V, F = shapes.icosphere(3)
+    uv0, info0 = predict_uv(Mesh(V, F))
+    for k in (-12, 12):
+        uv, info = predict_uv(Mesh(V * 2.0**k, F))
+        assert np.array_equal(np.sort(info["seam_edges"], axis=0), np.sort(info0["seam_edges"], axis=0)), k
+        assert np.array_equal(uv, uv0), k  # packed into [0, 1]^2: the very same numbers
+
+
+def test_arap_unwrap_is_unit_free(shapes):
+    from seamcrafter.unwrap import UnwrapOptions, unwrap
+
+    V, F = shapes.icosphere(2)
+    keep = V[F].mean(axis=1)[:, 2] > -0.3  # a cap: open, curved, ARAP has work to do
+    F = F[keep]
+    opt = UnwrapOptions(method="arap")
+    uv0, rep0, _ = unwrap(V, F, np.zeros((0, 2), dtype=np.int64), opt)
+    for k in (-12, 12):
+        uv, rep, _ = unwrap(V * 2.0**k, F, np.zeros((0, 2), dtype=np.int64), opt)
+        assert np.array_equal(uv, uv0), k
