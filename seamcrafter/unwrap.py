@@ -1331,23 +1331,53 @@ def _fallback_bar(Vs, Fs, opt, cache, first) -> float:
     first_uv = cache.get(FLATTEN_LEVELS[first])
     if first_uv is None or not np.isfinite(first_uv).all():
         return opt.fallback_max_distortion
-    noise = min(opt.fallback_max_ratio * _distortion(first_uv, Vs, Fs, median=True), opt.fallback_noise_cap)
+    noise = _distortion(first_uv, Vs, Fs, median=True)
+    if _rough(Vs, Fs):
+        # on a rough surface the median at the piece's scale is no measure of the noise: a
+        # sphere with 2% noise opened by a short cut spans decades of scale, and its median
+        # face swung from 0.33 to 0.08 with the cut (one island, or 1,100). Each face at its
+        # own scale it stays at 1.0. (Not on smooth pieces: there a collapsed limb, not
+        # noise, is what makes faces anisotropic, and is split)
+        noise = max(noise, _distortion(first_uv, Vs, Fs, median=True, local=True))
+    noise = min(opt.fallback_max_ratio * noise, opt.fallback_noise_cap)
     return max(opt.fallback_max_distortion, noise)
 
 
-def _distortion(uv, Vs, Fs, median: bool = False) -> float:
+# a piece is rough (noise, a scan) when the median angle between neighbouring faces is over
+# this many degrees: 45 on a sphere with 2% radial noise, 34 with 1%; smooth bodies ~5-10
+ROUGH_DIHEDRAL_DEG = 30.0
+
+
+def _rough(Vs, Fs) -> bool:
+    """Whether the median angle between the normals of neighbouring faces of the piece Vs (n, 3),
+    Fs (f, 3) exceeds ROUGH_DIHEDRAL_DEG."""
+    t = edge_topology(Fs)
+    two, c1, c2 = t.manifold_pairs()
+    if len(two) == 0:
+        return False
+    n = np.cross(Vs[Fs[:, 1]] - Vs[Fs[:, 0]], Vs[Fs[:, 2]] - Vs[Fs[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    cos = np.clip((n[c1 // 3] * n[c2 // 3]).sum(axis=1), -1.0, 1.0)
+    return bool(np.median(cos) < np.cos(np.radians(ROUGH_DIHEDRAL_DEG)))
+
+
+def _distortion(uv, Vs, Fs, median: bool = False, local: bool = False) -> float:
     """The paper's area-weighted |s1^2 - s2^2| of one piece's layout (scaled to its 3D area);
     with ``median``, the area-weighted median face's instead of the mean: what most of the
-    surface has (noise spreads distortion everywhere; a collapse piles it on a few faces)."""
+    surface has (noise spreads distortion everywhere; a collapse piles it on a few faces);
+    with ``local``, each face at its own area scale (|s1^2 - s2^2| / (s1 s2) = |s1/s2 - s2/s1|):
+    its anisotropy alone, whatever the map does to areas elsewhere."""
     from .metrics import jacobians, singular_values
 
     geo = face_geometry(Vs, Fs)
     ok = ~geo.degenerate
     if not ok.any():
         return 0.0
-    with np.errstate(invalid="ignore", over="ignore"):
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         s1, s2, _ = singular_values(jacobians(geo, _area_matched(uv, Vs, Fs)[Fs]))
         d = np.abs(s1**2 - s2**2)
+        if local:
+            d = d / (s1 * s2)
     if median:
         d, w = np.nan_to_num(d[ok], nan=np.inf), geo.area[ok]
         o = np.argsort(d)

@@ -474,3 +474,39 @@ def test_connected_parts_of_many_pieces_match_a_plain_component_search(shapes):
                 assert np.all(np.diff([pos[int(f)] for f in p]) > 0)
             assert [list(x) for x in _connected_parts(faces, links, joined, len(F), _LinkIndex(links, len(F)))] == \
                 [list(x) for x in parts]
+
+
+def test_a_noisy_surface_is_rough_a_smooth_or_creased_one_is_not(shapes):
+    from seamcrafter.unwrap import _rough
+
+    V, F = shapes.icosphere(3)  # neighbouring faces ~5 degrees apart
+    assert not _rough(V, F)
+    noisy = V * (1 + 0.15 * np.random.default_rng(0).standard_normal((len(V), 1)))
+    assert _rough(noisy, F)
+    Vg, Fg = shapes.grid(6)
+    assert not _rough(Vg, Fg)  # flat: 0 degrees
+    # a sheet folded 90 degrees along every column line: a third of its edges bend, the
+    # median (a flat diagonal or a straight edge) doesn't
+    Vz = Vg.copy()
+    Vz[:, 2] = np.where(Vg[:, 0] % 2 == 1, 1.0, 0.0)
+    assert not _rough(Vz, Fg)
+
+
+def test_fallback_bar_on_a_rough_piece_reads_the_noise_at_each_faces_scale(shapes):
+    from seamcrafter.unwrap import FLATTEN_LEVELS, UnwrapOptions, _distortion, _fallback_bar, _lscm
+
+    V, F = shapes.icosphere(3)
+    keep = V[F].mean(axis=1)[:, 2] < 0.6  # a sphere with a small hole: its conformal map
+    F = np.unique(F[keep], return_inverse=True)[1].reshape(-1, 3)  # spans decades of scale
+    V = V[np.unique(shapes.icosphere(3)[1][keep])]
+    opt = UnwrapOptions(method="lscm")
+    for noise, rough in ((0.0, False), (0.15, True)):
+        Vn = V * (1 + noise * np.random.default_rng(1).standard_normal((len(V), 1)))
+        cache = {"lscm": _lscm(Vn, F)}
+        bar = _fallback_bar(Vn, F, opt, cache, FLATTEN_LEVELS.index("lscm"))
+        at_piece = _distortion(cache["lscm"], Vn, F, median=True)
+        at_face = _distortion(cache["lscm"], Vn, F, median=True, local=True)
+        expect = max(at_piece, at_face) if rough else at_piece
+        assert bar == pytest.approx(max(opt.fallback_max_distortion,
+                                        min(opt.fallback_max_ratio * expect, opt.fallback_noise_cap)))
+    assert at_face > at_piece  # the noisy one: its faces are anisotropic whatever their scale
