@@ -139,6 +139,13 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         return (edges, info, flat) if return_flat else (edges, info)
     if opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F):
         proxy = decimate_in_place(V, F, opt.proxy_faces)
+        if proxy is not None and len(proxy[1]) > 1.5 * opt.proxy_faces and len(proxy[1]) + opt.proxy_faces < len(F):
+            # the target was out of reach: many small parts that can't lose a face (the topology
+            # is kept) hold most of the budget, and the collapse took it all from the smooth
+            # large parts -- a dome of 500 faces left as 20 nearly flat ones, which the search
+            # never cuts (scene_179f5b: four such islands at 0.37-0.96). Again, with the
+            # budget those parts would have had: proxy_faces beyond what couldn't go
+            proxy = decimate_in_place(V, F, len(proxy[1]) + opt.proxy_faces) or proxy
         if proxy is not None:
             t0 = time.perf_counter()
             keep, Fp = proxy
