@@ -484,3 +484,25 @@ def test_arap_unwrap_is_unit_free(shapes):
     for k in (-12, 12):
         uv, rep, _ = unwrap(V * 2.0**k, F, np.zeros((0, 2), dtype=np.int64), opt)
         assert np.array_equal(uv, uv0), k
+
+
+def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes):
+    # 300 tetrahedra (4 faces each: closed, they can't lose a face with the topology kept) and
+    # a sphere of 1280 faces, searched on a proxy of 200 faces: the first decimation can only
+    # take faces from the sphere, and would leave it a handful; the second keeps it ~200
+    Vs, Fs = shapes.icosphere(3)
+    tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=np.float64) * 0.05
+    tF = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    Vs_all, Fs_all = [Vs], [Fs]
+    n = len(Vs)
+    for k in range(300):
+        Vs_all.append(tet + [3.0 + (k % 20) * 0.2, (k // 20) * 0.2, 0.0])
+        Fs_all.append(tF + n)
+        n += 4
+    V, F = np.concatenate(Vs_all), np.concatenate(Fs_all)
+    from seamcrafter.geometric import decimate_in_place
+
+    keep, Fp = decimate_in_place(V, F, 200)
+    assert len(Fp) <= 1200 + 20  # one pass: the tetrahedra whole, the sphere crushed
+    edges, info = geometric_seams(V, F, GeometricOptions(proxy_above=1000, proxy_faces=200))
+    assert 1200 + 150 <= info["proxy_faces"] <= 1200 + 250, info["proxy_faces"]
