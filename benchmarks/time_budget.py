@@ -15,14 +15,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 import traceback
 from pathlib import Path
 
 import numpy as np
 
-from seamcrafter.isolate import run_isolated
-from seamcrafter.mesh import load_mesh
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from robustness import run_xatlas  # noqa: E402
+
+from seamcrafter.isolate import run_isolated  # noqa: E402
+from seamcrafter.mesh import load_mesh  # noqa: E402
 
 STAGES = {  # (module, function) -> stage name
     ("geometric", "decimate_in_place"): "decimate",
@@ -68,7 +72,7 @@ def budget(path: str) -> dict:
         names = [f.name for f in traceback.extract_stack()]
         stage = next((s for s in LSCM_STAGES if s in names), "other")
         if "_search" in names:
-            stage = "proxy " + stage
+            stage = "search " + stage  # (on the proxy, for a big mesh)
         x = solves.setdefault(stage, [0, 0.0])
         x[0] += len(F)
         x[1] += time.perf_counter() - t
@@ -97,14 +101,8 @@ def budget(path: str) -> dict:
 
 
 def xatlas_seconds(path: str) -> float:
-    import xatlas
-
     mesh = load_mesh(path)
-    t = time.perf_counter()
-    atlas = xatlas.Atlas()
-    atlas.add_mesh(mesh.V.astype(np.float32), mesh.F.astype(np.uint32))
-    atlas.generate()
-    return time.perf_counter() - t
+    return run_xatlas(mesh.V, mesh.F)["seconds"]
 
 
 def main(argv=None):
