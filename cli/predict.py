@@ -7,9 +7,8 @@ from pathlib import Path
 
 import click
 
-from seamcrafter.errors import SeamcraftError
 from seamcrafter.geometric import GeometricOptions
-from seamcrafter.jobs import failed_record, find_meshes, predict_file
+from seamcrafter.jobs import find_meshes, predict_many
 from seamcrafter.predict import PredictOptions
 from seamcrafter.unwrap import UnwrapOptions
 
@@ -43,29 +42,41 @@ from .common import EXIT_INPUT, fail, handle_errors
               help="Also restart the search from this many random seams; one replaces the default only if it wins on both metrics.")
 @click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per mesh instead of a line.")
+@click.option("--workers", default=1, show_default=True, type=click.IntRange(1, 256),
+              help="Meshes predicted at once, each in its own process.")
+@click.option("--limit-s", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
+              help="Time limit per mesh (seconds; 0: none); past it the mesh counts as failed.")
+@click.option("--force", is_flag=True, help="Predict again meshes an earlier run into the same folder finished.")
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, merge, max_islands, flatten, checkpoint, k, seed,
-                temperature, top_p, refine, restarts, no_preview, as_json):
+                temperature, top_p, refine, restarts, no_preview, as_json, workers, limit_s, force):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 
     INPUTS are mesh files or folders (searched recursively). The seams come from the geometric
     generator: hard creases, then cuts where the flattening stretches, then islands glued back
     along creases where the union stays flat; after unwrapping, neighbouring islands are glued
-    back where the union lies flat (--no-merge: not; --max-islands N: more, until at most N). With --checkpoint, the model samples -k more
-    candidates, each also refined by the geometric search (relief cuts, islands glued back across
-    its seams, collapsed islands split; --no-refine skips that); every candidate is unwrapped and
-    scored alike, and a model candidate replaces the
-    geometric one only if it has both fewer islands and lower distortion (the smallest product
-    of the two ratios among several; docs/predict.md). --restarts N, with or without a model, adds
-    N searches started from random seams, chosen by the same rule. Each line says which won and why.
-    A mesh that fails is reported and the others go on; the exit code is 1 if any failed.
+    back where the union lies flat (--no-merge: not; --max-islands N: more, until at most N).
+
+    With --checkpoint, the model samples -k more candidates, each also refined by the geometric
+    search (relief cuts, islands glued back across its seams, collapsed islands split;
+    --no-refine skips that); every candidate is unwrapped and scored alike, and a model
+    candidate replaces the geometric one only if it has both fewer islands and lower distortion
+    (the smallest product of the two ratios among several; docs/predict.md). --restarts N, with
+    or without a model, adds N searches started from random seams, chosen by the same rule.
+    Each line says which won and why.
+
+    Each mesh runs in a process of its own (--workers at once): a mesh that fails -- a bad
+    file, a crash, a run past --limit-s -- is reported and the others go on; the exit code is 1
+    if any failed. A rerun into the same folder skips the meshes it finished before (same
+    file, same options, outputs still there); --force predicts them again.
 
     \b
     Examples:
       seamcraft predict chair.obj -o out/
       seamcraft predict meshes/ -o out/ --format glb --json > predictions.jsonl
       seamcraft predict chair.obj -o out/ --checkpoint runs/small -k 8
+      seamcraft predict library/ -o out/ --workers 4 --limit-s 300
     """
     paths = find_meshes(inputs)
     stems = [p.stem for p in paths]
@@ -82,28 +93,26 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         resolve_checkpoint(checkpoint)  # a folder without a checkpoint fails here, once, not per mesh
     failed = 0
 
-    def one(p):
+    def show(r):
         nonlocal failed
-        try:
-            r = predict_file(p, out_dir, fmt=fmt, preview=not no_preview, options=opts)
-        except SeamcraftError as err:
-            failed += 1
-            r = failed_record(p, err)
-            click.echo(f"error: {r['mesh']}: {r['error']}", err=True)
-            if as_json:
-                click.echo(json.dumps(r))
-            return
         if as_json:
             click.echo(json.dumps(r))
-        else:
-            d = "n/a" if r["distortion"] is None else f"{r['distortion']:.4f}"
-            click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}, "
-                       f"{r['seam_edges']} seam edges ({r['seconds']['all']:.2f} s)")
-            if "winner" in r:
-                click.echo(f"  kept {r['winner']}: {r['why']}")
-            for note in r.get("notes", []):
-                click.echo(f"  note: {note}")
+        if not r.get("ok", True):
+            failed += 1
+            click.echo(f"error: {r['mesh']}: {r['error']}", err=True)
+            return
+        if as_json:
+            return
+        d = "n/a" if r["distortion"] is None else f"{r['distortion']:.4f}"
+        again = " (done before: resumed)" if r.get("resumed") else ""
+        click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}, "
+                   f"{r['seam_edges']} seam edges ({r['seconds']['all']:.2f} s){again}")
+        if "winner" in r:
+            click.echo(f"  kept {r['winner']}: {r['why']}")
+        for note in r.get("notes", []):
+            click.echo(f"  note: {note}")
 
+    run = dict(fmt=fmt, preview=not no_preview, options=opts, workers=workers, limit_s=limit_s, resume=not force)
     if len(paths) > 1 and not as_json:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -111,12 +120,13 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         with Progress(TextColumn("predicting"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                       TextColumn("{task.description}"), console=Console(stderr=True), transient=True) as prog:
             task = prog.add_task("", total=len(paths))
-            for p in paths:
-                prog.update(task, description=p.name)
-                one(p)
-                prog.advance(task)
+
+            def step(r):
+                show(r)
+                prog.update(task, advance=1, description=Path(r["mesh"]).name)
+
+            predict_many(paths, out_dir, on_record=step, **run)
     else:
-        for p in paths:
-            one(p)
+        predict_many(paths, out_dir, on_record=show, **run)
     if failed:
         raise SystemExit(EXIT_INPUT)

@@ -54,7 +54,7 @@ import numpy as np
 
 from . import __version__
 from .errors import MeshError, OutputError, SeamcraftError
-from .io_util import atomic_open, atomic_write_all, ensure_writable, parquet_meta
+from .io_util import atomic_open, atomic_write_all, ensure_writable, file_sha256, parquet_meta
 from .isolate import run_isolated
 from .mesh import MESH_EXTENSIONS, weld
 from .tolerances import TOL
@@ -559,14 +559,6 @@ def find_inputs(inputs) -> list[InputEntry]:
 def shard_of(source: str, num_shards: int) -> int:
     """The shard an input belongs to: a hash of its path, so adding files moves no others."""
     return int.from_bytes(hashlib.sha256(source.encode("utf-8")).digest()[:8], "big") % num_shards
-
-
-def file_sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while block := fh.read(1 << 22):
-            h.update(block)
-    return h.hexdigest()
 
 
 @dataclass

@@ -148,3 +148,14 @@ def read_text(path, error, what: str, missing: str = "no such file") -> str:
         raise error(path, f"is a folder, not a {what}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise error(path, f"can't read ({getattr(exc, 'strerror', None) or exc})") from None
+
+
+def file_sha256(path) -> str:
+    """Hex SHA-256 of a file's bytes, read in 4 MiB blocks."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 22):
+            h.update(block)
+    return h.hexdigest()

@@ -6,6 +6,7 @@ Every output is checked for writability before the work starts and written atomi
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from pathlib import Path
@@ -13,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshError, SeamcraftError
-from .io_util import atomic_write_all, ensure_writable
+from .io_util import atomic_write_all, ensure_writable, file_sha256
 from .mesh import MESH_EXTENSIONS, Mesh, load_mesh, mesh_bytes
 from .metrics import evaluate
 from .seams import SeamSet, read_seams, seam_edges_for_mesh, seams_text
@@ -176,6 +177,154 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
         "seconds": {**{k: round(v, 4) for k, v in info["seconds"].items()}, "all": round(time.perf_counter() - t0, 4)},
         **({k: info[k] for k in ("candidates", "winner", "why")} if "winner" in info else {}),
     }
+
+
+# predict_many's record of finished meshes, one JSON line each, in the output folder: a rerun
+# skips a mesh whose file, options and outputs are unchanged
+PREDICT_MANIFEST = ".seamcraft-predict.jsonl"
+
+
+def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None) -> str:
+    """What a prediction depends on besides the mesh file: seamcraft's version, the output
+    format, the preview, every option, and the checkpoint file (size, mtime) if any."""
+    import hashlib
+    from dataclasses import asdict
+
+    from . import __version__
+    from .predict import PredictOptions
+
+    opt = options or PredictOptions()
+    d = {"version": __version__, "format": fmt, "preview": bool(preview), "options": asdict(opt)}
+    if opt.checkpoint:
+        from .train import resolve_checkpoint
+
+        ck = Path(resolve_checkpoint(opt.checkpoint))
+        st = ck.stat()
+        d["checkpoint_file"] = [str(ck.resolve()), st.st_size, st.st_mtime_ns]
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _predict_record(mesh_path, out_dir, fmt, preview, options) -> dict:
+    """predict_file's summary, or the failed record of a SeamcraftError (a bad mesh)."""
+    try:
+        rec = predict_file(mesh_path, out_dir, fmt=fmt, preview=preview, options=options)
+        rec["ok"] = True
+        return rec
+    except SeamcraftError as err:
+        return failed_record(mesh_path, err)
+
+
+def _read_manifest(path: Path) -> dict:
+    """{stem: entry} of a predict manifest (the last entry per stem; a torn last line, from a
+    run killed mid-write, is skipped)."""
+    done = {}
+    if not path.is_file():
+        return done
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        try:
+            e = json.loads(line)
+            done[e["stem"]] = e
+        except (ValueError, KeyError, TypeError):
+            continue
+    return done
+
+
+def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options=None, workers: int = 1,
+                 limit_s: float = 0.0, resume: bool = True, on_record=None) -> list[dict]:
+    """:func:`predict_file` for many meshes: records (in the order of ``paths``).
+
+    Each mesh runs in a process of its own (where the OS can fork), ``workers`` at once: a
+    crash of a native library (SIGSEGV) or, with ``limit_s`` > 0, a run past that many seconds
+    is that mesh's failure, and the others go on. A failed mesh's record has ``ok`` False and
+    ``error`` (one line). With ``resume``, a mesh finished before into the same ``out_dir``
+    with the same file bytes, options and outputs present is not run again: its earlier record
+    comes back with ``resumed`` True. ``on_record(record)`` is called as each mesh finishes
+    (resumed ones first), in the order they finish.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    from .isolate import run_isolated
+
+    paths = [Path(p) for p in paths]
+    out_dir = Path(out_dir)
+    manifest = out_dir / PREDICT_MANIFEST
+    if paths:
+        ensure_writable(manifest)
+    fingerprint = predict_fingerprint(fmt, preview, options)
+    done = _read_manifest(manifest) if resume else {}
+    records: list = [None] * len(paths)
+    keys: list = [None] * len(paths)
+
+    def finish(i, rec):
+        records[i] = rec
+        if rec.get("ok") and keys[i] is not None and not rec.get("resumed"):
+            with open(manifest, "a", encoding="utf-8") as fh:  # one line per mesh, written whole
+                fh.write(json.dumps({"stem": paths[i].stem, "key": keys[i], "record": rec}) + "\n")
+        if on_record is not None:
+            on_record(rec)
+
+    todo = []
+    for i, p in enumerate(paths):
+        try:
+            keys[i] = f"{file_sha256(p)[:16]}-{fingerprint}"
+        except OSError:
+            keys[i] = None  # unreadable: predict_file says why
+        e = done.get(p.stem)
+        if (e is not None and keys[i] is not None and e.get("key") == keys[i]
+                and all(Path(q).is_file() for q in e["record"].get("outputs", {}).values())):
+            finish(i, {**e["record"], "mesh": str(p), "resumed": True})
+        else:
+            todo.append(i)
+
+    if "fork" not in mp.get_all_start_methods():  # no cheap child processes here: in this one
+        for i in todo:
+            finish(i, _run_here(paths[i], out_dir, fmt, preview, options))
+        return records
+
+    limit = float(limit_s) if limit_s and limit_s > 0 else float("inf")
+
+    def run(i):
+        o = run_isolated(_predict_record, paths[i], out_dir, fmt, preview, options, timeout=limit)
+        if o.status == "ok":
+            return o.value
+        if o.status == "timeout":
+            why = f"no result within {limit_s:g} s (--limit-s)"
+        elif o.status == "crashed":
+            why = _died(o.exitcode)
+        else:  # a bug raised in the child: its last line, not the traceback
+            first = (o.error or "").splitlines()[0] if o.error else "unknown error"
+            why = "out of memory" if first.startswith("MemoryError") else f"internal error ({first})"
+        return {"mesh": str(paths[i]), "ok": False, "error": why}
+
+    with ThreadPoolExecutor(max(1, int(workers))) as pool:
+        futures = {pool.submit(run, i): i for i in todo}
+        for fut in as_completed(futures):
+            finish(futures[fut], fut.result())
+    return records
+
+
+def _run_here(mesh_path, out_dir, fmt, preview, options) -> dict:
+    try:
+        return _predict_record(mesh_path, out_dir, fmt, preview, options)
+    except MemoryError:
+        return {"mesh": str(mesh_path), "ok": False, "error": "out of memory"}
+    except Exception as exc:  # a bug: this mesh's failure, not the batch's
+        return {"mesh": str(mesh_path), "ok": False, "error": f"internal error ({type(exc).__name__}: {exc})"}
+
+
+def _died(exitcode) -> str:
+    """Why a child process ended without a result, in words."""
+    import signal
+
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        hint = " (out of memory?)" if name == "SIGKILL" else ""
+        return f"the process died ({name}){hint}"
+    return f"the process died (exit code {exitcode})"
 
 
 def failed_record(mesh_path, err: SeamcraftError) -> dict:

@@ -6,15 +6,19 @@ closed sphere is opened and relieved but stays one island.
 """
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from seamcrafter.geometric import GeometricOptions, design_creases, geometric_seams
+from seamcrafter.jobs import PREDICT_MANIFEST, predict_file, predict_many
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
 from seamcrafter.predict import PredictOptions, predict_uv
 from seamcrafter.topology import edge_topology, face_links, uv_seam_edges
+
+_REAL_PREDICT_FILE = predict_file
 
 
 @pytest.fixture
@@ -173,7 +177,8 @@ def test_predict_glb_without_preview(cli, cube_obj, tmp_path):
     out = tmp_path / "pred"
     result = cli("predict", cube_obj, "-o", out, "--format", "glb", "--no-preview")
     assert result.exit_code == 0, result.output
-    assert sorted(p.name for p in out.iterdir()) == [f"{cube_obj.stem}.glb", f"{cube_obj.stem}.seams.json"]
+    assert sorted(p.name for p in out.iterdir()) == [PREDICT_MANIFEST, f"{cube_obj.stem}.glb",
+                                                     f"{cube_obj.stem}.seams.json"]
 
 
 def test_predict_bad_input_is_one_line_and_goes_on(cli, cube_obj, tmp_path):
@@ -195,6 +200,86 @@ def test_predict_refuses_inputs_whose_outputs_would_collide(cli, cube_obj, tmp_p
     result = cli("predict", cube_obj, twin, "-o", tmp_path / "pred")
     assert result.exit_code == 2
     assert "overwrite" in result.output
+
+
+def test_predict_rerun_resumes_and_redoes_what_changed(cli, cube_obj, shapes, tmp_path):
+    out = tmp_path / "pred"
+    V, F = shapes.icosphere(1)
+    ball = shapes.write_obj(cube_obj.parent / "ball.obj", V, F)
+    first = cli("predict", cube_obj, ball, "-o", out, "--json", "--no-preview")
+    assert first.exit_code == 0, first.output
+    recs = [json.loads(x) for x in first.stdout.strip().splitlines()]
+    assert len(recs) == 2 and not any(r.get("resumed") for r in recs)
+    stamp = (out / "cube.obj").stat().st_mtime_ns
+    # same files, same options: nothing is predicted again, the records come back
+    again = cli("predict", cube_obj, ball, "-o", out, "--json", "--no-preview")
+    assert again.exit_code == 0, again.output
+    back = {r["mesh"]: r for r in map(json.loads, again.stdout.strip().splitlines())}
+    assert all(r["resumed"] for r in back.values())
+    assert back[str(cube_obj)]["islands"] == 1 and (out / "cube.obj").stat().st_mtime_ns == stamp
+    line = cli("predict", cube_obj, "-o", out, "--no-preview")
+    assert "resumed" in line.output
+    # other options, a changed file, a missing output, --force: predicted again
+    other = cli("predict", cube_obj, "-o", out, "--json", "--no-preview", "--target-distortion", "0.02")
+    assert not json.loads(other.stdout.strip().splitlines()[-1]).get("resumed")
+    shapes.write_obj(ball, V * 2.0, F)
+    (out / "cube.seams.json").unlink()
+    redo = cli("predict", cube_obj, ball, "-o", out, "--json", "--no-preview", "--target-distortion", "0.02")
+    assert not any(json.loads(x).get("resumed") for x in redo.stdout.strip().splitlines())
+    forced = cli("predict", cube_obj, "-o", out, "--json", "--no-preview", "--target-distortion", "0.02", "--force")
+    assert not json.loads(forced.stdout.strip().splitlines()[-1]).get("resumed")
+
+
+def test_predict_manifest_torn_line_is_ignored(cube_obj, tmp_path):
+    out = tmp_path / "pred"
+    first = predict_many([cube_obj], out, preview=False)
+    assert first[0]["ok"] and not first[0].get("resumed")
+    with open(out / PREDICT_MANIFEST, "a") as fh:
+        fh.write('{"stem": "cube", "key": "x')  # a run killed mid-line
+    again = predict_many([cube_obj], out, preview=False)
+    assert again[0]["resumed"] and again[0]["islands"] == first[0]["islands"]
+
+
+def _segfault_on_cube(mesh_path, *args, **kwargs):
+    import os
+    import signal
+
+    if Path(mesh_path).stem == "cube":
+        import faulthandler
+
+        faulthandler.disable()  # pytest's would print the child's stack: noise, not a failure
+        os.kill(os.getpid(), signal.SIGSEGV)
+    return _REAL_PREDICT_FILE(mesh_path, *args, **kwargs)
+
+
+def _stall_on_cube(mesh_path, *args, **kwargs):
+    import time
+
+    if Path(mesh_path).stem == "cube":
+        time.sleep(30)
+    return _REAL_PREDICT_FILE(mesh_path, *args, **kwargs)
+
+
+@pytest.mark.parametrize("fake, limit, why", [(_segfault_on_cube, 0.0, "the process died (SIGSEGV)"),
+                                              (_stall_on_cube, 1.0, "no result within 1 s")])
+def test_predict_a_crash_or_stall_fails_that_mesh_only(monkeypatch, cube_obj, shapes, tmp_path, fake, limit, why):
+    import seamcrafter.jobs as jobs
+
+    V, F = shapes.icosphere(1)
+    ball = shapes.write_obj(cube_obj.parent / "ball.obj", V, F)
+    monkeypatch.setattr(jobs, "predict_file", fake)  # the forked child runs it
+    seen = []
+    recs = predict_many([cube_obj, ball], tmp_path / "pred", preview=False, workers=2, limit_s=limit,
+                        on_record=seen.append)
+    assert [r["mesh"] for r in recs] == [str(cube_obj), str(ball)]  # in the order given
+    assert recs[0]["ok"] is False and recs[0]["error"] == why or recs[0]["error"].startswith(why)
+    assert recs[1]["ok"] is True and (tmp_path / "pred" / "ball.obj").is_file()
+    assert len(seen) == 2
+    assert not (tmp_path / "pred" / "cube.obj").exists() and not list((tmp_path / "pred").glob("*.part"))
+    # the failure isn't recorded as done: a rerun tries the mesh again, the finished one resumes
+    monkeypatch.setattr(jobs, "predict_file", _REAL_PREDICT_FILE)
+    again = predict_many([cube_obj, ball], tmp_path / "pred", preview=False)
+    assert again[0]["ok"] and not again[0].get("resumed") and again[1]["resumed"]
 
 
 def test_preview_names_stay_distinct_for_same_stem_in_two_formats(tmp_path):
