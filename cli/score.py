@@ -5,13 +5,15 @@ from __future__ import annotations
 import csv
 import io
 import json
+from functools import partial
 from pathlib import Path
 
 import click
 
 from seamcrafter.errors import SeamcraftError
 from seamcrafter.io_util import atomic_write_text, ensure_writable
-from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_file
+from seamcrafter.isolate import can_fork, failure_reason, map_isolated
+from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_file, warm_up
 
 from .common import EXIT_INPUT, fail, handle_errors
 
@@ -28,18 +30,25 @@ COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symme
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the JSON/CSV there instead of stdout (format from --json/--csv or the extension).")
 @click.option("--preview", type=click.Path(), help="PNG of the UV layout coloured by distortion; a folder when scoring several meshes.")
 @click.option("--overlap-resolution", default=1024, show_default=True, type=click.IntRange(64, 8192), help="Grid used to measure UV overlap.")
+@click.option("--workers", default=1, show_default=True, type=click.IntRange(1, 256),
+              help="Meshes scored at once, each in its own process.")
+@click.option("--limit-s", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
+              help="Time limit per mesh (seconds; 0: none), each mesh then in its own process.")
 @handle_errors
-def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_resolution):
+def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_resolution, workers, limit_s):
     """Score UV maps: distortion, islands, and more (docs/metrics.md defines each number).
 
     INPUTS are meshes with UVs, or folders of them (searched recursively). With --seams FILE,
     the single MESH is unwrapped along those seams first and the result is scored.
     A mesh that can't be scored is reported and the others go on; the exit code is 1 if any failed.
+    With --workers N or --limit-s S each mesh runs in a process of its own: a crash or a run past
+    S seconds fails that mesh only. Records keep the order of the inputs.
 
     \b
     Examples:
       seamcraft score chair.obj
       seamcraft score corpus/ --json -o scores.json
+      seamcraft score corpus/ --csv -o scores.csv --workers 4 --limit-s 120
       seamcraft score chair.obj --seams chair.seams.json --preview chair.png
     """
     if as_json and as_csv:
@@ -63,19 +72,35 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
             return None
         return str(Path(preview) / names[p]) if many else preview
 
-    records = []
+    isolate = (workers > 1 or limit_s > 0) and can_fork()
+    job = partial(_score_one, seams_path=seams_path, res=overlap_resolution)
+    if isolate:
+        warm_up(predict=seams_path is not None)
     if many:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
         with Progress(TextColumn("scoring"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                       TextColumn("{task.description}"), transient=True, console=_stderr_console()) as prog:
             task = prog.add_task("", total=len(paths))
-            for p in paths:
-                prog.update(task, description=p.name)
-                records.append(_score_one(p, seams_path, preview_for(p), overlap_resolution))
-                prog.advance(task)
+            if isolate:
+                outcomes = map_isolated(job, [(p, preview_for(p)) for p in paths], workers=workers,
+                                        timeout=limit_s or float("inf"),
+                                        on_done=lambda i, o: prog.update(task, advance=1, description=paths[i].name))
+                records = [o.value if o.status == "ok" else
+                           {"mesh": str(p), "ok": False, "error": failure_reason(o, limit_s)}
+                           for p, o in zip(paths, outcomes)]
+            else:
+                records = []
+                for p in paths:
+                    prog.update(task, description=p.name)
+                    records.append(job((p, preview_for(p))))
+                    prog.advance(task)
+    elif isolate:
+        o = map_isolated(job, [(paths[0], preview_for(paths[0]))], timeout=limit_s or float("inf"))[0]
+        records = [o.value if o.status == "ok" else
+                   {"mesh": str(paths[0]), "ok": False, "error": failure_reason(o, limit_s)}]
     else:
-        records.append(_score_one(paths[0], seams_path, preview_for(paths[0]), overlap_resolution))
+        records = [job((paths[0], preview_for(paths[0])))]
 
     failed = [r for r in records if not r["ok"]]
     if not many and failed:
@@ -99,7 +124,8 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
         raise SystemExit(EXIT_INPUT)
 
 
-def _score_one(p, seams_path, preview_path, res):
+def _score_one(item, seams_path, res):
+    p, preview_path = item
     try:
         return score_file(p, seams_path=seams_path, preview_path=preview_path, overlap_resolution=res)
     except SeamcraftError as err:

@@ -74,3 +74,44 @@ def run_isolated(fn, *args, timeout: float = 60.0, **kwargs) -> Outcome:
     if status == "timeout":
         return Outcome("timeout", error=f"no result within {timeout:g} s", exitcode=proc.exitcode)
     return Outcome("crashed", error=f"child died (exit code {proc.exitcode})", exitcode=proc.exitcode)
+
+
+def map_isolated(fn, items, workers: int = 1, timeout: float = float("inf"), on_done=None) -> list[Outcome]:
+    """``run_isolated(fn, item)`` for every item, ``workers`` children at once: the Outcomes in
+    the order of ``items``. ``on_done(index, outcome)`` is called in this thread as each ends."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    items = list(items)
+    out: list = [None] * len(items)
+    with ThreadPoolExecutor(max(1, int(workers))) as pool:
+        futures = {pool.submit(run_isolated, fn, item, timeout=timeout): i for i, item in enumerate(items)}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            out[i] = fut.result()
+            if on_done is not None:
+                on_done(i, out[i])
+    return out
+
+
+def can_fork() -> bool:
+    """Whether children can be forked here (not on Windows)."""
+    return "fork" in mp.get_all_start_methods()
+
+
+def failure_reason(outcome: Outcome, limit_s: float | None = None) -> str:
+    """One line saying why an isolated call gave no result (an Outcome that isn't ok)."""
+    if outcome.status == "timeout":
+        return f"no result within {limit_s:g} s (--limit-s)" if limit_s else (outcome.error or "timeout")
+    if outcome.status == "crashed":
+        code = outcome.exitcode
+        if code is not None and code < 0:
+            import signal
+
+            try:
+                name = signal.Signals(-code).name
+            except ValueError:
+                name = f"signal {-code}"
+            return f"the process died ({name})" + (" (out of memory?)" if name == "SIGKILL" else "")
+        return f"the process died (exit code {code})"
+    first = (outcome.error or "unknown error").splitlines()[0]  # a raised bug: its last line, no traceback
+    return "out of memory" if first.startswith("MemoryError") else f"internal error ({first})"

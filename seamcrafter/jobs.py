@@ -241,10 +241,9 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     comes back with ``resumed`` True. ``on_record(record)`` is called as each mesh finishes
     (resumed ones first), in the order they finish.
     """
-    import multiprocessing as mp
-    from concurrent.futures import ThreadPoolExecutor, as_completed
+    from functools import partial
 
-    from .isolate import run_isolated
+    from .isolate import can_fork, failure_reason, map_isolated
 
     paths = [Path(p) for p in paths]
     out_dir = Path(out_dir)
@@ -277,30 +276,20 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         else:
             todo.append(i)
 
-    if "fork" not in mp.get_all_start_methods():  # no cheap child processes here: in this one
+    if not can_fork():  # no cheap child processes here: in this one
         for i in todo:
             finish(i, _run_here(paths[i], out_dir, fmt, preview, options))
         return records
 
-    limit = float(limit_s) if limit_s and limit_s > 0 else float("inf")
+    def done_one(k, outcome):
+        i = todo[k]
+        finish(i, outcome.value if outcome.status == "ok" else
+               {"mesh": str(paths[i]), "ok": False, "error": failure_reason(outcome, limit_s)})
 
-    def run(i):
-        o = run_isolated(_predict_record, paths[i], out_dir, fmt, preview, options, timeout=limit)
-        if o.status == "ok":
-            return o.value
-        if o.status == "timeout":
-            why = f"no result within {limit_s:g} s (--limit-s)"
-        elif o.status == "crashed":
-            why = _died(o.exitcode)
-        else:  # a bug raised in the child: its last line, not the traceback
-            first = (o.error or "").splitlines()[0] if o.error else "unknown error"
-            why = "out of memory" if first.startswith("MemoryError") else f"internal error ({first})"
-        return {"mesh": str(paths[i]), "ok": False, "error": why}
-
-    with ThreadPoolExecutor(max(1, int(workers))) as pool:
-        futures = {pool.submit(run, i): i for i in todo}
-        for fut in as_completed(futures):
-            finish(futures[fut], fut.result())
+    warm_up(predict=True)
+    job = partial(_predict_record, out_dir=out_dir, fmt=fmt, preview=preview, options=options)
+    map_isolated(job, [paths[i] for i in todo], workers=workers,
+                 timeout=float(limit_s) if limit_s and limit_s > 0 else float("inf"), on_done=done_one)
     return records
 
 
@@ -313,18 +302,20 @@ def _run_here(mesh_path, out_dir, fmt, preview, options) -> dict:
         return {"mesh": str(mesh_path), "ok": False, "error": f"internal error ({type(exc).__name__}: {exc})"}
 
 
-def _died(exitcode) -> str:
-    """Why a child process ended without a result, in words."""
-    import signal
+def warm_up(predict: bool = False) -> None:
+    """Import now what scoring (and, with ``predict``, predicting) imports lazily, so children
+    forked from this process don't each pay for it (measured: 0.25 s per scored mesh)."""
+    import importlib
 
-    if exitcode is not None and exitcode < 0:
+    names = ["trimesh", "trimesh.exchange.load", "PIL.Image", "PIL.ImageDraw", "PIL.ImageFont", "scipy.ndimage",
+             "scipy.optimize", "scipy.spatial", "seamcrafter.preview", "seamcrafter.raster"]
+    if predict:
+        names += ["igl", "pymeshlab", "seamcrafter.predict", "seamcrafter.geometric", "seamcrafter.pack"]
+    for name in names:
         try:
-            name = signal.Signals(-exitcode).name
-        except ValueError:
-            name = f"signal {-exitcode}"
-        hint = " (out of memory?)" if name == "SIGKILL" else ""
-        return f"the process died ({name}){hint}"
-    return f"the process died (exit code {exitcode})"
+            importlib.import_module(name)
+        except ImportError:  # an optional one missing: the child will say so if it needs it
+            continue
 
 
 def failed_record(mesh_path, err: SeamcraftError) -> dict:

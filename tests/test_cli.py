@@ -116,6 +116,40 @@ def test_score_output_file_format_follows_its_extension(cli, cube_obj, out_dir, 
     assert files_under(out_dir) == [out_dir / name]
 
 
+def _score_crashes_on_broken(mesh_path, *args, **kwargs):
+    import faulthandler
+    import os
+    import signal
+
+    from seamcrafter.jobs import score_file
+
+    if "broken" in str(mesh_path):
+        faulthandler.disable()  # pytest's would print the child's stack
+        os.kill(os.getpid(), signal.SIGSEGV)
+    return score_file(mesh_path, *args, **kwargs)
+
+
+def test_score_workers_keep_the_order_and_a_crash_fails_that_mesh_only(cli, cube_obj, inputs, shapes, monkeypatch):
+    V, F = shapes.icosphere(1)
+    shapes.write_obj(inputs / "ball.obj", V, F, np.zeros((len(F), 3, 2)))
+    serial = cli("score", inputs, "--json")
+    assert serial.exit_code == 0, serial.output
+    parallel = cli("score", inputs, "--json", "--workers", "2", "--limit-s", "60")
+    assert parallel.exit_code == 0, parallel.output
+    strip = [{k: v for k, v in r.items() if k != "seconds"} for r in json.loads(serial.stdout)]
+    assert [{k: v for k, v in r.items() if k != "seconds"} for r in json.loads(parallel.stdout)] == strip
+    assert [r["mesh"] for r in strip] == [str(inputs / "ball.obj"), str(cube_obj)]
+    shapes.write_obj(inputs / "broken.obj", V, F, np.zeros((len(F), 3, 2)))
+    monkeypatch.setattr("seamcrafter.cli.score.score_file", _score_crashes_on_broken)
+    res = cli("score", inputs, "--json", "--workers", "2")
+    assert res.exit_code == 1
+    recs = {Path(r["mesh"]).name: r for r in json.loads(res.stdout)}
+    assert recs["broken.obj"] == {"mesh": str(inputs / "broken.obj"), "ok": False,
+                                  "error": "the process died (SIGSEGV)"}
+    assert recs["cube.obj"]["ok"] and recs["cube.obj"]["islands"] == 6
+    assert "error: " in res.stderr and "broken.obj: the process died (SIGSEGV)" in res.stderr
+
+
 def test_unwrap_seams_from_uv_writes_mesh_and_preview_that_rescore_the_same(cli, cube_obj, out_dir, tmp_path):
     out, png = out_dir / "cube_uv.obj", out_dir / "cube_uv.png"
     result = cli("unwrap", cube_obj, "--seams-from-uv", "-o", out, "--preview", png)
