@@ -113,13 +113,21 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
             click.echo(f"  note: {note}")
 
     run = dict(fmt=fmt, preview=not no_preview, options=opts, workers=workers, limit_s=limit_s, resume=not force)
-    if len(paths) > 1 and not as_json:
+    if not as_json:  # a bar even for one mesh: a big one takes a while, and the clock shows it's alive
         from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
-        with Progress(TextColumn("predicting"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                      TextColumn("{task.description}"), console=Console(stderr=True), transient=True) as prog:
-            task = prog.add_task("", total=len(paths))
+        with Progress(TextColumn("predicting"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                      TimeRemainingColumn(), TextColumn("{task.description}"), console=Console(stderr=True),
+                      transient=True) as prog:
+            task = prog.add_task(paths[0].name if len(paths) == 1 else "", total=len(paths))
 
             def step(r):
                 show(r)
