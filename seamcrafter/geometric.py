@@ -495,7 +495,8 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         ids = np.flatnonzero(live)
         sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost)
         lab = np.repeat(np.arange(len(ids)), sizes[ids])  # sub face -> position in ids
-        d, w, _ = _face_distortion(sub.V, sub.F, flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt))
+        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt)
+        d, w, _ = _face_distortion(sub.V, sub.F, st)
         num = np.bincount(lab, weights=d * w, minlength=len(ids))
         den = np.bincount(lab, weights=w, minlength=len(ids))
         dist = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
@@ -511,8 +512,14 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
             break
         made = np.zeros(len(ids), dtype=np.int64)
         taken = np.zeros(len(sub.V), dtype=bool)
+        # a tube or a band (an island with two or more boundary loops) is first cut open from
+        # loop to loop: no slit from inside it to its boundary undoes the annulus' stretch
+        for j, path in _loop_joining_paths(sub, st, lab, go).items():
+            sub.seam[path] = True
+            made[j] = 1
+        opened = made > 0  # ... and waits for the next flattening
         for k in range(int(per_round[ids].max())):
-            want = go & (made == k) & (k < per_round[ids])  # islands whose every cut so far worked
+            want = go & ~opened & (made == k) & (k < per_round[ids])  # islands whose every cut so far worked
             if not want.any():
                 break
             for j, (path, worst) in _relief_paths(sub, d, lab, want, taken).items():
@@ -528,6 +535,79 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         if not live.any():
             break
     return int(cuts.sum())
+
+
+def _loop_joining_paths(sub, st, lab, want):
+    """{island j: edge ids of ``sub``}: for each wanted island j (``lab`` (f,) its faces'
+    islands) whose flattening ``st`` has a piece with two or more boundary loops, the cheapest
+    path (cut costs) joining two of that piece's loops. Cut along it, a tube opens into a strip.
+
+    Worked on the cut mesh (wedges), where islands share nothing and a loop is one component
+    of boundary edges: one Dijkstra from every boundary wedge at once; the cheapest path
+    between two loops crosses the edge whose ends were reached from different loops with the
+    least distance + cost + distance."""
+    m = len(sub.F)
+    Fw = st.wedge_of_corner
+    piece = st.island_of_face(m)
+    if len(st.pieces) == 0 or (piece < 0).any():
+        return {}
+    wt = edge_topology(Fw)
+    n_w = int(Fw.max()) + 1
+    bE = wt.E[wt.face_count == 1]
+    if len(bE) == 0:
+        return {}
+    _, loop = _components(n_w, bE[:, 0], bE[:, 1])
+    on_b = np.zeros(n_w, dtype=bool)
+    on_b[bE.reshape(-1)] = True
+    w_piece = np.empty(n_w, dtype=np.int64)
+    w_piece[Fw.reshape(-1)] = np.repeat(piece, 3)
+    P = len(st.pieces)
+    loops = np.unique(loop[on_b])
+    first_w = np.zeros(len(loop), dtype=np.int64)
+    first_w[loop[on_b]] = np.flatnonzero(on_b)
+    n_loops = np.bincount(w_piece[first_w[loops]], minlength=P)
+    piece_j = np.zeros(P, dtype=np.int64)
+    piece_j[piece] = lab
+    cand = (n_loops >= 2) & want[piece_j]
+    if not cand.any():
+        return {}
+    wv = st.wedge_vertex
+    sel = np.flatnonzero((wt.face_count == 2) & cand[w_piece[wt.E[:, 0]]])
+    if len(sel) == 0:
+        return {}
+    a, b = wt.E[sel, 0], wt.E[sel, 1]
+    e_sub = sub.find(np.stack([wv[a], wv[b]], axis=1))
+    if (e_sub < 0).any():
+        return {}
+    c = sub.cost[e_sub]
+    G = weighted_graph(n_w, a, b, c)
+    sources = np.flatnonzero(on_b & cand[w_piece])
+    dist, pred, src = dijkstra(G, indices=sources, return_predecessors=True, min_only=True)
+    ok = (src[a] >= 0) & (src[b] >= 0)
+    ok &= loop[np.maximum(src[a], 0)] != loop[np.maximum(src[b], 0)]
+    if not ok.any():
+        return {}
+    k = np.flatnonzero(ok)
+    total = dist[a[k]] + c[k] + dist[b[k]]
+    kp = w_piece[a[k]]
+    o = np.lexsort((k, total, kp))
+    best = k[o[np.concatenate([[True], kp[o][1:] != kp[o][:-1]])]]
+    out = {}
+    for e in best.tolist():
+        j = int(piece_j[w_piece[a[e]]])
+        if j in out:  # one piece per island per round
+            continue
+        chain = []
+        for start in (int(a[e]), int(b[e])):
+            walk = [start]
+            while pred[walk[-1]] >= 0:
+                walk.append(int(pred[walk[-1]]))
+            chain.append(walk)
+        wedges = chain[0][::-1] + chain[1]
+        pairs = np.stack([wv[wedges[:-1]], wv[wedges[1:]]], axis=1)
+        ids = sub.find(pairs)
+        out[j] = ids[ids >= 0]
+    return out
 
 
 def _relief_paths(sub, d, lab, want, taken):

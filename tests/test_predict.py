@@ -56,6 +56,49 @@ def test_flat_sheet_needs_no_seam(shapes):
     assert s.islands == 1 and s.distortion < 1e-9
 
 
+@pytest.mark.parametrize("nu, nv, height", [(8, 1, 1.0), (32, 1, 0.3), (32, 8, 2.0), (16, 20, 6.0), (64, 2, 0.2)])
+def test_an_open_tube_is_cut_once_from_rim_to_rim_into_a_flat_strip(shapes, nu, nv, height):
+    # a cylinder is developable: cut along one line from rim to rim it unrolls isometrically.
+    # Uncut, it flattens as a ring (an annulus), stretched the more the shorter it is; slits
+    # from inside it to a rim don't undo that (and a one-ring tube has no inside vertex at all)
+    V, F, _ = shapes.cylinder(nu, nv, height=height)
+    s, info, _ = _scores(V, F)
+    assert info["generator"]["relief_cuts"] == 1
+    edges = info["seam_edges"]
+    assert len(edges) == nv  # one edge per ring of cells: a rim-to-rim path, no detour
+    z = V[:, 2]
+    assert {z[edges].min(), z[edges].max()} == {0.0, height}
+    assert s.islands == 1 and s.distortion < 1e-6
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+
+
+def test_a_flat_washer_is_left_whole(shapes):
+    # an annulus in the plane flattens isometrically as it is: holes are no reason to cut
+    nu, nv = 32, 4
+    th = 2 * np.pi * np.arange(nu) / nu
+    r = 0.5 + 0.5 * np.arange(nv + 1) / nv
+    V = np.array([[q * np.cos(t), q * np.sin(t), 0.0] for q in r for t in th])
+    F = shapes.grid_faces(nu, nv, wrap_u=True)
+    s, info, _ = _scores(V, F)
+    assert len(info["seam_edges"]) == 0 and info["generator"]["relief_cuts"] == 0
+    assert s.islands == 1 and s.distortion < 1e-9
+
+
+def test_a_dome_with_holes_stays_one_island_under_the_target(shapes):
+    # a sphere's upper part with three round holes: cut from hole to hole and out to the rim,
+    # it opens into one flat-enough island (without the loop joins: 2 islands at 0.038)
+    V, F = shapes.icosphere(4)
+    c = V[F].mean(axis=1)
+    keep = c[:, 2] > -0.3
+    for p in ([0.6, 0, 0.8], [-0.6, 0, 0.8], [0, 0.7, 0.7]):
+        keep &= np.linalg.norm(c - np.array(p) / np.linalg.norm(p), axis=1) > 0.15
+    used, F = np.unique(F[keep], return_inverse=True)
+    V, F = V[used], F.reshape(-1, 3)
+    s, info, _ = _scores(V, F)
+    assert s.islands == 1 and s.distortion < GeometricOptions().target_distortion
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+
+
 def test_smooth_closed_sphere_takes_one_or_two_islands_without_flips_or_overlap(shapes):
     V, F = shapes.icosphere(3)
     s, info, _ = _scores(V, F)
