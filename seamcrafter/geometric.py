@@ -762,7 +762,7 @@ def design_creases(V, F, topo, links, opt: GeometricOptions, n_components: int, 
     allowed (k,) bool: only these edges may be creases.
     """
     m = len(F)
-    crease = _dihedral(V, F, topo) > np.radians(opt.crease_angle)
+    crease = _dihedral(V, F, topo, links) > np.radians(opt.crease_angle)
     if allowed is not None:
         crease &= allowed
     n_regions, region = face_components(m, links, ~crease)
@@ -776,13 +776,21 @@ def design_creases(V, F, topo, links, opt: GeometricOptions, n_components: int, 
     return crease, 0
 
 
-def _dihedral(V, F, topo) -> np.ndarray:
-    """(k,) angle in radians between the normals of an edge's two faces (0 = flat); 0 elsewhere."""
+def _dihedral(V, F, topo, links=None) -> np.ndarray:
+    """(k,) angle in radians between the normals of an edge's two faces (0 = flat). On a
+    non-manifold edge, with ``links``: the sharpest angle between faces its links pair into a
+    sheet (0 without them), so a sheet bent sharply there makes a crease as on a manifold edge
+    (before, such edges never did: the cake's fans of double-sided cards, paired back onto
+    themselves, stayed uncut and flattened at distortion 0.9-1.7)."""
     n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     out = np.zeros(topo.n_edges)
     two, c1, c2 = topo.manifold_pairs()
     out[two] = np.arccos(np.clip((n[c1 // 3] * n[c2 // 3]).sum(axis=1), -1.0, 1.0))
+    if links is not None and (topo.face_count > 2).any():
+        nm = topo.face_count[links.edge] > 2
+        a, b = links.a[nm] // 3, links.b[nm] // 3
+        np.maximum.at(out, links.edge[nm], np.arccos(np.clip((n[a] * n[b]).sum(axis=1), -1.0, 1.0)))
     return out
 
 

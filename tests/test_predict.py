@@ -142,6 +142,24 @@ def _subdivided_cube(shapes, times=2):
     return np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
 
 
+@pytest.mark.parametrize("theta_deg, bend_deg", [(30.0, 120.0), (-120.0, 30.0)])
+def test_a_sheet_bent_sharply_at_a_non_manifold_edge_makes_it_a_crease(theta_deg, bend_deg):
+    # four faces on the edge (0,0,0)-(0,0,1): a flat wall (its faces' third corners at 0 and
+    # 180 degrees around the edge) and a fin, corners at 90 degrees and theta. The flattest
+    # pair is the wall's; the fin pairs with itself, its normals (-1, 0, 0) and
+    # (sin theta, -cos theta, 0) apart by bend_deg
+    t = np.radians(theta_deg)
+    V = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0.5], [-1, 0, 0.5], [0, 1, 0.5], [np.cos(t), np.sin(t), 0.5]])
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4], [1, 0, 5]])
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    crease, noise = design_creases(V, F, topo, links, GeometricOptions(), 1)
+    shared = int(np.flatnonzero((topo.E == [0, 1]).all(axis=1))[0])
+    assert topo.face_count[shared] == 4 and noise == 0
+    assert bool(crease[shared]) == (bend_deg > GeometricOptions().crease_angle)
+    assert crease.sum() == crease[shared]  # nothing else bends
+
+
 def test_creases_closing_into_loops_are_design_not_noise(shapes):
     # a cube split 16 ways per face: its 12 edges are 48 crease edges bounding 6 regions, no
     # crease ends mid-surface; more creases than noise_islands must not make them noise
