@@ -46,6 +46,7 @@ class GeometricOptions:
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
     noise_slit_share: float = 0.75  # creases of which more than this share end in mid-surface
+    noise_straightness: float = 0.8  # ... and whose runs turn more (median cosine below this)
     crease_weight: float = 0.1  # cost factor of a cut along a 180-degree crease (flat = 1)
     concave_weight: float = 0.6  # extra factor for concave edges
     min_gain: float = 0.02  # a cut "helps" when it lowers its island's distortion by this share
@@ -771,9 +772,33 @@ def design_creases(V, F, topo, links, opt: GeometricOptions, n_components: int, 
     slit[two] = crease[two] & (region[c1 // 3] == region[c2 // 3])
     slit_share = float(slit.sum() / max(1, crease.sum()))
     many = n_regions > n_components + max(opt.noise_islands, opt.noise_island_share * m)
-    if many or (crease.sum() > opt.noise_islands and slit_share > opt.noise_slit_share):
+    slits = crease.sum() > opt.noise_islands and slit_share > opt.noise_slit_share
+    # ... unless the slits run in straight lines: a rounded box's sharp runs that don't close
+    # (a sofa's cushions, a plastic chair's rim) are design; noise zigzags (measured: median
+    # continuation cosine 0.42-0.44 on jittered spheres, 0.97-1.0 on sofa_03 and the chair)
+    if many or (slits and _straightness(V, topo.E[crease]) < opt.noise_straightness):
         return np.zeros_like(crease), int(crease.sum())
     return crease, 0
+
+
+def _straightness(V, E) -> float:
+    """Median cosine of the turn where a polyline of edges E (k, 2) goes on: at every vertex
+    with exactly two of them, between one edge and the next (1 = straight on, 0 = a right
+    angle); 0 when there is no such vertex."""
+    ends = E.reshape(-1)
+    deg = np.bincount(ends, minlength=len(V))
+    o = np.argsort(ends, kind="stable")
+    at, other = ends[o], E[:, ::-1].reshape(-1)[o]
+    two = deg[at] == 2
+    at, other = at[two], other[two]
+    if len(at) == 0:
+        return 0.0
+    v, a, b = at[0::2], other[0::2], other[1::2]
+    d1, d2 = V[a] - V[v], V[b] - V[v]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = -(d1 * d2).sum(axis=1) / (np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1))
+    cos = cos[np.isfinite(cos)]
+    return float(np.median(cos)) if len(cos) else 0.0
 
 
 def _dihedral(V, F, topo, links=None) -> np.ndarray:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from seamcrafter.geometric import GeometricOptions, design_creases, geometric_seams
+from seamcrafter.geometric import GeometricOptions, _straightness, design_creases, geometric_seams
 from seamcrafter.jobs import PREDICT_MANIFEST, predict_file, predict_many
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
@@ -158,6 +158,34 @@ def test_a_sheet_bent_sharply_at_a_non_manifold_edge_makes_it_a_crease(theta_deg
     assert topo.face_count[shared] == 4 and noise == 0
     assert bool(crease[shared]) == (bend_deg > GeometricOptions().crease_angle)
     assert crease.sum() == crease[shared]  # nothing else bends
+
+
+def test_straight_creases_that_fade_out_are_design_not_noise(shapes):
+    # a sheet with three V-ridges along y, each sharp (> 89 degrees) only in its middle: the
+    # creases end in mid-surface (slits, as on a rounded box's edges), 400+ of them -- what
+    # jitter looks like by count, but they run dead straight, and noise zigzags
+    nu, nv = 60, 200
+    V, F = shapes.grid(nu, nv)
+    x, y = V[:, 0] / nu, V[:, 1] / nv
+    depth = 2.0 * np.sin(np.pi * y)  # the ridges' slope: above tan(44.5 deg) in the middle only
+    ridge = np.abs(((x * 3) % 1.0) - 0.5) / 3  # distance to the nearest of three ridge lines
+    V = np.column_stack([x, y, -depth * ridge])
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    crease, noise = design_creases(V, F, topo, links, GeometricOptions(), 1)
+    assert noise == 0 and crease.sum() > 300
+    # the same count of creases, scattered (jitter), is still noise
+    Vj = np.column_stack([x, y, 0.02 * np.random.default_rng(1).standard_normal(len(x))])
+    crease_j, noise_j = design_creases(Vj, F, topo, face_links(Vj, F, topo), GeometricOptions(), 1)
+    assert noise_j > 200 and crease_j.sum() == 0
+
+
+def test_straightness_of_hand_made_polylines():
+    V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3, 1, 0], [4, 1, 0]], dtype=float)
+    assert _straightness(V, np.array([[0, 1], [1, 2], [2, 3]])) == 1.0  # straight on
+    # straight at 1 and 2, right angles at 3 and 4: the median of (1, 1, 0, 0)
+    assert _straightness(V, np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]])) == 0.5
+    assert _straightness(V, np.array([[0, 1], [2, 3]])) == 0.0  # no vertex where a line goes on
 
 
 def test_creases_closing_into_loops_are_design_not_noise(shapes):
