@@ -14,16 +14,18 @@ from seamcrafter.unwrap import UnwrapOptions
 
 from .common import EXIT_INPUT, fail, handle_errors
 
+_G = GeometricOptions()  # the CLI's defaults are the library's
+
 
 @click.command("predict")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=str))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False), help="Folder for the results.")
 @click.option("--format", "fmt", type=click.Choice(["obj", "glb"]), default="obj", show_default=True, help="Unwrapped mesh format.")
-@click.option("--target-distortion", default=0.04, show_default=True, type=click.FloatRange(0.0, None, min_open=True),
+@click.option("--target-distortion", default=_G.target_distortion, show_default=True, type=click.FloatRange(0.0, None, min_open=True),
               help="Cut each island until its distortion is below this (lower: more seams, same islands).")
-@click.option("--crease-angle", default=89.0, show_default=True, type=click.FloatRange(0, 180),
+@click.option("--crease-angle", default=_G.crease_angle, show_default=True, type=click.FloatRange(0, 180),
               help="Edges bent more than this many degrees start as seams (then merged back where flat enough).")
-@click.option("--max-cuts", default=48, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
+@click.option("--max-cuts", default=_G.max_cuts, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
 @click.option("--merge/--no-merge", default=True, show_default=True,
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,

@@ -39,10 +39,11 @@ from .unwrap import UnwrapOptions, _signed_areas, flatten_islands
 @dataclass
 class GeometricOptions:
     target_distortion: float = 0.04  # per island, area-weighted |s1^2 - s2^2| to reach
-    max_cuts: int = 48  # cuts added per island at most
+    max_cuts: int = 96  # cuts added per island at most
     cuts_per_round: int = 3  # cuts made between two flattenings, from vertices apart
     cut_spacing: float = 0.15  # ... at least this x sqrt(island area) apart
     faces_per_cut: int = 4000  # islands bigger than cuts_per_round x this take more per round
+    cuts_per_round_growth: int = 16  # ... and so do islands with k x this cuts made (k per round)
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
     noise_slit_share: float = 0.75  # creases of which more than this share end in mid-surface
@@ -519,8 +520,10 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
             sub.seam[path] = True
             made[j] = 1
         opened = made > 0  # ... and waits for the next flattening
-        for k in range(int(per_round[ids].max())):
-            want = go & ~opened & (made == k) & (k < per_round[ids])  # islands whose every cut so far worked
+        # an island still over the target after many cuts takes more per flattening
+        quota = np.maximum(per_round[ids], cuts[ids] // opt.cuts_per_round_growth) if opt.cuts_per_round_growth else per_round[ids]
+        for k in range(int(quota.max())):
+            want = go & ~opened & (made == k) & (k < quota)  # islands whose every cut so far worked
             if not want.any():
                 break
             for j, (path, worst) in _relief_paths(sub, d, lab, want, taken).items():

@@ -84,9 +84,23 @@ def test_a_flat_washer_is_left_whole(shapes):
     assert s.islands == 1 and s.distortion < 1e-9
 
 
-def test_a_dome_with_holes_stays_one_island_under_the_target(shapes):
-    # a sphere's upper part with three round holes: cut from hole to hole and out to the rim,
-    # it opens into one flat-enough island (without the loop joins: 2 islands at 0.038)
+def _uv_boundary_loops(F, uv):
+    """Boundary loops of a per-corner UV layout (its wedges: a vertex with one UV)."""
+    from seamcrafter.topology import _components
+
+    key = np.round(uv.reshape(-1, 2), 12)
+    _, w = np.unique(np.column_stack([F.reshape(-1), key]), axis=0, return_inverse=True)
+    Fw = w.reshape(-1, 3)
+    t = edge_topology(Fw)
+    b = t.E[t.face_count == 1]
+    _, lab = _components(int(Fw.max()) + 1, b[:, 0], b[:, 1])
+    return len(np.unique(lab[np.unique(b)]))
+
+
+def test_a_dome_with_holes_is_cut_from_hole_to_rim(shapes):
+    # a sphere's upper part with three round holes: curved, so each hole gets a cut joining it
+    # to another loop -- every island ends a disk, one boundary loop each (without the loop
+    # joins a hole stays: 3 loops on 2 islands, at distortion 0.023 against 0.018)
     V, F = shapes.icosphere(4)
     c = V[F].mean(axis=1)
     keep = c[:, 2] > -0.3
@@ -94,8 +108,9 @@ def test_a_dome_with_holes_stays_one_island_under_the_target(shapes):
         keep &= np.linalg.norm(c - np.array(p) / np.linalg.norm(p), axis=1) > 0.15
     used, F = np.unique(F[keep], return_inverse=True)
     V, F = V[used], F.reshape(-1, 3)
-    s, info, _ = _scores(V, F)
-    assert s.islands == 1 and s.distortion < GeometricOptions().target_distortion
+    s, info, uv = _scores(V, F)
+    assert _uv_boundary_loops(F, uv) == s.islands
+    assert s.distortion < GeometricOptions().target_distortion
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
 
 
