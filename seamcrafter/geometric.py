@@ -163,6 +163,7 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
             seam = np.zeros(topo.n_edges, dtype=bool)
             seam[edge_lookup(topo.E, len(V))(edges)] = True
             info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
+            info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
             edges = topo.E[seam]
             info["proxy_faces"] = int(len(Fp))
             info["seconds"] = time.perf_counter() - t0
@@ -332,6 +333,41 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     return splits, st
 
 
+def open_rings(V, F, topo, seam, cost, st, opt: GeometricOptions, rounds: int = 8):
+    """Cut open the islands of a conformal flattening that are rings -- two or more boundary
+    loops, as a limb segment the scale splits cut off on both sides -- and over the target,
+    along the cheapest path joining two of their loops (:func:`_loop_joining_paths`), until
+    none is left (at most ``rounds`` times). st: FlatIslands of ``seam`` (LSCM, no fallbacks)
+    or None. Updates ``seam`` (k,) in place; returns (cuts made, FlatIslands of the final seams).
+    """
+    from types import SimpleNamespace
+
+    uopt = UnwrapOptions(method="lscm", fallbacks=False)
+    find = edge_lookup(topo.E, len(V))
+    whole = SimpleNamespace(F=F, find=find, cost=cost)  # the mesh as its own sub-mesh
+    made = 0
+    for _round in range(rounds):
+        if st is None:
+            st = flatten_islands(V, F, topo.E[seam], uopt)
+            seam[find(st.extra)] = True
+        d, w, island = _face_distortion(V, F, st)
+        if (island < 0).any():
+            break
+        P = len(st.pieces)
+        num = np.bincount(island, weights=d * w, minlength=P)
+        den = np.bincount(island, weights=w, minlength=P)
+        over = (den > 0) & (num > opt.target_distortion * den)
+        paths = _loop_joining_paths(whole, st, island, over) if over.any() else {}
+        if not paths:
+            break
+        for ids in paths.values():
+            seam[ids] = True
+        made += len(paths)
+        st = flatten_islands(V, F, topo.E[seam], uopt, reuse=st)
+        seam[find(st.extra)] = True
+    return made, st
+
+
 def _plain_distortion(V, F, st):
     """(m,) the paper's per-face |s1^2 - s2^2| of a flattening (0 where not measured)."""
     m = len(F)
@@ -422,6 +458,8 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
         info["merges"] = _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget)
     # 4. the final map is conformal: split islands where it would shrink a region to nothing
     info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
+    # 5. ... which, cutting a limb off on both sides, can leave rings: cut them open
+    info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
     info["seconds"] = time.perf_counter() - t0
     return topo.E[seam], info, flat
 

@@ -72,6 +72,29 @@ def test_an_open_tube_is_cut_once_from_rim_to_rim_into_a_flat_strip(shapes, nu, 
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
 
 
+def test_open_rings_cuts_a_ring_island_rim_to_rim_and_leaves_a_washer(shapes):
+    # what the scale splits can leave (a limb segment cut off on both sides) is a ring: given
+    # the seams as they are, open_rings cuts each ring over the target once, rim to rim
+    from seamcrafter.geometric import edge_costs, open_rings
+
+    nu, nv = 24, 6
+    V, F, _ = shapes.cylinder(nu, nv, height=1.5)
+    topo = edge_topology(F)
+    seam = np.zeros(topo.n_edges, dtype=bool)
+    cuts, st = open_rings(V, F, topo, seam, edge_costs(V, F, topo), None, GeometricOptions())
+    assert cuts == 1 and seam.sum() == nv and len(st.pieces) == 1
+    z = V[topo.E[seam]][..., 2]
+    assert z.min() == 0.0 and z.max() == 1.5
+    th = 2 * np.pi * np.arange(nu) / nu
+    r = 0.5 + 0.5 * np.arange(4) / 3
+    Vw = np.array([[q * np.cos(t), q * np.sin(t), 0.0] for q in r for t in th])
+    Fw = shapes.grid_faces(nu, 3, wrap_u=True)
+    tw = edge_topology(Fw)
+    seam_w = np.zeros(tw.n_edges, dtype=bool)
+    assert open_rings(Vw, Fw, tw, seam_w, edge_costs(Vw, Fw, tw), None, GeometricOptions())[0] == 0
+    assert not seam_w.any()
+
+
 def test_a_flat_washer_is_left_whole(shapes):
     # an annulus in the plane flattens isometrically as it is: holes are no reason to cut
     nu, nv = 32, 4
