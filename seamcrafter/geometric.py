@@ -79,6 +79,9 @@ class GeometricOptions:
     # The search flattens the mesh hundreds of times; on a proxy that costs a fraction.
     proxy_above: int = 12000
     proxy_faces: int = 6000
+    # islands of at most this many faces still over the target once the proxy's seams are
+    # traced back get relief cuts on the mesh itself (0: none)
+    proxy_relief_faces: int = 500
     # islands whose conformal map's area scale spans more than this many decades (1st to 99th
     # percentile: a limb on one island with a torso) are split where it crosses mid-range,
     # up to this many rounds; regions under max(min_faces, min_share x island) aren't split off
@@ -164,6 +167,15 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
             seam[edge_lookup(topo.E, len(V))(edges)] = True
             info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
             info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
+            # small islands the proxy misjudged (a beam decimated to a few faces) are cheap to
+            # relieve on the mesh itself: one batched flattening per round for all of them
+            small = [f for f, _d in _over_target(V, F, flat, opt.target_distortion) if len(f) <= opt.proxy_relief_faces]
+            if small and opt.proxy_relief_faces:
+                uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
+                                                       fallbacks=False)
+                budget = _Budget(opt.work_per_face * sum(len(f) for f in small))
+                info["mesh_relief_cuts"] = _relieve(V, F, topo, seam, cost, small, opt, uopt, budget)
+                flat = None  # the final unwrap flattens the seams as they now are
             edges = topo.E[seam]
             info["proxy_faces"] = int(len(Fp))
             info["seconds"] = time.perf_counter() - t0
