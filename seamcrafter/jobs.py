@@ -194,7 +194,7 @@ def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None) ->
     from .predict import PredictOptions
 
     opt = options or PredictOptions()
-    d = {"version": __version__, "format": fmt, "preview": bool(preview), "options": asdict(opt)}
+    d = {"version": __version__, "code": _code_digest(), "format": fmt, "preview": bool(preview), "options": asdict(opt)}
     if opt.checkpoint:
         from .train import resolve_checkpoint
 
@@ -202,6 +202,18 @@ def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None) ->
         st = ck.stat()
         d["checkpoint_file"] = [str(ck.resolve()), st.st_size, st.st_mtime_ns]
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _code_digest() -> str:
+    """SHA-256 of the library's own source: a checkout changed since (same version number)
+    predicts differently, so its results don't resume."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _predict_record(mesh_path, out_dir, fmt, preview, options) -> dict:
