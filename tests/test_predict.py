@@ -462,6 +462,29 @@ def test_big_meshes_are_searched_on_a_proxy_and_unwrap_cleanly(shapes):
     assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
 
 
+def test_small_parts_the_proxy_misjudged_get_relief_cuts_on_the_mesh(shapes):
+    # a sphere and five small ones, searched on a 600-face proxy: the small spheres are judged
+    # there at a fraction of their faces, and come back over the target; being small (320 faces
+    # each, under proxy_relief_faces), they are relieved again on the mesh itself
+    from seamcrafter.metrics import face_geometry
+
+    Vb, Fb = shapes.icosphere(4)
+    Vs, Fs = shapes.icosphere(2)
+    V = np.concatenate([Vb] + [Vs * 0.2 + [3.0 + k, 0, 0] for k in range(5)])
+    F = np.concatenate([Fb] + [Fs + len(Vb) + k * len(Vs) for k in range(5)])
+    small = np.arange(len(Fb), len(F))
+    area = face_geometry(V, F).area[small]
+    out = {}
+    for faces in (0, 500):
+        g = GeometricOptions(proxy_above=2000, proxy_faces=600, proxy_relief_faces=faces)
+        uv, info = predict_uv(Mesh(V, F), PredictOptions(geometric=g))
+        ev = evaluate(V, F, uv)
+        assert ev.scores.flipped_fraction == 0 and ev.scores.overlap_fraction == 0
+        out[faces] = ((ev.face_distortion[small] * area).sum() / area.sum(), info["generator"].get("mesh_relief_cuts", 0))
+    assert out[0][1] == 0 and out[500][1] > 0
+    assert out[500][0] < 0.9 * out[0][0]
+
+
 def test_refining_a_candidate_glues_flat_halves_back_and_relieves_a_closed_sphere(shapes):
     # a flat 8 x 8 sheet cut in two by a straight candidate seam: the union of the halves is
     # flat (distortion 0), so refinement glues them back across the candidate's seam
