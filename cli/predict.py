@@ -12,7 +12,7 @@ from seamcrafter.jobs import find_meshes, predict_many
 from seamcrafter.predict import PredictOptions
 from seamcrafter.unwrap import UnwrapOptions
 
-from .common import EXIT_INPUT, fail, handle_errors
+from .common import EXIT_INPUT, ProgressBar, fail, handle_errors
 
 _G = GeometricOptions()  # the CLI's defaults are the library's
 
@@ -115,28 +115,16 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
             click.echo(f"  note: {note}")
 
     run = dict(fmt=fmt, preview=not no_preview, options=opts, workers=workers, limit_s=limit_s, resume=not force)
-    if not as_json:  # a bar even for one mesh: a big one takes a while, and the clock shows it's alive
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
+    bar = ProgressBar()
+    bar.label = "predicting"
+    with bar:
+        if not as_json:  # a bar even for one mesh: a big one takes a while, and the clock shows it's alive
+            bar._start(len(paths))
 
-        with Progress(TextColumn("predicting"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                      TimeRemainingColumn(), TextColumn("{task.description}"), console=Console(stderr=True),
-                      transient=True) as prog:
-            task = prog.add_task(paths[0].name if len(paths) == 1 else "", total=len(paths))
+        def step(r):
+            show(r)
+            bar._advance(Path(r["mesh"]).name)
 
-            def step(r):
-                show(r)
-                prog.update(task, advance=1, description=Path(r["mesh"]).name)
-
-            predict_many(paths, out_dir, on_record=step, **run)
-    else:
-        predict_many(paths, out_dir, on_record=show, **run)
+        predict_many(paths, out_dir, on_record=step, **run)
     if failed:
         raise SystemExit(EXIT_INPUT)

@@ -15,7 +15,7 @@ from seamcrafter.io_util import atomic_write_text, ensure_writable
 from seamcrafter.isolate import can_fork, failure_reason, map_isolated
 from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_file, warm_up
 
-from .common import EXIT_INPUT, fail, handle_errors
+from .common import EXIT_INPUT, ProgressBar, fail, handle_errors
 
 COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet", "flipped_fraction",
            "overlap_fraction", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
@@ -76,31 +76,23 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
     job = partial(_score_one, seams_path=seams_path, res=overlap_resolution)
     if isolate:
         warm_up(predict=seams_path is not None)
-    if many:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        with Progress(TextColumn("scoring"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                      TextColumn("{task.description}"), transient=True, console=_stderr_console()) as prog:
-            task = prog.add_task("", total=len(paths))
-            if isolate:
-                outcomes = map_isolated(job, [(p, preview_for(p)) for p in paths], workers=workers,
-                                        timeout=limit_s or float("inf"),
-                                        on_done=lambda i, o: prog.update(task, advance=1, description=paths[i].name))
-                records = [o.value if o.status == "ok" else
-                           {"mesh": str(p), "ok": False, "error": failure_reason(o, limit_s)}
-                           for p, o in zip(paths, outcomes)]
-            else:
-                records = []
-                for p in paths:
-                    prog.update(task, description=p.name)
-                    records.append(job((p, preview_for(p))))
-                    prog.advance(task)
-    elif isolate:
-        o = map_isolated(job, [(paths[0], preview_for(paths[0]))], timeout=limit_s or float("inf"))[0]
-        records = [o.value if o.status == "ok" else
-                   {"mesh": str(paths[0]), "ok": False, "error": failure_reason(o, limit_s)}]
-    else:
-        records = [job((paths[0], preview_for(paths[0])))]
+    items = [(p, preview_for(p)) for p in paths]
+    bar = ProgressBar()
+    bar.label = "scoring"
+    with bar:
+        if many:
+            bar._start(len(paths))
+        if isolate:
+            outcomes = map_isolated(job, items, workers=workers, timeout=limit_s or float("inf"),
+                                    on_done=lambda i, o: bar._advance(paths[i].name))
+            records = [o.value if o.status == "ok" else
+                       {"mesh": str(p), "ok": False, "error": failure_reason(o, limit_s)}
+                       for p, o in zip(paths, outcomes)]
+        else:
+            records = []
+            for item in items:
+                records.append(job(item))
+                bar._advance(item[0].name)
 
     failed = [r for r in records if not r["ok"]]
     if not many and failed:
@@ -130,12 +122,6 @@ def _score_one(item, seams_path, res):
         return score_file(p, seams_path=seams_path, preview_path=preview_path, overlap_resolution=res)
     except SeamcraftError as err:
         return failed_record(p, err)
-
-
-def _stderr_console():
-    from rich.console import Console
-
-    return Console(stderr=True)
 
 
 def _csv(records) -> str:

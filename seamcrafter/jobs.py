@@ -288,6 +288,8 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         else:
             todo.append(i)
 
+    if not todo:
+        return records
     if not can_fork():  # no cheap child processes here: in this one
         for i in todo:
             finish(i, _run_here(paths[i], out_dir, fmt, preview, options))
