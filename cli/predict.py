@@ -45,7 +45,7 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--no-preview", is_flag=True, help="Don't write the PNG previews.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per mesh instead of a line.")
 @click.option("--workers", default=1, show_default=True, type=click.IntRange(1, 256),
-              help="Meshes predicted at once, each in its own process.")
+              help="Meshes predicted at once, each in its own process (with one at a time, a big mesh of many parts spreads them over every CPU).")
 @click.option("--limit-s", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
               help="Time limit per mesh (seconds; 0: none); past it the mesh counts as failed.")
 @click.option("--force", is_flag=True, help="Predict again meshes an earlier run into the same folder finished.")

@@ -593,6 +593,11 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
         done = {k: r for k, r in done.items() if r.get("status") == "ok"}
     names = [m.name for m in config.methods]
     ctx = MethodContext(seed=config.seed, limit_s=config.limit_s, blender_python=config.blender_python)
+    if config.workers > 1:  # meshes benched at once share the CPUs a mesh's parts would spread over
+        from .isolate import cpu_count
+        from .predict import PredictOptions
+
+        ctx.options["geometric"] = PredictOptions(workers=max(1, cpu_count() // config.workers))
     skipped: list[str] = []
     total = len(entries) * len(names)
     already = sum((e.key, n) in done for e in entries for n in names)

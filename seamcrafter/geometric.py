@@ -79,6 +79,15 @@ class GeometricOptions:
     # The search flattens the mesh hundreds of times; on a proxy that costs a fraction.
     proxy_above: int = 12000
     proxy_faces: int = 6000
+    # Meshes with more faces than parts_above that are made of several parts (connected
+    # components) are predicted part by part: whole parts, in the order of their first face,
+    # lumped into chunks of at least parts_faces faces, each chunk searched, unwrapped and
+    # merged on its own with its share of the budgets (and of proxy_faces), then all islands
+    # packed together. Parts share no island, so little is lost, and the chunks run in parallel
+    # (PredictOptions.workers); the result doesn't depend on how many run at once.
+    parts_above: int = 12000
+    parts_faces: int = 2500
+    parts_budget: float = 2.0  # a chunk's work budgets: this x its share of the mesh's
     # islands of at most this many faces still over the target once the proxy's seams are
     # traced back get relief cuts on the mesh itself (0: none)
     proxy_relief_faces: int = 500
@@ -122,9 +131,26 @@ def edge_costs(V: np.ndarray, F: np.ndarray, topo, opt: GeometricOptions | None 
     return np.maximum(length * weight, 1e-12 * max(float(length.max()), 1e-300))
 
 
+def search_proxy(V: np.ndarray, F: np.ndarray, opt: GeometricOptions):
+    """The decimated proxy a big mesh is searched on (more than ``proxy_above`` faces): (keep
+    (p,) indices into V, Fp (q, 3) faces over them) as :func:`decimate_in_place` gives it, or
+    None for a mesh searched as it is (small enough, or the decimation failed)."""
+    if not (opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F)):
+        return None
+    proxy = decimate_in_place(V, F, opt.proxy_faces)
+    if proxy is not None and len(proxy[1]) > 1.5 * opt.proxy_faces and len(proxy[1]) + opt.proxy_faces < len(F):
+        # the target was out of reach: many small parts that can't lose a face (the topology
+        # is kept) hold most of the budget, and the collapse took it all from the smooth
+        # large parts -- a dome of 500 faces left as 20 nearly flat ones, which the search
+        # never cuts (scene_179f5b: four such islands at 0.37-0.96). Again, with the
+        # budget those parts would have had: proxy_faces beyond what couldn't go
+        proxy = decimate_in_place(V, F, len(proxy[1]) + opt.proxy_faces) or proxy
+    return proxy
+
+
 def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | None = None,
                     unwrap_options: UnwrapOptions | None = None, return_flat: bool = False,
-                    initial_seams: np.ndarray | None = None):
+                    initial_seams: np.ndarray | None = None, proxy="decimate"):
     """Seam edges (k, 2) for a mesh, and a dict of what was done; with ``return_flat`` also the
     conformal (LSCM) FlatIslands of the seams, or None, for ``unwrap(..., reuse=)``.
 
@@ -134,7 +160,8 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     whole mesh is searched then, not a proxy.
 
     V (n, 3) float64, F (m, 3) int64. Big meshes (more than ``proxy_above`` faces) are searched
-    on a decimated proxy (see GeometricOptions).
+    on a decimated proxy (see GeometricOptions): :func:`search_proxy`'s, or ``proxy`` when given
+    as (keep, Fp) (the proxy of a bigger mesh this one is a part of); None: no proxy.
     """
     opt = options or GeometricOptions()
     V = np.asarray(V, dtype=np.float64)
@@ -142,44 +169,37 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     if initial_seams is not None:
         edges, info, flat = _search(V, F, opt, unwrap_options, initial_seams)
         return (edges, info, flat) if return_flat else (edges, info)
-    if opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F):
-        proxy = decimate_in_place(V, F, opt.proxy_faces)
-        if proxy is not None and len(proxy[1]) > 1.5 * opt.proxy_faces and len(proxy[1]) + opt.proxy_faces < len(F):
-            # the target was out of reach: many small parts that can't lose a face (the topology
-            # is kept) hold most of the budget, and the collapse took it all from the smooth
-            # large parts -- a dome of 500 faces left as 20 nearly flat ones, which the search
-            # never cuts (scene_179f5b: four such islands at 0.37-0.96). Again, with the
-            # budget those parts would have had: proxy_faces beyond what couldn't go
-            proxy = decimate_in_place(V, F, len(proxy[1]) + opt.proxy_faces) or proxy
-        if proxy is not None:
-            t0 = time.perf_counter()
-            keep, Fp = proxy
-            topo = edge_topology(F)
-            links = face_links(V, F, topo)
-            n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
-            crease, _ = design_creases(V, F, topo, links, opt, n_comp)
-            on_crease = np.zeros(len(V), dtype=bool)
-            on_crease[topo.E[crease].reshape(-1)] = True
-            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=on_crease[keep])
-            cost = edge_costs(V, F, topo, opt)
-            edges = trace_edges(V, F, topo, keep[edges_p], cost)
-            seam = np.zeros(topo.n_edges, dtype=bool)
-            seam[edge_lookup(topo.E, len(V))(edges)] = True
-            info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
-            info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
-            # small islands the proxy misjudged (a beam decimated to a few faces) are cheap to
-            # relieve on the mesh itself: one batched flattening per round for all of them
-            small = [f for f, _d in _over_target(V, F, flat, opt.target_distortion) if len(f) <= opt.proxy_relief_faces]
-            if small and opt.proxy_relief_faces:
-                uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
-                                                       fallbacks=False)
-                budget = _Budget(opt.work_per_face * sum(len(f) for f in small))
-                info["mesh_relief_cuts"] = _relieve(V, F, topo, seam, cost, small, opt, uopt, budget)
-                flat = None  # the final unwrap flattens the seams as they now are
-            edges = topo.E[seam]
-            info["proxy_faces"] = int(len(Fp))
-            info["seconds"] = time.perf_counter() - t0
-            return (edges, info, flat) if return_flat else (edges, info)
+    if isinstance(proxy, str):
+        proxy = search_proxy(V, F, opt)
+    if proxy is not None:
+        t0 = time.perf_counter()
+        keep, Fp = proxy
+        topo = edge_topology(F)
+        links = face_links(V, F, topo)
+        n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
+        crease, _ = design_creases(V, F, topo, links, opt, n_comp)
+        on_crease = np.zeros(len(V), dtype=bool)
+        on_crease[topo.E[crease].reshape(-1)] = True
+        edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=on_crease[keep])
+        cost = edge_costs(V, F, topo, opt)
+        edges = trace_edges(V, F, topo, keep[edges_p], cost)
+        seam = np.zeros(topo.n_edges, dtype=bool)
+        seam[edge_lookup(topo.E, len(V))(edges)] = True
+        info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
+        info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
+        # small islands the proxy misjudged (a beam decimated to a few faces) are cheap to
+        # relieve on the mesh itself: one batched flattening per round for all of them
+        small = [f for f, _d in _over_target(V, F, flat, opt.target_distortion) if len(f) <= opt.proxy_relief_faces]
+        if small and opt.proxy_relief_faces:
+            uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
+                                                   fallbacks=False)
+            budget = _Budget(opt.work_per_face * sum(len(f) for f in small))
+            info["mesh_relief_cuts"] = _relieve(V, F, topo, seam, cost, small, opt, uopt, budget)
+            flat = None  # the final unwrap flattens the seams as they now are
+        edges = topo.E[seam]
+        info["proxy_faces"] = int(len(Fp))
+        info["seconds"] = time.perf_counter() - t0
+        return (edges, info, flat) if return_flat else (edges, info)
     edges, info, flat = _search(V, F, opt, unwrap_options)
     return (edges, info, flat) if return_flat else (edges, info)
 

@@ -115,3 +115,89 @@ def failure_reason(outcome: Outcome, limit_s: float | None = None) -> str:
         return f"the process died (exit code {code})"
     first = (outcome.error or "unknown error").splitlines()[0]  # a raised bug: its last line, no traceback
     return "out of memory" if first.startswith("MemoryError") else f"internal error ({first})"
+
+
+def cpu_count() -> int:
+    """CPUs this process may run on."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
+    """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` processes: this one and
+    forked children (which see everything this process holds, so nothing is pickled on the
+    way in; only the results come back through pipes).
+
+    Tasks go to workers once, before any starts, longest first (``cost`` (n_tasks,), e.g.
+    faces) to the least loaded: which process computes a task never changes its result, so
+    the output is the same for any ``workers``. Without fork, or with one worker or task, it
+    is a plain loop. Raises RuntimeError if a child dies or raises (its error in the message).
+
+    Uses os.fork directly, not multiprocessing: it also works inside a daemonic process (each
+    ``run_isolated`` child), where multiprocessing refuses to start children.
+    """
+    import os
+    import pickle
+
+    workers = max(1, min(int(workers), n_tasks))
+    if workers <= 1 or not can_fork():
+        return [fn(i) for i in range(n_tasks)]
+    cost = [1.0] * n_tasks if cost is None else [float(c) for c in cost]
+    load = [0.0] * workers
+    share: list[list[int]] = [[] for _ in range(workers)]
+    for i in sorted(range(n_tasks), key=lambda i: (-cost[i], i)):
+        w = min(range(workers), key=lambda w: (load[w], w))
+        share[w].append(i)
+        load[w] += cost[i]
+    children = []
+    try:
+        for tasks in share[1:]:
+            r, w = os.pipe()
+            pid = os.fork()
+            if pid == 0:  # the child: compute, send, and leave without running any cleanup
+                code = 0
+                try:
+                    os.close(r)
+                    try:
+                        data = pickle.dumps(("ok", {i: fn(i) for i in tasks}), protocol=pickle.HIGHEST_PROTOCOL)
+                    except BaseException as exc:
+                        data = pickle.dumps(("error", f"{type(exc).__name__}: {exc}"))
+                    with os.fdopen(w, "wb") as fh:
+                        fh.write(data)
+                except BaseException:
+                    code = 1
+                finally:
+                    os._exit(code)
+            os.close(w)
+            children.append((pid, r))
+        out = {i: fn(i) for i in share[0]}
+        for pid, r in children:
+            with os.fdopen(r, "rb") as fh:
+                data = fh.read()
+            _, status = os.waitpid(pid, 0)
+            children = [c for c in children if c[0] != pid]
+            if not data:
+                sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
+                raise RuntimeError(f"a worker process died ({'signal ' + str(sig) if sig else 'exit code ' + str(os.WEXITSTATUS(status))})")
+            kind, value = pickle.loads(data)
+            if kind != "ok":
+                raise RuntimeError(f"a worker process failed: {value}")
+            out.update(value)
+    finally:
+        import signal
+
+        for pid, r in children:  # on an error: don't leave children behind
+            try:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+            except OSError:
+                pass
+            try:
+                os.close(r)
+            except OSError:
+                pass
+    return [out[i] for i in range(n_tasks)]

@@ -194,7 +194,8 @@ def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None) ->
     from .predict import PredictOptions
 
     opt = options or PredictOptions()
-    d = {"version": __version__, "code": _code_digest(), "format": fmt, "preview": bool(preview), "options": asdict(opt)}
+    options = {k: v for k, v in asdict(opt).items() if k != "workers"}  # how many processes never changes a result
+    d = {"version": __version__, "code": _code_digest(), "format": fmt, "preview": bool(preview), "options": options}
     if opt.checkpoint:
         from .train import resolve_checkpoint
 
@@ -301,6 +302,13 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
                {"mesh": str(paths[i]), "ok": False, "error": failure_reason(outcome, limit_s)})
 
     warm_up(predict=True)
+    if workers > 1 and len(todo) > 1:  # meshes at once share the CPUs a mesh's parts would spread over
+        from dataclasses import replace
+
+        from .isolate import cpu_count
+        from .predict import PredictOptions
+
+        options = replace(options or PredictOptions(), workers=max(1, cpu_count() // min(workers, len(todo))))
     job = partial(_predict_record, out_dir=out_dir, fmt=fmt, preview=preview, options=options)
     map_isolated(job, [paths[i] for i in todo], workers=workers,
                  timeout=float(limit_s) if limit_s and limit_s > 0 else float("inf"), on_done=done_one)

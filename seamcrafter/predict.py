@@ -10,13 +10,14 @@ build preference pairs for training).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .geometric import GeometricOptions, geometric_seams, merge_islands, random_seams
-from .metrics import Scores, dominates, evaluate
-from .unwrap import UnwrapOptions, unwrap
+from .geometric import GeometricOptions, geometric_seams, merge_islands, random_seams, search_proxy
+from .metrics import Scores, dominates, evaluate, face_geometry
+from .pack import pack_islands
+from .unwrap import UnwrapOptions, UnwrapReport, unwrap
 
 
 @dataclass
@@ -39,6 +40,9 @@ class PredictOptions:
     # random restarts (no model needed): the search started again from random seams the size of
     # the geometric ones, this many times; a restart replaces the default by the same rule
     restarts: int = 0
+    # processes one mesh's parts are predicted in at once (GeometricOptions.parts_above); None:
+    # every CPU this process may use. Never changes the result, only how long it takes
+    workers: int | None = None
 
 
 def choose_candidate(scores: list[Scores], names: list[str] | None = None) -> tuple[int, str]:
@@ -92,18 +96,22 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     """
     opt = options or PredictOptions()
     t = time.perf_counter()
-    edges, gen, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True)
-    t_gen = time.perf_counter() - t
-    uv, rep, all_edges, merges = _unwrap_merged(mesh, edges, flat, opt)
-    if opt.geometric.final_merge:
-        gen["final_merges"] = merges
-    info = {
-        "method": "geometric",
-        "seam_edges": all_edges,
-        "generator": gen,
-        "unwrap": rep.as_dict(),
-        "seconds": {"seams": t_gen, "unwrap": rep.seconds.get("total", 0.0)},
-    }
+    chunks = part_chunks(mesh.F, opt.geometric)
+    if chunks is not None:
+        uv, info = _predict_parts(mesh, chunks, opt)
+    else:
+        edges, gen, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True)
+        t_gen = time.perf_counter() - t
+        uv, rep, all_edges, merges, _ = _unwrap_merged(mesh, edges, flat, opt)
+        if opt.geometric.final_merge:
+            gen["final_merges"] = merges
+        info = {
+            "method": "geometric",
+            "seam_edges": all_edges,
+            "generator": gen,
+            "unwrap": rep.as_dict(),
+            "seconds": {"seams": t_gen, "unwrap": rep.seconds.get("total", 0.0)},
+        }
     if opt.checkpoint or opt.restarts:
         uv, info = _best_of_k(mesh, opt, uv, info)
     info["seconds"]["total"] = time.perf_counter() - t
@@ -112,7 +120,7 @@ def predict_uv(mesh, options: PredictOptions | None = None):
 
 def _merge_final(mesh, uv, rep, islands, opt: PredictOptions):
     """unwrap's islands glued back where the union lies flat (:func:`merge_islands`), and the
-    layout packed again: (uv, report, seam edges, merges). With ``max_islands``, merging goes
+    layout packed again: (uv, report, seam edges, merges, the final FlatIslands). With ``max_islands``, merging goes
     on with ever more slack until there are no more islands than that, or nothing more glues."""
     g = opt.geometric
     t = time.perf_counter()
@@ -136,13 +144,13 @@ def _merge_final(mesh, uv, rep, islands, opt: PredictOptions):
         rep.notes.append(f"{len(islands.pieces)} islands: no more neighbours glue flat, above max_islands {g.max_islands}")
     if total == 0:
         rep.seconds["merge"] = seconds
-        return uv, rep, edges, 0
+        return uv, rep, edges, 0, islands
     # the report of the whole job: the first unwrap's repairs, then the merges
     rep.split_islands += first.split_islands
     rep.flip_fallbacks += first.flip_fallbacks
     rep.seconds = {**{k: v for k, v in first.seconds.items() if k != "total"}, "merge": seconds - repack,
                    "repack": repack, "total": first.seconds.get("total", 0.0) + seconds}
-    return uv, rep, edges, total
+    return uv, rep, edges, total, islands
 
 
 def candidate_layout(mesh, edges, opt: PredictOptions, refine: bool = True):
@@ -153,19 +161,165 @@ def candidate_layout(mesh, edges, opt: PredictOptions, refine: bool = True):
     flat = None
     if refine:
         edges, _, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True, initial_seams=edges)
-    uv, rep, edges, _ = _unwrap_merged(mesh, edges, flat, opt, merge=refine)
+    uv, rep, edges, _, _ = _unwrap_merged(mesh, edges, flat, opt, merge=refine)
     return uv, edges, rep
 
 
 def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True):
     """Seams unwrapped (reusing the generator's flattening ``flat`` where it fits), then, with
-    ``merge`` and ``final_merge``, the islands glued back: (uv, report, seam edges, merges)."""
+    ``merge`` and ``final_merge``, the islands glued back: (uv, report, seam edges, merges, the
+    final FlatIslands, unpacked)."""
     uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
                                      return_islands=True)
     edges = np.concatenate([edges, extra]) if len(extra) else edges
     if merge and opt.geometric.final_merge:
         return _merge_final(mesh, uv, rep, islands, opt)
-    return uv, rep, edges, 0
+    return uv, rep, edges, 0, islands
+
+
+def part_chunks(F: np.ndarray, opt: GeometricOptions) -> list[np.ndarray] | None:
+    """The chunks a mesh is predicted in (``GeometricOptions.parts_above``): face index arrays,
+    each a run of whole parts (faces joined through shared vertices), parts in the order of
+    their first face, a chunk closed once it has ``parts_faces`` faces (a last, smaller run
+    joins the chunk before it). None when the mesh is predicted whole: at most
+    ``parts_above`` faces, one chunk, or ``max_islands`` set (a limit on the whole mesh)."""
+    from .topology import _components
+
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    if not opt.parts_above or m <= opt.parts_above or opt.max_islands is not None:
+        return None
+    n = int(F.max()) + 1
+    k, lab = _components(n, np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]]))
+    if k < 2:
+        return None
+    part = lab[F[:, 0]]
+    first = np.full(k, m, dtype=np.int64)
+    np.minimum.at(first, part, np.arange(m))
+    size = np.bincount(part, minlength=k)
+    groups, current, faces = [], [], 0
+    for c in np.argsort(first, kind="stable"):
+        if not size[c]:
+            continue  # a vertex no face uses
+        current.append(int(c))
+        faces += int(size[c])
+        if faces >= opt.parts_faces:
+            groups.append(current)
+            current, faces = [], 0
+    if current:
+        if groups:
+            groups[-1] += current
+        else:
+            groups.append(current)
+    if len(groups) < 2:
+        return None
+    chunk_of = np.empty(k, dtype=np.int64)
+    for i, g in enumerate(groups):
+        chunk_of[g] = i
+    c = chunk_of[part]
+    order = np.argsort(c, kind="stable")
+    return np.split(order, np.cumsum(np.bincount(c, minlength=len(groups)))[:-1])
+
+
+def chunk_options(g: GeometricOptions, share: float) -> GeometricOptions:
+    """The generator's options for a chunk holding ``share`` of a mesh's faces: its budgets
+    (work_faces, which also bounds the final merge) ``parts_budget`` x its share of the whole
+    mesh's, at most the whole (a whole mesh's budget is spent where it's needed: parts that get
+    under the target early leave theirs to the rest); not split into chunks again. The noise
+    rule stays as it is: noise is a property of a surface, and judged chunk by chunk a noisy
+    scan no longer takes the creases of the clean parts beside it down with it."""
+    return replace(g, parts_above=0, work_faces=int(round(g.work_faces * min(1.0, g.parts_budget * share))))
+
+
+def _chunk_proxy(proxy, verts):
+    """The part of a mesh's proxy (keep, Fp) on a chunk's vertices ``verts`` (sorted global
+    ids): (keep, Fp) in the chunk's own vertex ids, or None (no proxy). Decimation keeps parts
+    apart, so each proxy face lies on one chunk."""
+    if proxy is None:
+        return None
+    keep, Fp = proxy
+    g = keep[Fp]  # global vertex ids of the proxy's faces
+    pos = np.minimum(np.searchsorted(verts, g), len(verts) - 1)
+    mine = (verts[pos] == g).all(axis=1)
+    if not mine.any():
+        return None
+    used, Fc = np.unique(pos[mine], return_inverse=True)
+    return used, Fc.reshape(-1, 3)
+
+
+def _predict_parts(mesh, chunks, opt: PredictOptions):
+    """predict_uv's geometric candidate, chunk by chunk (``part_chunks``), the chunks spread over
+    ``opt.workers`` processes, their islands packed together: (uv, info) as predict_uv's."""
+    from .isolate import cpu_count, fork_map
+    from .mesh import Mesh
+
+    V, F = mesh.V, mesh.F
+    m = len(F)
+
+    # a big mesh is decimated whole, once, as it would be searched whole: the collapse spends
+    # its faces where the surface needs them, not in proportion to the parts' sizes
+    t = time.perf_counter()
+    proxy = search_proxy(V, F, opt.geometric)
+    t_proxy = time.perf_counter() - t
+
+    def job(k):
+        faces = chunks[k]
+        verts, Fl = np.unique(F[faces], return_inverse=True)
+        sub = Mesh(V=V[verts], F=Fl.reshape(-1, 3))
+        sopt = replace(opt, geometric=chunk_options(opt.geometric, len(faces) / m))
+        t = time.perf_counter()
+        edges, gen, flat = geometric_seams(sub.V, sub.F, sopt.geometric, return_flat=True,
+                                           proxy=_chunk_proxy(proxy, verts))
+        t_gen = time.perf_counter() - t
+        _, rep, edges, merges, islands = _unwrap_merged(sub, edges, flat, sopt)
+        if sopt.geometric.final_merge:
+            gen["final_merges"] = merges
+        pieces = [(faces[x[0]], x[1], x[2]) for x in islands.pieces]
+        return {"edges": verts[edges], "pieces": pieces, "generator": gen, "unwrap": rep, "seams": t_gen}
+
+    t = time.perf_counter()
+    workers = opt.workers if opt.workers is not None else cpu_count()
+    results = fork_map(job, len(chunks), workers, cost=[len(c) for c in chunks])
+    t_parts = time.perf_counter() - t
+    t = time.perf_counter()
+    area = face_geometry(V, F).area
+    pieces = [p for r in results for p in r["pieces"]]
+    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l in pieces], gap=opt.unwrap.gap)
+    uv = np.full((m, 3, 2), np.nan)
+    for (faces, Fl, _), uv_p in zip(pieces, placed):
+        uv[faces] = uv_p[Fl]
+    t_pack = time.perf_counter() - t
+    gen: dict = {"parts_chunks": len(chunks)}
+    for r in results:
+        for key, v in r["generator"].items():
+            if key == "seconds":
+                continue
+            if isinstance(v, bool):
+                gen[key] = gen.get(key, False) or v
+            elif isinstance(v, (int, float)):
+                gen[key] = gen.get(key, 0) + v
+    rep = UnwrapReport()
+    for r in results:
+        q = r["unwrap"]
+        for key, v in q.as_dict().items():
+            if key == "notes":
+                rep.notes += list(v)
+            elif key == "seconds":
+                for name, sec in v.items():  # summed over the chunks: process time, not wall time
+                    rep.seconds[name] = rep.seconds.get(name, 0.0) + sec
+            else:
+                setattr(rep, key, getattr(rep, key) + v)
+    rep.islands = len(pieces)
+    rep.seconds["pack"] = rep.seconds.get("pack", 0.0) + t_pack
+    edges = np.concatenate([r["edges"] for r in results]) if results else np.zeros((0, 2), dtype=np.int64)
+    info = {
+        "method": "geometric",
+        "seam_edges": edges,
+        "generator": gen,
+        "unwrap": rep.as_dict(),
+        "seconds": {"proxy": t_proxy, "parts": t_parts, "pack": t_pack},
+    }
+    return uv, info
 
 
 def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):

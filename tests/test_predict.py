@@ -665,7 +665,7 @@ def test_max_islands_keeps_gluing_past_the_slack(shapes):
     for cap in (None, 2):
         opt = PredictOptions(geometric=GeometricOptions(max_islands=cap))
         uv, rep, _, islands = unwrap(V, F, seams, opt.unwrap, return_islands=True)
-        uv, rep, edges, merges = _merge_final(Mesh(V, F), uv, rep, islands, opt)
+        uv, rep, edges, merges, _ = _merge_final(Mesh(V, F), uv, rep, islands, opt)
         s = evaluate(V, F, uv).scores
         assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
         assert s.islands == rep.islands == 6 - merges
@@ -741,3 +741,87 @@ def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes):
     assert len(Fp) <= 1200 + 20  # one pass: the tetrahedra whole, the sphere crushed
     edges, info = geometric_seams(V, F, GeometricOptions(proxy_above=1000, proxy_faces=200))
     assert 1200 + 150 <= info["proxy_faces"] <= 1200 + 250, info["proxy_faces"]
+
+
+# -- big meshes of many parts: predicted chunk by chunk ---------------------------------------
+
+
+def _parts(shapes, levels, spacing=3.0):
+    """Icospheres of the given subdivision levels side by side, one part each: (V, F)."""
+    Vs, Fs, n = [], [], 0
+    for k, level in enumerate(levels):
+        V, F = shapes.icosphere(level)
+        Vs.append(V + [spacing * k, 0.0, 0.0])
+        Fs.append(F + n)
+        n += len(V)
+    return np.concatenate(Vs), np.concatenate(Fs)
+
+
+def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
+    from dataclasses import replace
+
+    from seamcrafter.predict import part_chunks
+
+    # parts of 80, 1280, 80, 80, 1280, 80 faces, chunks closed at 1000 faces: [80, 1280] and
+    # [80, 80, 1280]; the last 80 is too few for a chunk of its own and joins the one before
+    V, F = _parts(shapes, [1, 3, 1, 1, 3, 1])
+    g = GeometricOptions(parts_above=2000, parts_faces=1000)
+    chunks = part_chunks(F, g)
+    assert [len(c) for c in chunks] == [1360, 1520]
+    assert np.array_equal(chunks[0], np.arange(1360)) and np.array_equal(chunks[1], np.arange(1360, 2880))
+    # predicted whole: not over parts_above, one part, all in one chunk, or an island limit
+    assert part_chunks(F, replace(g, parts_above=len(F))) is None
+    assert part_chunks(shapes.icosphere(4)[1], replace(g, parts_above=100)) is None
+    assert part_chunks(F, replace(g, parts_faces=10_000)) is None
+    assert part_chunks(F, replace(g, max_islands=12)) is None
+    # parts are vertex-connected: two spheres sharing one vertex are one part
+    V2, F2 = _parts(shapes, [3, 3], spacing=0.0)
+    F2 = F2.copy()
+    F2[F2 == len(V2) // 2] = 0  # the second sphere's first vertex welded onto the first's
+    assert part_chunks(F2, GeometricOptions(parts_above=100, parts_faces=100)) is None
+
+
+def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(shapes):
+    from seamcrafter.geometric import search_proxy
+    from seamcrafter.predict import _chunk_proxy, chunk_options, part_chunks
+    from seamcrafter.topology import edge_lookup
+
+    V, F = _parts(shapes, [3, 2, 3, 2, 3])
+    g = GeometricOptions(parts_above=2000, parts_faces=1000, proxy_above=3000, proxy_faces=1500)
+    out = [predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=w)) for w in (1, 2, 3)]
+    uv, info = out[0]
+    for uv_w, info_w in out[1:]:
+        assert np.array_equal(uv, uv_w) and np.array_equal(info["seam_edges"], info_w["seam_edges"])
+    assert info["generator"]["parts_chunks"] == 3
+    s = evaluate(V, F, uv).scores
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+    assert np.isfinite(uv).all() and (uv >= 0).all() and (uv <= 1).all()
+    assert s.islands >= 5 and s.distortion < 0.1
+    assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
+    # each chunk got exactly the seams the generator and the merge give it alone, with its
+    # share of the budget and its part of the whole mesh's proxy
+    from seamcrafter.predict import _unwrap_merged
+
+    chunks = part_chunks(F, g)
+    proxy = search_proxy(V, F, g)
+    seams = {tuple(e) for e in np.sort(info["seam_edges"], axis=1).tolist()}
+    total = 0
+    for faces in chunks:
+        verts, Fl = np.unique(F[faces], return_inverse=True)
+        sub = Mesh(V[verts], Fl.reshape(-1, 3))
+        opt = PredictOptions(geometric=chunk_options(g, len(faces) / len(F)))
+        edges, _, flat = geometric_seams(sub.V, sub.F, opt.geometric, return_flat=True, proxy=_chunk_proxy(proxy, verts))
+        _, _, edges, _, islands = _unwrap_merged(sub, edges, flat, opt)
+        mine = {e for e in seams if e[0] in set(verts.tolist())}
+        assert {tuple(e) for e in np.sort(verts[edges], axis=1).tolist()} == mine
+        total += len(islands.pieces)
+    assert total == info["unwrap"]["islands"]
+
+
+def test_chunk_options_share_the_budget_but_not_the_noise_rule():
+    from seamcrafter.predict import chunk_options
+
+    g = GeometricOptions(work_faces=100_000, noise_islands=200, parts_budget=2.0)
+    c = chunk_options(g, 0.1)
+    assert c.work_faces == 20_000 and c.noise_islands == 200 and c.parts_above == 0
+    assert chunk_options(g, 0.7).work_faces == 100_000  # never more than the whole mesh's
