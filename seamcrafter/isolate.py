@@ -130,40 +130,49 @@ def cpu_count() -> int:
 def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
     """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` processes: this one and
     forked children (which see everything this process holds, so nothing is pickled on the
-    way in; only the results come back through pipes).
+    way in; only the results come back, through pipes).
 
-    Tasks go to workers once, before any starts, longest first (``cost`` (n_tasks,), e.g.
-    faces) to the least loaded: which process computes a task never changes its result, so
-    the output is the same for any ``workers``. Without fork, or with one worker or task, it
-    is a plain loop. Raises RuntimeError if a child dies or raises (its error in the message).
+    The tasks wait in a queue, longest first by ``cost`` (n_tasks,), e.g. faces; each process
+    takes the next as it becomes free. Which process computes a task never changes its
+    result, so the output is the same for any ``workers``. Without fork, or with one worker or
+    task, it is a plain loop. Raises RuntimeError if a child dies or raises (its error in the
+    message).
 
     Uses os.fork directly, not multiprocessing: it also works inside a daemonic process (each
     ``run_isolated`` child), where multiprocessing refuses to start children.
     """
     import os
     import pickle
+    import signal
 
     workers = max(1, min(int(workers), n_tasks))
     if workers <= 1 or not can_fork():
         return [fn(i) for i in range(n_tasks)]
     cost = [1.0] * n_tasks if cost is None else [float(c) for c in cost]
-    load = [0.0] * workers
-    share: list[list[int]] = [[] for _ in range(workers)]
-    for i in sorted(range(n_tasks), key=lambda i: (-cost[i], i)):
-        w = min(range(workers), key=lambda w: (load[w], w))
-        share[w].append(i)
-        load[w] += cost[i]
+    order = sorted(range(n_tasks), key=lambda i: (-cost[i], i))
+    queue_r, queue_w = os.pipe()  # task ids, 4 bytes each: a read of 4 bytes takes one whole
+
+    def drain():
+        out = {}
+        while True:
+            b = os.read(queue_r, 4)
+            if len(b) < 4:
+                return out
+            i = int.from_bytes(b, "little")
+            out[i] = fn(i)
+
     children = []
     try:
-        for tasks in share[1:]:
+        for _ in range(workers - 1):
             r, w = os.pipe()
             pid = os.fork()
             if pid == 0:  # the child: compute, send, and leave without running any cleanup
                 code = 0
                 try:
                     os.close(r)
+                    os.close(queue_w)
                     try:
-                        data = pickle.dumps(("ok", {i: fn(i) for i in tasks}), protocol=pickle.HIGHEST_PROTOCOL)
+                        data = pickle.dumps(("ok", drain()), protocol=pickle.HIGHEST_PROTOCOL)
                     except BaseException as exc:
                         data = pickle.dumps(("error", f"{type(exc).__name__}: {exc}"))
                     with os.fdopen(w, "wb") as fh:
@@ -174,12 +183,18 @@ def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
                     os._exit(code)
             os.close(w)
             children.append((pid, r))
-        out = {i: fn(i) for i in share[0]}
-        for pid, r in children:
+        ids = b"".join(i.to_bytes(4, "little") for i in order)
+        for k in range(0, len(ids), 4096):  # in writes of at most PIPE_BUF: whole records only
+            os.write(queue_w, ids[k:k + 4096])
+        os.close(queue_w)
+        queue_w = -1
+        out = drain()
+        while children:
+            pid, r = children[0]
             with os.fdopen(r, "rb") as fh:
                 data = fh.read()
             _, status = os.waitpid(pid, 0)
-            children = [c for c in children if c[0] != pid]
+            children.pop(0)
             if not data:
                 sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
                 raise RuntimeError(f"a worker process died ({'signal ' + str(sig) if sig else 'exit code ' + str(os.WEXITSTATUS(status))})")
@@ -188,8 +203,12 @@ def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
                 raise RuntimeError(f"a worker process failed: {value}")
             out.update(value)
     finally:
-        import signal
-
+        for fd in (queue_r, queue_w):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
         for pid, r in children:  # on an error: don't leave children behind
             try:
                 os.kill(pid, signal.SIGKILL)

@@ -65,15 +65,24 @@ def test_a_crash_beside_a_stalling_sibling_is_still_a_crash():
 
 from seamcrafter.isolate import fork_map  # noqa: E402
 
-
-def _task_or_fail(i):
-    if i == 3:
-        raise ValueError("task 3 is bad")
-    return i * i
+_PARENT = os.getpid()
 
 
-def _task_or_die(i):
-    if i == 2:
+def _slow_pid(i):
+    time.sleep(0.05)
+    return i, i * i, os.getpid()
+
+
+def _fail_in_child(i):
+    time.sleep(0.02)
+    if os.getpid() != _PARENT:
+        raise ValueError(f"task {i} is bad")
+    return i
+
+
+def _die_in_child(i):
+    time.sleep(0.02)
+    if os.getpid() != _PARENT:
         import faulthandler
 
         faulthandler.disable()
@@ -81,35 +90,45 @@ def _task_or_die(i):
     return i
 
 
+def _fail(i):
+    if i == 3:
+        raise ValueError("task 3 is bad")
+    return i
+
+
 def test_fork_map_returns_every_result_in_task_order_for_any_number_of_workers():
-    # results come from other processes (their pids differ) yet in task order
+    # results come from other processes (their pids differ) yet in task order; tasks that
+    # each take a while spread over every worker
     want = [(i, i * i) for i in range(7)]
     for workers in (1, 2, 3, 8):
-        out = fork_map(lambda i: (i, i * i, os.getpid()), 7, workers, cost=[1, 5, 2, 2, 9, 1, 3])
+        out = fork_map(_slow_pid, 7, workers, cost=[1, 5, 2, 2, 9, 1, 3])
         assert [o[:2] for o in out] == want
         assert len({o[2] for o in out}) == min(workers, 7)
     assert fork_map(_square, 0, 4) == []
+    # more tasks than a pipe's buffer holds ids of
+    assert fork_map(_square, 20_000, 2) == [i * i for i in range(20_000)]
 
 
-def test_fork_map_longest_tasks_go_first_to_the_least_loaded_worker():
-    # costs 9, 5, 3, 2, 2, 1, 1 over 2 workers: 9 | 5 3 2 ... -> the parent (worker 0) takes
-    # task 4 (9), the child 1 (5), then 6 (3) and 2 (2) and 3 (2) to the lighter one, ...
-    out = fork_map(lambda i: os.getpid(), 7, 2, cost=[1, 5, 2, 2, 9, 1, 3])
-    mine = {i for i, pid in enumerate(out) if pid == os.getpid()}
-    assert 4 in mine and 1 not in mine
-    load = sum([1, 5, 2, 2, 9, 1, 3][i] for i in mine)
-    assert load in (11, 12)  # 23 in all: as even as it gets
+def _slower_pid(i):
+    time.sleep(0.5)
+    return os.getpid()
+
+
+def test_fork_map_takes_the_longest_task_first():
+    # one worker here and one child: the two costliest tasks start at once, one in each
+    out = fork_map(_slower_pid, 4, 2, cost=[1, 9, 1, 8])
+    assert out[1] != out[3]
 
 
 def test_fork_map_a_child_that_raises_or_dies_is_an_error_here():
     import pytest
 
-    with pytest.raises(RuntimeError, match="task 3 is bad"):
-        fork_map(_task_or_fail, 6, 3, cost=[10, 1, 1, 1, 1, 1])  # task 0 here, task 3 in a child
-    with pytest.raises(ValueError, match="task 3 is bad"):
-        fork_map(_task_or_fail, 6, 1)  # one worker: a plain loop, the error as raised
+    with pytest.raises(RuntimeError, match=r"a worker process failed: ValueError: task \d+ is bad"):
+        fork_map(_fail_in_child, 10, 2)
     with pytest.raises(RuntimeError, match="died"):
-        fork_map(_task_or_die, 4, 2, cost=[10, 1, 1, 1])  # task 0 here; 1, 2, 3 in the child
+        fork_map(_die_in_child, 10, 2)
+    with pytest.raises(ValueError, match="task 3 is bad"):
+        fork_map(_fail, 6, 1)  # one worker: a plain loop, the error as raised
 
 
 def _fork_map_inside():
