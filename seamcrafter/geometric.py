@@ -85,7 +85,7 @@ class GeometricOptions:
     # merged on its own with its share of the budgets (and of proxy_faces), then all islands
     # packed together. Parts share no island, so little is lost, and the chunks run in parallel
     # (PredictOptions.workers); the result doesn't depend on how many run at once.
-    parts_above: int = 12000
+    parts_above: int = 4000
     parts_faces: int = 2500
     parts_budget: float = 2.0  # a chunk's work budgets: this x its share of the mesh's
     # islands of at most this many faces still over the target once the proxy's seams are
@@ -150,7 +150,7 @@ def search_proxy(V: np.ndarray, F: np.ndarray, opt: GeometricOptions):
 
 def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | None = None,
                     unwrap_options: UnwrapOptions | None = None, return_flat: bool = False,
-                    initial_seams: np.ndarray | None = None, proxy="decimate"):
+                    initial_seams: np.ndarray | None = None, proxy="decimate", creases: np.ndarray | None = None):
     """Seam edges (k, 2) for a mesh, and a dict of what was done; with ``return_flat`` also the
     conformal (LSCM) FlatIslands of the seams, or None, for ``unwrap(..., reuse=)``.
 
@@ -162,6 +162,9 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     V (n, 3) float64, F (m, 3) int64. Big meshes (more than ``proxy_above`` faces) are searched
     on a decimated proxy (see GeometricOptions): :func:`search_proxy`'s, or ``proxy`` when given
     as (keep, Fp) (the proxy of a bigger mesh this one is a part of); None: no proxy.
+    creases (n,) bool: the vertices on design creases of the mesh searched (the proxy, if any),
+    as :func:`search_creases` judged them on a bigger mesh this one is a part of; the search's
+    creases are then the sharp edges between them, with no noise rule of its own.
     """
     opt = options or GeometricOptions()
     V = np.asarray(V, dtype=np.float64)
@@ -175,12 +178,15 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         t0 = time.perf_counter()
         keep, Fp = proxy
         topo = edge_topology(F)
-        links = face_links(V, F, topo)
-        n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
-        crease, _ = design_creases(V, F, topo, links, opt, n_comp)
-        on_crease = np.zeros(len(V), dtype=bool)
-        on_crease[topo.E[crease].reshape(-1)] = True
-        edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=on_crease[keep])
+        if creases is None:
+            links = face_links(V, F, topo)
+            n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
+            crease, _ = design_creases(V, F, topo, links, opt, n_comp)
+            on_crease = np.zeros(len(V), dtype=bool)
+            on_crease[topo.E[crease].reshape(-1)] = True
+            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=on_crease[keep])
+        else:
+            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=creases[keep], judged=True)
         cost = edge_costs(V, F, topo, opt)
         edges = trace_edges(V, F, topo, keep[edges_p], cost)
         seam = np.zeros(topo.n_edges, dtype=bool)
@@ -200,8 +206,33 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         info["proxy_faces"] = int(len(Fp))
         info["seconds"] = time.perf_counter() - t0
         return (edges, info, flat) if return_flat else (edges, info)
-    edges, info, flat = _search(V, F, opt, unwrap_options)
+    edges, info, flat = _search(V, F, opt, unwrap_options, crease_vertices=creases, judged=creases is not None)
     return (edges, info, flat) if return_flat else (edges, info)
+
+
+def search_creases(V: np.ndarray, F: np.ndarray, opt: GeometricOptions, proxy=None):
+    """The vertices (n,) bool on the design creases the search of this mesh starts from, as
+    :func:`geometric_seams` judges them (the noise rule included) -- on ``proxy`` (keep, Fp),
+    when given, among the edges whose ends lie on a crease of the mesh itself -- and the number
+    of crease edges the noise rule dropped. For a mesh searched in parts (``creases=``): the
+    rule judges the whole surface, as it was tuned to."""
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
+    crease, noise = design_creases(V, F, topo, links, opt, n_comp)
+    on = np.zeros(len(V), dtype=bool)
+    on[topo.E[crease].reshape(-1)] = True
+    if proxy is None:
+        return on, noise
+    keep, Fp = proxy
+    Vp = V[keep]
+    tp = edge_topology(Fp)
+    lp = face_links(Vp, Fp, tp)
+    n_comp, _ = face_components(len(Fp), lp, np.ones(tp.n_edges, dtype=bool))
+    crease, noise = design_creases(Vp, Fp, tp, lp, opt, n_comp, on[keep][tp.E].all(axis=1))
+    on = np.zeros(len(V), dtype=bool)
+    on[keep[tp.E[crease].reshape(-1)]] = True
+    return on, noise
 
 
 def random_seams(V: np.ndarray, F: np.ndarray, n_edges: int, seed: int = 0,
@@ -423,7 +454,7 @@ def _face_regions(m, a, b):
 
 
 def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, initial=None,
-            crease_vertices=None):
+            crease_vertices=None, judged: bool = False):
     """geometric_seams on the mesh as given (no proxy); ``initial`` seam edges (s, 2) replace the
     creases as the starting cut and as the places merges may glue back. ``crease_vertices``
     (n,) bool: when searching a proxy, the vertices on a design crease of the original mesh."""
@@ -449,7 +480,7 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
     # (on a proxy, decimation bends smooth surfaces into sharp-looking edges: only edges between
     # vertices on a crease of the original mesh count)
     allowed = None if crease_vertices is None else crease_vertices[topo.E].all(axis=1)
-    crease, noise = design_creases(V, F, topo, links, opt, n_comp, allowed)
+    crease, noise = design_creases(V, F, topo, links, opt, n_comp, allowed, judge=not judged)
     if noise:
         info["creases_ignored_as_noise"] = noise
     if initial is not None:
@@ -826,19 +857,22 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
     return merges
 
 
-def design_creases(V, F, topo, links, opt: GeometricOptions, n_components: int, allowed=None):
+def design_creases(V, F, topo, links, opt: GeometricOptions, n_components: int, allowed=None, judge: bool = True):
     """((k,) bool crease edges to cut from the start, number of crease edges ignored as noise).
 
     A crease is an edge bent more than ``opt.crease_angle``. Designed creases close into loops
     around parts; noise (a scanned or jittered mesh) makes scattered sharp edges that shatter
     the surface into many pieces or mostly end in the middle of a surface (slits: both faces of
     the edge lie in the same crease-bounded region). Either way they are all ignored.
-    allowed (k,) bool: only these edges may be creases.
+    allowed (k,) bool: only these edges may be creases. judge False: no noise rule (the creases
+    allowed were judged already).
     """
     m = len(F)
     crease = _dihedral(V, F, topo, links) > np.radians(opt.crease_angle)
     if allowed is not None:
         crease &= allowed
+    if not judge:
+        return crease, 0
     n_regions, region = face_components(m, links, ~crease)
     two, c1, c2 = topo.manifold_pairs()
     slit = np.zeros_like(crease)

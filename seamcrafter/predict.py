@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .geometric import GeometricOptions, geometric_seams, merge_islands, random_seams, search_proxy
+from .geometric import GeometricOptions, geometric_seams, merge_islands, random_seams, search_creases, search_proxy
 from .metrics import Scores, dominates, evaluate, face_geometry
 from .pack import pack_islands
 from .unwrap import UnwrapOptions, UnwrapReport, unwrap
@@ -258,8 +258,11 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
 
     # a big mesh is decimated whole, once, as it would be searched whole: the collapse spends
     # its faces where the surface needs them, not in proportion to the parts' sizes
+    # ... and its creases judged whole (the noise rule was tuned on whole surfaces: judged chunk
+    # by chunk, scifihelmet lost 90 of its 139 creases and went 0.104 -> 0.121)
     t = time.perf_counter()
     proxy = search_proxy(V, F, opt.geometric)
+    creases, noise = search_creases(V, F, opt.geometric, proxy)
     t_proxy = time.perf_counter() - t
 
     def job(k):
@@ -269,7 +272,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         sopt = replace(opt, geometric=chunk_options(opt.geometric, len(faces) / m))
         t = time.perf_counter()
         edges, gen, flat = geometric_seams(sub.V, sub.F, sopt.geometric, return_flat=True,
-                                           proxy=_chunk_proxy(proxy, verts))
+                                           proxy=_chunk_proxy(proxy, verts), creases=creases[verts])
         t_gen = time.perf_counter() - t
         _, rep, edges, merges, islands = _unwrap_merged(sub, edges, flat, sopt)
         if sopt.geometric.final_merge:
@@ -290,6 +293,8 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         uv[faces] = uv_p[Fl]
     t_pack = time.perf_counter() - t
     gen: dict = {"parts_chunks": len(chunks)}
+    if noise:
+        gen["creases_ignored_as_noise"] = noise
     for r in results:
         for key, v in r["generator"].items():
             if key == "seconds":

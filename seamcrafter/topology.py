@@ -103,7 +103,9 @@ def weighted_graph(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> sp.cs
 
 def _components(n: int, i: np.ndarray, j: np.ndarray):
     """Connected components of an n-node graph given as edge lists i, j."""
-    g = sp.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n, n)).tocsr()
+    # float64 data: csgraph converts anything else to it first (measured: 25-30% of a call on
+    # the graphs of a few hundred nodes the search builds by the thousand)
+    g = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
     return connected_components(g, directed=False)
 
 

@@ -346,6 +346,9 @@ def test_predict_rerun_resumes_and_redoes_what_changed(cli, cube_obj, shapes, tm
     assert back[str(cube_obj)]["islands"] == 1 and (out / "cube.obj").stat().st_mtime_ns == stamp
     line = cli("predict", cube_obj, "-o", out, "--no-preview")
     assert "resumed" in line.output
+    # how many processes run never changes a result: another --workers resumes too
+    more = cli("predict", cube_obj, ball, "-o", out, "--json", "--no-preview", "--workers", "2")
+    assert all(json.loads(x)["resumed"] for x in more.stdout.strip().splitlines())
     # other options, a changed file, a missing output, --force: predicted again
     other = cli("predict", cube_obj, "-o", out, "--json", "--no-preview", "--target-distortion", "0.02")
     assert not json.loads(other.stdout.strip().splitlines()[-1]).get("resumed")
@@ -782,7 +785,7 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
 
 
 def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(shapes):
-    from seamcrafter.geometric import search_proxy
+    from seamcrafter.geometric import search_creases, search_proxy
     from seamcrafter.predict import _chunk_proxy, chunk_options, part_chunks
     from seamcrafter.topology import edge_lookup
 
@@ -799,18 +802,20 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
     assert s.islands >= 5 and s.distortion < 0.1
     assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
     # each chunk got exactly the seams the generator and the merge give it alone, with its
-    # share of the budget and its part of the whole mesh's proxy
+    # share of the budget, its part of the whole mesh's proxy and of its creases
     from seamcrafter.predict import _unwrap_merged
 
     chunks = part_chunks(F, g)
     proxy = search_proxy(V, F, g)
+    creases, _ = search_creases(V, F, g, proxy)
     seams = {tuple(e) for e in np.sort(info["seam_edges"], axis=1).tolist()}
     total = 0
     for faces in chunks:
         verts, Fl = np.unique(F[faces], return_inverse=True)
         sub = Mesh(V[verts], Fl.reshape(-1, 3))
         opt = PredictOptions(geometric=chunk_options(g, len(faces) / len(F)))
-        edges, _, flat = geometric_seams(sub.V, sub.F, opt.geometric, return_flat=True, proxy=_chunk_proxy(proxy, verts))
+        edges, _, flat = geometric_seams(sub.V, sub.F, opt.geometric, return_flat=True, proxy=_chunk_proxy(proxy, verts),
+                                         creases=creases[verts])
         _, _, edges, _, islands = _unwrap_merged(sub, edges, flat, opt)
         mine = {e for e in seams if e[0] in set(verts.tolist())}
         assert {tuple(e) for e in np.sort(verts[edges], axis=1).tolist()} == mine
@@ -825,3 +830,27 @@ def test_chunk_options_share_the_budget_but_not_the_noise_rule():
     c = chunk_options(g, 0.1)
     assert c.work_faces == 20_000 and c.noise_islands == 200 and c.parts_above == 0
     assert chunk_options(g, 0.7).work_faces == 100_000  # never more than the whole mesh's
+
+
+@pytest.mark.parametrize("noise, whole_creases", [(0.03, 227), (0.05, 0)])
+def test_creases_of_a_mesh_in_parts_are_judged_on_the_whole_surface(shapes, noise, whole_creases):
+    # two subdivided cubes (48 crease edges each) beside a jittered sphere. At 3% noise the
+    # whole mesh keeps its creases; at 5% the sphere shatters and the noise rule drops every
+    # crease of the mesh, the cubes' too. Predicted in parts, the creases are the whole mesh's
+    # either way -- though each cube judged alone would keep its 48
+    from seamcrafter.geometric import _search
+
+    Vc, Fc = _subdivided_cube(shapes, 2)
+    Vs, Fs = shapes.icosphere(4)
+    rng = np.random.default_rng(0)
+    Vs = Vs * (1 + noise * rng.standard_normal((len(Vs), 1))) + [4.0, 0, 0]
+    V = np.concatenate([Vc, Vc + [2.0, 0, 0], Vs])
+    F = np.concatenate([Fc, Fc + len(Vc), Fs + 2 * len(Vc)])
+    g = GeometricOptions(parts_above=1000, parts_faces=300)
+    whole = _search(V, F, g, None)[1]
+    assert whole["crease_edges"] == whole_creases
+    uv, info = predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=1))
+    assert info["generator"]["parts_chunks"] == 2
+    assert info["generator"]["crease_edges"] == whole_creases
+    assert info["generator"].get("creases_ignored_as_noise", 0) == whole.get("creases_ignored_as_noise", 0)
+    assert _search(Vc, Fc, g, None)[1]["crease_edges"] == 48
