@@ -35,13 +35,13 @@ from seamcrafter.jobs import find_meshes
 COLUMNS = ["mesh", "faces", "runtime_s", "distortion", "islands", "flipped", "overlap", "error"]
 
 
-def _one(path, overrides):
+def _one(path, overrides, workers=None):
     from seamcrafter.mesh import load_mesh
     from seamcrafter.metrics import evaluate
     from seamcrafter.predict import PredictOptions, predict_uv
 
     mesh = load_mesh(path)
-    opt = PredictOptions()
+    opt = PredictOptions(workers=workers)  # a mesh's parts: the CPUs the meshes at once leave it
     opt = replace(opt, geometric=replace(opt.geometric, **overrides))
     t = time.perf_counter()
     uv, _info = predict_uv(mesh, opt)
@@ -103,8 +103,12 @@ def main(argv=None):
     overrides = _parse_sets(args.sets)
     paths = find_meshes(args.inputs)
 
+    from seamcrafter.isolate import cpu_count
+
+    per_mesh = max(1, cpu_count() // max(1, args.workers))
+
     def job(p):
-        o = run_isolated(_one, str(p), overrides, timeout=args.limit_s)
+        o = run_isolated(_one, str(p), overrides, per_mesh, timeout=args.limit_s)
         if o.status == "ok":
             return o.value
         return {"mesh": p.name, "error": f"{o.status}: {(o.error or '').splitlines()[0] if o.error else ''}"}

@@ -8,7 +8,8 @@ every LSCM solve counted by the stage that asked for it (faces flattened, as a m
 mesh: what the repair's halving and the merge's regluing cost), plus one LSCM solve of the
 whole mesh cut to disks, the floor of any full-mesh pass; then xatlas with default options.
 Stages nest (the proxy search contains its own collapse splits; unwrap contains the repair),
-so they don't add up to the total. Writes results.json and results.md.
+so they don't add up to the total. predict runs in one process here (its chunks one after the
+other): the total is then more than `seamcraft predict` takes with every CPU. Writes results.json and results.md.
 """
 
 from __future__ import annotations
@@ -80,7 +81,10 @@ def budget(path: str) -> dict:
 
     igl.lscm = counted
     t = time.perf_counter()
-    uv, info = predict.predict_uv(mesh)
+    # one process: the stages are timed here (a mesh of several parts spreads its chunks over
+    # forked workers by default, whose clocks wouldn't come back); the stage times are then
+    # process time summed over the chunks, not wall time
+    uv, info = predict.predict_uv(mesh, predict.PredictOptions(workers=1))
     total = time.perf_counter() - t
     igl.lscm = lscm
     s = evaluate(mesh.V, mesh.F, uv).scores
