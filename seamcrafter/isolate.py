@@ -127,6 +127,26 @@ def cpu_count() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _die_with_parent(parent: int) -> None:
+    """In a forked child: be killed when ``parent`` dies, however it dies (Linux; elsewhere the
+    child finishes its task and its write to the closed pipe ends it). A predict killed at its
+    time limit (``run_isolated``'s SIGKILL) must not leave its workers computing on."""
+    import os
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # it died before that took hold
+        os._exit(1)
+
+
 def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
     """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` processes: this one and
     forked children (which see everything this process holds, so nothing is pickled on the
@@ -165,10 +185,12 @@ def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
     try:
         for _ in range(workers - 1):
             r, w = os.pipe()
+            parent = os.getpid()
             pid = os.fork()
             if pid == 0:  # the child: compute, send, and leave without running any cleanup
                 code = 0
                 try:
+                    _die_with_parent(parent)
                     os.close(r)
                     os.close(queue_w)
                     try:

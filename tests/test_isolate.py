@@ -140,3 +140,39 @@ def test_fork_map_works_inside_a_daemonic_run_isolated_child():
     # per-mesh isolation run their work in one
     out = run_isolated(_fork_map_inside, timeout=30)
     assert out.status == "ok" and out.value == [1, 2, 3, 4]
+
+
+def _grandchild_pid_then_hang(path):
+    def task(i):
+        if os.getpid() != parent:
+            with open(path, "w") as fh:
+                fh.write(str(os.getpid()))
+            time.sleep(60)
+        time.sleep(0.5)  # here: long enough for the child to take the other task
+        return i
+
+    parent = os.getpid()
+    return fork_map(task, 2, 2, cost=[2, 1])
+
+
+def test_fork_map_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_path):
+    # predict's workers inside a mesh's process: killed at --limit-s, the process must not
+    # leave them computing on
+    import sys
+
+    import pytest
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux's")
+    path = tmp_path / "pid"
+    out = run_isolated(_grandchild_pid_then_hang, str(path), timeout=3)
+    assert out.status == "timeout"
+    pid = int(path.read_text())
+    for _ in range(50):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    os.kill(pid, signal.SIGKILL)
+    raise AssertionError("the worker outlived its parent")
