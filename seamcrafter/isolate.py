@@ -191,6 +191,12 @@ def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
                 code = 0
                 try:
                     _die_with_parent(parent)
+                    # nothing from here to the terminal: another thread of the parent (a
+                    # progress bar) may have held a stream's lock at the fork, and a warning
+                    # written to that stream would wait for it forever
+                    import warnings
+
+                    warnings.simplefilter("ignore")
                     os.close(r)
                     os.close(queue_w)
                     try:
