@@ -17,7 +17,7 @@ Methods (``docs/bench.md`` says exactly what each one runs):
 
 Results are appended to ``partial.jsonl`` in the report folder one line per (mesh, method) as
 they finish, so a rerun with the same folder resumes; the final files (results.csv,
-results.json, report.md, scatter.png) are rewritten atomically at the end.
+results.json, report.md, scatter.png, runtime.png) are rewritten atomically at the end.
 
 Library code: functions raise, nothing prints; progress goes to an optional reporter object.
 """
@@ -681,19 +681,22 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
     summary = summarize(rows, names, config.reference)
     summary["skipped_over_max_faces"] = len(skipped)
     png, plot_note = scatter_png(rows, names)
-    md = report_markdown(summary, metadata, rows, names, config, plot_note, skipped)
+    times_png, times_note = runtime_png(rows, names)
+    md = report_markdown(summary, metadata, rows, names, config, plot_note + ("\n- " + times_note if times_png else ""),
+                         skipped)
     files = [(report_dir / "results.csv", results_csv(rows).encode("utf-8")),
              (report_dir / "results.json", (json.dumps({"metadata": metadata, "summary": summary, "rows": rows},
                                                        indent=1, allow_nan=False) + "\n").encode("utf-8")),
              (report_dir / "report.md", md.encode("utf-8"))]
-    if png is not None:
-        files.append((report_dir / "scatter.png", png))
+    plots = {"scatter.png": png, "runtime.png": times_png}
+    files += [(report_dir / name, data) for name, data in plots.items() if data is not None]
     atomic_write_all(files)
-    if png is None:
-        try:
-            (report_dir / "scatter.png").unlink()  # a stale plot would not match the report
-        except FileNotFoundError:
-            pass
+    for name, data in plots.items():
+        if data is None:
+            try:
+                (report_dir / name).unlink()  # a stale plot would not match the report
+            except FileNotFoundError:
+                pass
     return BenchResult(rows=rows, summary=summary, metadata=metadata, files=[p for p, _ in files], ran=ran,
                        resumed=sum(1 for r in rows if (r["path"], r["method"]) not in computed),
                        skipped_meshes=skipped, report_md=md)
@@ -901,6 +904,44 @@ def scatter_png(rows: list[dict], methods: list[str]):
     fig.savefig(buf, format="png")
     plt.close(fig)
     return buf.getvalue(), "scatter.png: distortion vs islands per mesh, log axes, stars at each method's medians."
+
+
+def runtime_png(rows: list[dict], methods: list[str]):
+    """(PNG bytes or None, a sentence for the report): each method's runtime against the mesh's
+    faces, log axes -- where the time goes as meshes grow, against the reference's."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None, ""
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    drawn = False
+    for k, m in enumerate(methods):
+        ok = [r for r in rows if r["method"] == m and r["status"] == "ok" and r.get("runtime_s") and r.get("faces")]
+        if not ok:
+            continue
+        drawn = True
+        ax.scatter([r["faces"] for r in ok], [r["runtime_s"] for r in ok], s=10, alpha=0.5,
+                   color=colours[k % len(colours)], label=f"{m} ({len(ok)})", edgecolors="none")
+    if not drawn:
+        plt.close(fig)
+        return None, ""
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.axvline(BIG_FACES, color="grey", lw=0.8, ls="--")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_xlabel(f"faces (dashed: {BIG_FACES:,}, where the report's big-mesh ratios start)")
+    ax.set_ylabel("runtime s (the method alone)")
+    ax.set_title("runtime per mesh")
+    ax.grid(True, which="both", alpha=0.2)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue(), "runtime.png: each method's runtime against the mesh's faces, log axes."
 
 
 def run_metadata(config: BenchConfig, started: str) -> dict:

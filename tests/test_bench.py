@@ -54,8 +54,9 @@ def test_bench_writes_every_file_with_one_row_per_mesh_and_method(cli, meshes, t
     out = tmp_path / "report"
     result = cli("bench", meshes, "--methods", "artist,xatlas", "-o", out, "--limit-s", "60")
     assert result.exit_code == 0, result.output
-    for name in ("results.csv", "results.json", "report.md", "scatter.png", "partial.jsonl"):
+    for name in ("results.csv", "results.json", "report.md", "scatter.png", "runtime.png", "partial.jsonl"):
         assert (out / name).is_file(), name
+    assert "runtime.png: each method's runtime" in (out / "report.md").read_text()
     rows = read_csv(out / "results.csv")
     assert len(rows) == 3 * 2
     got = by_pair(rows)
@@ -235,7 +236,7 @@ def test_without_matplotlib_the_plot_is_skipped_and_noted(meshes, tmp_path, monk
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
     out = tmp_path / "report"
     res = run_bench([meshes / "cube.obj"], out, BenchConfig(methods=parse_methods("artist"), reference="artist"))
-    assert not (out / "scatter.png").exists()
+    assert not (out / "scatter.png").exists() and not (out / "runtime.png").exists()
     assert "matplotlib is not installed" in (out / "report.md").read_text()
     assert res.ran == 1 and res.rows[0]["status"] == "ok"
 
