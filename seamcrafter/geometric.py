@@ -40,7 +40,7 @@ from .unwrap import UnwrapOptions, _signed_areas, flatten_islands
 class GeometricOptions:
     target_distortion: float = 0.04  # per island, area-weighted |s1^2 - s2^2| to reach
     max_cuts: int = 96  # cuts added per island at most
-    cuts_per_round: int = 5  # cuts made between two flattenings, from vertices apart (docs/predict.md step 3)
+    cuts_per_round: int = 3  # cuts made between two flattenings, from vertices apart
     cut_spacing: float = 0.15  # ... at least this x sqrt(island area) apart
     faces_per_cut: int = 4000  # islands bigger than cuts_per_round x this take more per round
     cuts_per_round_growth: int = 16  # ... and so do islands with k x this cuts made (k per round)

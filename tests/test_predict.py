@@ -131,9 +131,7 @@ def test_a_dome_with_holes_is_cut_from_hole_to_rim(shapes):
         keep &= np.linalg.norm(c - np.array(p) / np.linalg.norm(p), axis=1) > 0.15
     used, F = np.unique(F[keep], return_inverse=True)
     V, F = V[used], F.reshape(-1, 3)
-    # 3 cuts per flattening: with the default 5 the island gets under the target (1 island at
-    # 0.027, 72 seam edges) before the last hole is joined -- a valid layout, but not this test's
-    s, info, uv = _scores(V, F, options=PredictOptions(geometric=GeometricOptions(cuts_per_round=3)))
+    s, info, uv = _scores(V, F)
     assert _uv_boundary_loops(F, uv) == s.islands
     assert s.distortion < GeometricOptions().target_distortion
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
