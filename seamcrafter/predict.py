@@ -225,9 +225,8 @@ def chunk_options(g: GeometricOptions, share: float) -> GeometricOptions:
     """The generator's options for a chunk holding ``share`` of a mesh's faces: its budgets
     (work_faces, which also bounds the final merge) ``parts_budget`` x its share of the whole
     mesh's, at most the whole (a whole mesh's budget is spent where it's needed: parts that get
-    under the target early leave theirs to the rest); not split into chunks again. The noise
-    rule stays as it is: noise is a property of a surface, and judged chunk by chunk a noisy
-    scan no longer takes the creases of the clean parts beside it down with it."""
+    under the target early leave theirs to the rest); not split into chunks again. (Its
+    creases come judged on the whole mesh: ``geometric_seams(creases=)``.)"""
     return replace(g, parts_above=0, work_faces=int(round(g.work_faces * min(1.0, g.parts_budget * share))))
 
 
