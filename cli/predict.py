@@ -107,8 +107,10 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
             return
         d = "n/a" if r["distortion"] is None else f"{r['distortion']:.4f}"
         again = " (done before: resumed)" if r.get("resumed") else ""
+        chunks = (r.get("generator") or {}).get("parts_chunks")
+        parts = f", its parts in {chunks} chunks" if chunks else ""
         click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}, "
-                   f"{r['seam_edges']} seam edges ({r['seconds']['all']:.2f} s){again}")
+                   f"{r['seam_edges']} seam edges{parts} ({r['seconds']['all']:.2f} s){again}")
         if "winner" in r:
             click.echo(f"  kept {r['winner']}: {r['why']}")
         for note in r.get("notes", []):
