@@ -861,14 +861,32 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
     return "\n".join(L)
 
 
-def scatter_png(rows: list[dict], methods: list[str]):
-    """(PNG bytes or None, a sentence for the report)."""
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend, or None when matplotlib isn't installed."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
+        return None
+    return plt
+
+
+def _png(fig, ax, plt) -> bytes:
+    """A report plot finished (light grid, tight layout) as PNG bytes; the figure is closed."""
+    ax.grid(True, which="both", alpha=0.2)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def scatter_png(rows: list[dict], methods: list[str]):
+    """(PNG bytes or None, a sentence for the report)."""
+    plt = _pyplot()
+    if plt is None:
         return None, "scatter.png not drawn: matplotlib is not installed (pip install matplotlib)."
     floor = 1e-4
     fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
@@ -898,23 +916,14 @@ def scatter_png(rows: list[dict], methods: list[str]):
     ax.set_xlabel(f"distortion (|s1^2 - s2^2|, area-weighted; below {floor:g} drawn at {floor:g})")
     ax.set_ylabel("UV islands (fragments)")
     ax.set_title("per mesh; star = the method's medians")
-    ax.grid(True, which="both", alpha=0.2)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue(), "scatter.png: distortion vs islands per mesh, log axes, stars at each method's medians."
+    return _png(fig, ax, plt), "scatter.png: distortion vs islands per mesh, log axes, stars at each method's medians."
 
 
 def runtime_png(rows: list[dict], methods: list[str]):
     """(PNG bytes or None, a sentence for the report): each method's runtime against the mesh's
     faces, log axes -- where the time goes as meshes grow, against the reference's."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = _pyplot()
+    if plt is None:
         return None, ""
     fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -936,12 +945,7 @@ def runtime_png(rows: list[dict], methods: list[str]):
     ax.set_xlabel(f"faces (dashed: {BIG_FACES:,}, where the report's big-mesh ratios start)")
     ax.set_ylabel("runtime s (the method alone)")
     ax.set_title("runtime per mesh")
-    ax.grid(True, which="both", alpha=0.2)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue(), "runtime.png: each method's runtime against the mesh's faces, log axes."
+    return _png(fig, ax, plt), "runtime.png: each method's runtime against the mesh's faces, log axes."
 
 
 def run_metadata(config: BenchConfig, started: str) -> dict:
