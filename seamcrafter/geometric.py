@@ -179,11 +179,7 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         keep, Fp = proxy
         topo = edge_topology(F)
         if creases is None:
-            links = face_links(V, F, topo)
-            n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
-            crease, _ = design_creases(V, F, topo, links, opt, n_comp)
-            on_crease = np.zeros(len(V), dtype=bool)
-            on_crease[topo.E[crease].reshape(-1)] = True
+            on_crease, _ = _crease_vertices(V, F, topo, opt)
             edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=on_crease[keep])
         else:
             edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=creases[keep], judged=True)
@@ -216,22 +212,25 @@ def search_creases(V: np.ndarray, F: np.ndarray, opt: GeometricOptions, proxy=No
     when given, among the edges whose ends lie on a crease of the mesh itself -- and the number
     of crease edges the noise rule dropped. For a mesh searched in parts (``creases=``): the
     rule judges the whole surface, as it was tuned to."""
-    topo = edge_topology(F)
-    links = face_links(V, F, topo)
-    n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
-    crease, noise = design_creases(V, F, topo, links, opt, n_comp)
-    on = np.zeros(len(V), dtype=bool)
-    on[topo.E[crease].reshape(-1)] = True
+    on, noise = _crease_vertices(V, F, edge_topology(F), opt)
     if proxy is None:
         return on, noise
     keep, Fp = proxy
-    Vp = V[keep]
     tp = edge_topology(Fp)
-    lp = face_links(Vp, Fp, tp)
-    n_comp, _ = face_components(len(Fp), lp, np.ones(tp.n_edges, dtype=bool))
-    crease, noise = design_creases(Vp, Fp, tp, lp, opt, n_comp, on[keep][tp.E].all(axis=1))
+    on_p, noise = _crease_vertices(V[keep], Fp, tp, opt, allowed=on[keep][tp.E].all(axis=1))
     on = np.zeros(len(V), dtype=bool)
-    on[keep[tp.E[crease].reshape(-1)]] = True
+    on[keep[on_p]] = True
+    return on, noise
+
+
+def _crease_vertices(V, F, topo, opt: GeometricOptions, allowed=None):
+    """(n,) bool the vertices on a design crease (:func:`design_creases`, noise rule included),
+    and the number of crease edges the rule dropped."""
+    links = face_links(V, F, topo)
+    n_comp, _ = face_components(len(F), links, np.ones(topo.n_edges, dtype=bool))
+    crease, noise = design_creases(V, F, topo, links, opt, n_comp, allowed)
+    on = np.zeros(len(V), dtype=bool)
+    on[topo.E[crease].reshape(-1)] = True
     return on, noise
 
 
