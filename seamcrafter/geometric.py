@@ -445,11 +445,7 @@ def _weighted(d, area, faces) -> float:
 
 def _face_regions(m, a, b):
     """Connected components of m faces joined by the pairs (a, b)."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
-    g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m))
-    return connected_components(g, directed=False)
+    return _components(m, a, b)
 
 
 def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, initial=None,

@@ -89,8 +89,10 @@ def spans(tri_px: np.ndarray, resolution: int):
             _crossing(p[:, 1, 0], p[:, 1, 1], p[:, 2, 0], p[:, 2, 1], cy),
             _crossing(p[:, 2, 0], p[:, 2, 1], p[:, 0, 0], p[:, 0, 1], cy),
         ], axis=1)
-        xl = np.nanmin(np.where(np.isnan(xs), np.inf, xs), axis=1)
-        xr = np.nanmax(np.where(np.isnan(xs), -np.inf, xs), axis=1)
+        # (inactive edges are NaN: out of the min and max as +-inf; plain min/max, NaN-free,
+        # are several times faster than nanmin/nanmax)
+        xl = np.where(np.isnan(xs), np.inf, xs).min(axis=1)
+        xr = np.where(np.isnan(xs), -np.inf, xs).max(axis=1)
         ok = np.isfinite(xl) & np.isfinite(xr)
         c0 = np.clip(np.ceil(np.where(ok, xl, 0) - 0.5), 0, resolution).astype(np.int64)
         c1 = np.clip(np.ceil(np.where(ok, xr, 0) - 0.5), 0, resolution).astype(np.int64)

@@ -101,12 +101,45 @@ def weighted_graph(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> sp.cs
     return sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)).tocsr()
 
 
+# graphs of at most this many nodes are labelled by pointer jumping in numpy (_jump_components):
+# below it, scipy's sparse-matrix set-up costs more than the whole numpy labelling (measured:
+# 0.15 against 0.41 ms at 240 nodes; even at 3,840 nodes; 2.8 against 1.2 ms at 15k)
+SMALL_GRAPH_NODES = 3000
+
+
 def _components(n: int, i: np.ndarray, j: np.ndarray):
-    """Connected components of an n-node graph given as edge lists i, j."""
+    """Connected components of an n-node graph given as edge lists i, j: (count, labels (n,)
+    int32), components numbered in the order of their lowest node (as scipy's csgraph does)."""
+    if n <= SMALL_GRAPH_NODES:
+        return _jump_components(n, i, j)
     # float64 data: csgraph converts anything else to it first (measured: 25-30% of a call on
     # the graphs of a few hundred nodes the search builds by the thousand)
     g = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
     return connected_components(g, directed=False)
+
+
+def _jump_components(n: int, i: np.ndarray, j: np.ndarray):
+    """_components by hooking and pointer jumping: each node's parent is the lowest node it is
+    known to be joined to (parent <= node, so the forest never cycles); every edge between two
+    trees hooks the higher root under the lower, then every node jumps to its root, until no
+    edge joins two trees. Each node ends under its component's lowest node."""
+    parent = np.arange(n, dtype=np.int64)
+    i = np.asarray(i, dtype=np.int64)
+    j = np.asarray(j, dtype=np.int64)
+    while len(i):
+        ri, rj = parent[i], parent[j]
+        apart = ri != rj
+        if not apart.any():
+            break
+        i, j, ri, rj = i[apart], j[apart], ri[apart], rj[apart]
+        np.minimum.at(parent, np.maximum(ri, rj), np.minimum(ri, rj))
+        while True:
+            up = parent[parent]
+            if np.array_equal(up, parent):
+                break
+            parent = up
+    roots, labels = np.unique(parent, return_inverse=True)
+    return len(roots), labels.astype(np.int32)
 
 
 # ----------------------------------------------------------------------------------------------

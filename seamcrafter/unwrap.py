@@ -170,9 +170,9 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     rep.seconds["cut"] = time.perf_counter() - t0
 
     t = time.perf_counter()
-    extra = _make_disks(V, F, topo, links, joined, island, n_isl, rep)
+    extra, wedges = _make_disks(V, F, topo, links, joined, island, n_isl, rep)
     rep.extra_cut_edges = int(len(extra))
-    n_wedges, wedge_of_corner = cut_wedges(F, links, joined)
+    n_wedges, wedge_of_corner = wedges if len(extra) == 0 else cut_wedges(F, links, joined)
     wedge_vertex = np.empty(n_wedges, dtype=np.int64)
     wedge_vertex[wedge_of_corner.reshape(-1)] = F.reshape(-1)
     rep.seconds["disks"] = time.perf_counter() - t
@@ -391,10 +391,11 @@ def _attach_degenerate_faces(m, links, joined, degenerate):
 def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
     """Cut islands that are closed or have handles until each is a disk (holes allowed).
 
-    Updates ``joined`` in place; returns the extra cut edges (c, 2) as vertex pairs.
+    Updates ``joined`` in place; returns the extra cut edges (c, 2) as vertex pairs, and
+    cut_wedges(F, links, joined) as it was before them (the cut mesh itself when none).
     """
-    _, wedge_of_corner = cut_wedges(F, links, joined)
-    Fw = wedge_of_corner
+    wedges = cut_wedges(F, links, joined)
+    Fw = wedges[1]
     wt = edge_topology(Fw)
     e_island = island[wt.order[wt.start[:-1]] // 3]
     n_faces = np.bincount(island, minlength=n_isl)
@@ -415,7 +416,7 @@ def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
     genus = (2 - chi - loops) // 2
     need = np.flatnonzero((loops == 0) | (genus > 0))
     if len(need) == 0:
-        return np.zeros((0, 2), dtype=np.int64)
+        return np.zeros((0, 2), dtype=np.int64), wedges
     find = edge_lookup(topo.E, len(V))
     extra = []
     faces_of = np.argsort(island, kind="stable")
@@ -436,10 +437,10 @@ def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
             pairs = vert[cut]
             extra.append(pairs)
     if not extra:
-        return np.zeros((0, 2), dtype=np.int64)
+        return np.zeros((0, 2), dtype=np.int64), wedges
     extra = np.concatenate(extra)
     joined[find(extra)] = False
-    return extra
+    return extra, wedges
 
 
 def _wedge_vertices(F, Fw, w_local):

@@ -143,3 +143,37 @@ def test_island_labels_are_numbered_in_order_of_first_face():
     n, labels = uv_islands(F, uv)
     assert n == 3
     assert labels.tolist() == [0, 1, 2, 0]
+
+
+def test_components_of_a_hand_made_graph():
+    from seamcrafter.topology import _components
+
+    # 0-1-2 a path, 3 alone, 4-5 a pair given backwards, 6-6 a self loop
+    n, lab = _components(7, np.array([2, 1, 5, 6]), np.array([1, 0, 4, 6]))
+    assert n == 4
+    assert lab.tolist() == [0, 0, 0, 1, 2, 2, 3]
+    assert lab.dtype == np.int32
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_small_graph_labelling_equals_scipys(seed):
+    """The numpy pointer-jumping path (small graphs) labels exactly as csgraph does: same count,
+    components numbered by their lowest node -- on sparse random graphs (many components,
+    long paths) and on shuffled long chains (many jumping rounds)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from seamcrafter.topology import SMALL_GRAPH_NODES, _jump_components
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, SMALL_GRAPH_NODES))
+    if seed % 2:
+        perm = rng.permutation(n)
+        i, j = perm[:-1], perm[1:]  # one chain through every node, in random order
+    else:
+        k = int(rng.integers(0, 2 * n))
+        i, j = rng.integers(0, n, k), rng.integers(0, n, k)
+    want_n, want = connected_components(sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)), directed=False)
+    got_n, got = _jump_components(n, i, j)
+    assert got_n == want_n
+    assert np.array_equal(got, want)

@@ -296,3 +296,16 @@ def test_zero_area_uv_face_inside_a_good_island_is_counted(shapes):
     assert s.zero_area_uv_faces == 2
     assert s.degenerate_islands == 0
     assert s.flipped_fraction == 0.0
+
+
+def test_face_geometry_matches_numpys_cross_and_norm_exactly():
+    """face_geometry's written-out cross product and norms give numpy's bits."""
+    from seamcrafter.metrics import face_geometry
+
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(300, 3)) * 10.0 ** rng.integers(-6, 6, size=(300, 1))
+    F = rng.integers(0, 300, size=(500, 3))
+    g = face_geometry(V, F)
+    e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+    assert np.array_equal(g.area, 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1))
+    assert np.array_equal(g.q1x, np.linalg.norm(e1, axis=1))

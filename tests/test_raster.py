@@ -104,3 +104,4 @@ def test_layout_transform_fits_the_bounding_square():
     # side = max(2, 1) = 2, centred on (3, 1.5) -> origin (2, 0.5), 50 px per unit
     assert origin.tolist() == [2.0, 0.5]
     assert scale == 50.0
+
