@@ -37,17 +37,25 @@ def layout_transform(uv_points: np.ndarray, resolution: int, margin: float = 0.0
     return centre - side / 2, resolution / side
 
 
-def _crossing(ax, ay, bx, by, cy):
-    """x where edge a-b crosses the line y = cy, and whether it is active there (half-open)."""
-    swap = (ay > by) | ((ay == by) & (ax > bx))  # canonical order: lower endpoint first
-    sx = np.where(swap, bx, ax)
-    sy = np.where(swap, by, ay)
-    tx = np.where(swap, ax, bx)
-    ty = np.where(swap, ay, by)
-    active = (sy <= cy) & (cy < ty)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        x = sx + (cy - sy) * ((tx - sx) / (ty - sy))
-    return np.where(active, x, np.nan)
+def _edge_table(tri_px):
+    """Each triangle's edges k -> k+1 in canonical order (lower endpoint first): per edge k a
+    tuple of (t,) arrays -- that endpoint (sx, sy), the upper one's y (ty), and dx/dy. An edge
+    is active on rows with sy <= y < ty (half-open), where it crosses at x = sx + (y - sy) * dx/dy.
+    (Flat (t,) arrays, not (t, 3): gathering and comparing whole columns is several times faster
+    than numpy's row-wise work on length-3 rows.)"""
+    table = []
+    for k in range(3):
+        ax, ay = tri_px[:, k, 0], tri_px[:, k, 1]
+        bx, by = tri_px[:, (k + 1) % 3, 0], tri_px[:, (k + 1) % 3, 1]
+        swap = (ay > by) | ((ay == by) & (ax > bx))
+        sx = np.where(swap, bx, ax)
+        sy = np.where(swap, by, ay)
+        tx = np.where(swap, ax, bx)
+        ty = np.where(swap, ay, by)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            slope = (tx - sx) / (ty - sy)
+        table.append((sx, sy, ty, slope))
+    return table
 
 
 def spans(tri_px: np.ndarray, resolution: int):
@@ -68,6 +76,7 @@ def spans(tri_px: np.ndarray, resolution: int):
     r0 = np.clip(r0, 0, resolution)
     r1 = np.clip(r1, 0, resolution)
     rows = np.where(valid, np.maximum(r1 - r0, 0), 0)
+    edges = _edge_table(tri_px)
     cum = np.cumsum(rows)
     begin = 0
     while begin < t:
@@ -83,16 +92,17 @@ def spans(tri_px: np.ndarray, resolution: int):
         tri = np.repeat(idx, n)
         row = r0[tri] + (np.arange(total) - np.repeat(np.cumsum(n) - n, n))
         cy = row + 0.5
-        p = tri_px[tri]
-        xs = np.stack([
-            _crossing(p[:, 0, 0], p[:, 0, 1], p[:, 1, 0], p[:, 1, 1], cy),
-            _crossing(p[:, 1, 0], p[:, 1, 1], p[:, 2, 0], p[:, 2, 1], cy),
-            _crossing(p[:, 2, 0], p[:, 2, 1], p[:, 0, 0], p[:, 0, 1], cy),
-        ], axis=1)
-        # (inactive edges are NaN: out of the min and max as +-inf; plain min/max, NaN-free,
-        # are several times faster than nanmin/nanmax)
-        xl = np.where(np.isnan(xs), np.inf, xs).min(axis=1)
-        xr = np.where(np.isnan(xs), -np.inf, xs).max(axis=1)
+        # the edges' canonical form is per triangle (computed once), the crossings per row;
+        # an inactive edge is out of the min and max (a NaN crossing leaves its row unfilled)
+        xl = xr = None
+        for sx, sy, ty, slope in edges:
+            sy_r = sy[tri]
+            active = (sy_r <= cy) & (cy < ty[tri])
+            with np.errstate(invalid="ignore", over="ignore"):
+                x = sx[tri] + (cy - sy_r) * slope[tri]
+            lo, hi = np.where(active, x, np.inf), np.where(active, x, -np.inf)
+            xl = lo if xl is None else np.minimum(xl, lo)
+            xr = hi if xr is None else np.maximum(xr, hi)
         ok = np.isfinite(xl) & np.isfinite(xr)
         c0 = np.clip(np.ceil(np.where(ok, xl, 0) - 0.5), 0, resolution).astype(np.int64)
         c1 = np.clip(np.ceil(np.where(ok, xr, 0) - 0.5), 0, resolution).astype(np.int64)

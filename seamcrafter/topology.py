@@ -102,9 +102,10 @@ def weighted_graph(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> sp.cs
 
 
 # graphs of at most this many nodes are labelled by pointer jumping in numpy (_jump_components):
-# below it, scipy's sparse-matrix set-up costs more than the whole numpy labelling (measured:
-# 0.15 against 0.41 ms at 240 nodes; even at 3,840 nodes; 2.8 against 1.2 ms at 15k)
-SMALL_GRAPH_NODES = 3000
+# below it, scipy's sparse-matrix set-up costs more than the whole numpy labelling (measured on
+# the graphs predict builds for cesiumman: 0.2-0.4 against 0.8-1.1 ms under 300 nodes, 0.3-0.6
+# against 0.4-0.8 ms up to 1,000; about even up to 20k, but jumping's rounds grow with length)
+SMALL_GRAPH_NODES = 1000
 
 
 def _components(n: int, i: np.ndarray, j: np.ndarray):
