@@ -105,3 +105,22 @@ def test_layout_transform_fits_the_bounding_square():
     assert origin.tolist() == [2.0, 0.5]
     assert scale == 50.0
 
+
+
+def test_coverage_of_random_triangles_matches_a_point_in_triangle_count():
+    """Random triangles (no pixel centre on an edge, almost surely): each centre is counted by
+    exactly the triangles that contain it, as a brute-force inside test over every centre says."""
+    rng = np.random.default_rng(7)
+    R = 24
+    tri = rng.uniform(-2, R + 2, size=(60, 3, 2))
+    got = coverage_counts(tri, R)
+    cx, cy = np.meshgrid(np.arange(R) + 0.5, np.arange(R) + 0.5)
+    want = np.zeros((R, R), dtype=np.int64)
+    for t in tri:
+        a, b, c = t
+        def side(p, q):
+            return (q[0] - p[0]) * (cy - p[1]) - (q[1] - p[1]) * (cx - p[0])
+        s1, s2, s3 = side(a, b), side(b, c), side(c, a)
+        want += ((s1 > 0) & (s2 > 0) & (s3 > 0)) | ((s1 < 0) & (s2 < 0) & (s3 < 0))
+    assert np.array_equal(got, want)
+    assert want.sum() > 100  # the triangles do cover the grid
