@@ -322,7 +322,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
     kept_whole = np.zeros(m, dtype=bool)
     for _round in range(opt.collapse_split_rounds + 1):
         # islands no split touched keep their layout from the round before
-        st = flatten_islands(V, F, topo.E[seam], uopt, reuse=st)
+        st = flatten_islands(V, F, topo.E[seam], uopt, reuse=st, topo=topo)
         # keep the cuts that made closed islands and handles disks: no need to find them again
         seam[find(st.extra)] = True
         uv = st.corner_uv(m)
@@ -410,7 +410,7 @@ def open_rings(V, F, topo, seam, cost, st, opt: GeometricOptions, rounds: int = 
     made = 0
     for _round in range(rounds):
         if st is None:
-            st = flatten_islands(V, F, topo.E[seam], uopt)
+            st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
             seam[find(st.extra)] = True
         d, w, island = _face_distortion(V, F, st)
         if (island < 0).any():
@@ -425,7 +425,7 @@ def open_rings(V, F, topo, seam, cost, st, opt: GeometricOptions, rounds: int = 
         for ids in paths.values():
             seam[ids] = True
         made += len(paths)
-        st = flatten_islands(V, F, topo.E[seam], uopt, reuse=st)
+        st = flatten_islands(V, F, topo.E[seam], uopt, reuse=st, topo=topo)
         seam[find(st.extra)] = True
     return made, st
 
@@ -504,7 +504,7 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
             info["opening_cuts"] += 1
 
     # 2. cut where it stretches, every island over the target at once, until each is under it
-    st = flatten_islands(V, F, topo.E[seam], uopt)
+    st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
     active = _over_target(V, F, st, opt.target_distortion)
     info["islands_over_target"] = len(active)
     if active:
@@ -552,6 +552,13 @@ class _Sub:
         self.cost = cost[self.global_edges]
         self.find = edge_lookup(self.topo.E, len(self.V))
 
+    @property
+    def geo(self):
+        """face_geometry of the sub-mesh (computed once: the search reads it every round)."""
+        if getattr(self, "_geo", None) is None:
+            self._geo = face_geometry(self.V, self.F)
+        return self._geo
+
     def length_graph(self):
         """The sub-mesh's edges as a graph weighted by length (built once)."""
         if getattr(self, "_lengths", None) is None:
@@ -561,8 +568,8 @@ class _Sub:
 
     def flatten(self, uopt):
         """(distortion, per-face distortion, FlatIslands) of the island cut along its seams."""
-        st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt)
-        d, w, island = _face_distortion(self.V, self.F, st)
+        st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt, topo=self.topo, geo=self.geo)
+        d, w, island = _face_distortion(self.V, self.F, st, self.geo)
         total = float((d * w).sum() / w.sum()) if w.sum() > 0 else 0.0
         return total, d, st
 
@@ -593,8 +600,8 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         ids = np.flatnonzero(live)
         sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost)
         lab = np.repeat(np.arange(len(ids)), sizes[ids])  # sub face -> position in ids
-        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt)
-        d, w, _ = _face_distortion(sub.V, sub.F, st)
+        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt, topo=sub.topo, geo=sub.geo)
+        d, w, _ = _face_distortion(sub.V, sub.F, st, sub.geo)
         num = np.bincount(lab, weights=d * w, minlength=len(ids))
         den = np.bincount(lab, weights=w, minlength=len(ids))
         dist = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
@@ -716,7 +723,7 @@ def _relief_paths(sub, d, lab, want, taken):
     interior vertex (not ``taken``) to its boundary, all islands in one Dijkstra."""
     V, F, topo, seam, cost = sub.V, sub.F, sub.topo, sub.seam, sub.cost
     n = len(V)
-    area = face_geometry(V, F).area
+    area = sub.geo.area
     score = np.bincount(F.reshape(-1), weights=np.repeat(d * area, 3), minlength=n)
     inner = ~seam & (topo.face_count == 2)
     on_boundary = np.zeros(n, dtype=bool)
@@ -774,12 +781,13 @@ def _relief_paths(sub, d, lab, want, taken):
     return out
 
 
-def _face_distortion(V, F, st):
-    """Per-face |s1^2 - s2^2| (0 where not measured), weights (3D area), island labels."""
+def _face_distortion(V, F, st, geo=None):
+    """Per-face |s1^2 - s2^2| (0 where not measured), weights (3D area), island labels.
+    geo: face_geometry(V, F), if the caller has it."""
     m = len(F)
     uv = st.corner_uv(m)
     island = st.island_of_face(m)
-    geo = face_geometry(V, F)
+    geo = face_geometry(V, F) if geo is None else geo
     norm = normalised_jacobians(geo, np.nan_to_num(uv), island, len(st.pieces))
     d = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
     # the search flattens without flip-free fallbacks; a flipped face counts as badly stretched
@@ -802,7 +810,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
     from .unwrap import _overlapping_pieces
 
     m = len(F)
-    st = flatten_islands(V, F, topo.E[seam], uopt)
+    st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
     island = st.island_of_face(m)
     two, c1, c2 = topo.manifold_pairs()
     i1, i2 = island[c1 // 3], island[c2 // 3]
@@ -1090,7 +1098,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
         trial[glue] = False
         faces = np.flatnonzero(pair >= 0)
         sub = _Sub(V, F, faces, topo, trial, ones)
-        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt)
+        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt, topo=sub.topo, geo=sub.geo)
         pair_sub = pair[faces]
         size_of = np.bincount(pair_sub, minlength=len(picked))
         ok = np.zeros(len(picked), dtype=bool)

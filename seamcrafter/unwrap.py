@@ -133,12 +133,14 @@ class FlatIslands:
 
 
 def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
-                    reuse: FlatIslands | None = None) -> FlatIslands:
+                    reuse: FlatIslands | None = None, topo=None, geo=None) -> FlatIslands:
     """Steps 1-3 of unwrap: cut along the seams, make disks, flatten each island on its own.
 
     reuse: an earlier result on the same mesh, by a flattening that gives what ``options``
     would (the same method; fallbacks aside): its islands that are still there, cut the same
     way and flip-free, keep their layouts instead of being flattened again.
+    topo, geo: ``edge_topology(F)`` and ``face_geometry(V, F)`` when the caller has them (the
+    search flattens the same mesh hundreds of times).
     Raises ValueError if a seam edge is not an edge of the mesh.
     """
     opt = options or UnwrapOptions()
@@ -148,7 +150,7 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     m = len(F)
     t0 = time.perf_counter()
 
-    topo = edge_topology(F)
+    topo = edge_topology(F) if topo is None else topo
     seam_edges = np.asarray(seam_edges, dtype=np.int64).reshape(-1, 2)
     ids = edge_lookup(topo.E, len(V))(seam_edges)
     if (ids < 0).any():
@@ -164,7 +166,7 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     linked[links.edge] = True
     rep.orientation_edges_cut = int(((topo.face_count == 2) & ~linked & joined).sum())
 
-    geo = face_geometry(V, F)
+    geo = face_geometry(V, F) if geo is None else geo
     joined = _attach_degenerate_faces(m, links, joined, geo.degenerate)
     n_isl, island = face_components(m, links, joined)
     rep.seconds["cut"] = time.perf_counter() - t0
