@@ -228,6 +228,24 @@ def test_batched_flattening_matches_flattening_piece_by_piece(shapes, monkeypatc
                 np.testing.assert_allclose(la, lb, atol=1e-6 * max(1.0, lb.max()))
 
 
+def test_flatten_islands_given_the_topology_and_geometry_is_the_same(shapes):
+    # the search hands flatten_islands the edge topology and face geometry it already has:
+    # the result must be exactly what flatten_islands computes on its own
+    from seamcrafter.metrics import face_geometry
+    from seamcrafter.unwrap import flatten_islands
+
+    V, F = shapes.icosphere(3)
+    topo = edge_topology(F)
+    seams = topo.E[np.random.default_rng(5).random(topo.n_edges) < 0.1]
+    opt = UnwrapOptions(method="arap", arap_iterations=5, fallbacks=False)
+    a = flatten_islands(V, F, seams, opt)
+    b = flatten_islands(V, F, seams, opt, topo=topo, geo=face_geometry(V, F))
+    assert len(a.pieces) == len(b.pieces) > 1
+    for x, y in zip(a.pieces, b.pieces):
+        assert np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1]) and np.array_equal(x[2], y[2])
+    assert np.array_equal(a.wedge_of_corner, b.wedge_of_corner)
+
+
 def test_holes_are_filled_so_tutte_is_flip_free(shapes):
     # a 6 x 6 grid with its middle 2 x 2 cells removed: an annulus. Filling the hole adds one
     # vertex and a fan of 8 faces; Tutte's map of the filled disk folds none of the faces.
