@@ -1229,16 +1229,22 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool =
 def _corner_angles(uv, F) -> np.ndarray:
     """(f, 3) signed angle of each face's corners in the layout uv (n, 2) (negative where the
     face is flipped): summed around a vertex, how far its faces wind."""
-    a = uv[F]
-    u = a[:, [1, 2, 0]] - a
-    w = a[:, [2, 0, 1]] - a
-    return np.arctan2(u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0], (u * w).sum(axis=2))
+    # column by column: numpy is slow on rows of length 2 and 3 (3-4x; the same bits)
+    X, Y = uv[:, 0][F], uv[:, 1][F]
+    out = np.empty(F.shape)
+    for k in range(3):
+        i, j, l = k, (k + 1) % 3, (k + 2) % 3
+        ux, uy = X[:, j] - X[:, i], Y[:, j] - Y[:, i]
+        wx, wy = X[:, l] - X[:, i], Y[:, l] - Y[:, i]
+        out[:, k] = np.arctan2(ux * wy - uy * wx, ux * wx + uy * wy)
+    return out
 
 
 def _signed_areas(uv, F):
-    a = uv[F[:, 1]] - uv[F[:, 0]]
-    b = uv[F[:, 2]] - uv[F[:, 0]]
-    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    # column by column (4x faster than gathering (f, 2) rows; the same bits)
+    x, y = uv[:, 0], uv[:, 1]
+    x0, y0 = x[F[:, 0]], y[F[:, 0]]
+    return 0.5 * ((x[F[:, 1]] - x0) * (y[F[:, 2]] - y0) - (y[F[:, 1]] - y0) * (x[F[:, 2]] - x0))
 
 
 def _n_flipped(uv, F):
