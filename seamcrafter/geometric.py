@@ -377,7 +377,7 @@ def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:
         # regions too small to be an island of their own join their surroundings
         for _pass in range(2):
             same = inside & (high[f1] == high[f2])
-            _, region = _face_regions(m, f1[same], f2[same])
+            _, region = _components(m, f1[same], f2[same])
             size = np.bincount(region)
             isl_size = np.bincount(island[island >= 0], minlength=len(st.pieces))
             small = split & (size[region] < np.maximum(opt.collapse_min_faces,
@@ -441,11 +441,6 @@ def _plain_distortion(V, F, st):
 def _weighted(d, area, faces) -> float:
     w = area[faces]
     return float((d[faces] * w).sum() / w.sum()) if w.sum() > 0 else 0.0
-
-
-def _face_regions(m, a, b):
-    """Connected components of m faces joined by the pairs (a, b)."""
-    return _components(m, a, b)
 
 
 def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, initial=None,

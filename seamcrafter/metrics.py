@@ -44,8 +44,8 @@ def face_geometry(V: np.ndarray, F: np.ndarray) -> FaceGeometry:
     # the cross product and norms written out: np.cross and np.linalg.norm cost more in set-up
     # than in arithmetic on the few-hundred-face pieces this runs on by the thousand (same sums)
     a, b = e1.T, e2.T
-    n = np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]], axis=1)
-    dbl = np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])
+    nx, ny, nz = a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+    dbl = np.sqrt(nx * nx + ny * ny + nz * nz)
     l1 = np.sqrt(e1[:, 0] * e1[:, 0] + e1[:, 1] * e1[:, 1] + e1[:, 2] * e1[:, 2])
     longest2 = np.maximum.reduce([l1**2, (e2**2).sum(1), ((p2 - p1) ** 2).sum(1)])
     degenerate = ~(dbl > TOL.face_degenerate_rel * longest2)
