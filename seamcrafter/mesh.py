@@ -255,6 +255,14 @@ def corner_wedges(F: np.ndarray, uv: np.ndarray | None):
     return wedge_of_corner, F.reshape(-1)[firsts], flat_uv[firsts]
 
 
+def _fmt_lines(fmt: str, rows: np.ndarray) -> list[str]:
+    """One line per row, ``fmt % row`` (rows (k, ...) of ints): one format of all the rows at
+    once, split, twice as fast as a format per row."""
+    if len(rows) == 0:
+        return []
+    return ("\n".join([fmt] * len(rows)) % tuple(rows.reshape(-1).tolist())).split("\n")
+
+
 def _fmt_rows(prefix: str, rows: np.ndarray) -> str:
     # %r is Python's shortest round-trip repr: written positions read back bit-identical
     fmt = prefix + " " + " ".join(["%r"] * rows.shape[1])
@@ -276,13 +284,10 @@ def obj_text(mesh: Mesh, header: str | None = None) -> str:
         lines.append(_fmt_rows("vt", wedge_uv[has]))
         T = vt_index[wedge_of_corner]
         face_has = (T > 0).all(axis=1)
-        out = []
-        for f, t, ok in zip(F1.tolist(), T.tolist(), face_has.tolist()):
-            if ok:
-                out.append(f"f {f[0]}/{t[0]} {f[1]}/{t[1]} {f[2]}/{t[2]}")
-            else:
-                out.append(f"f {f[0]} {f[1]} {f[2]}")
-        lines.append("\n".join(out))
+        out = np.empty(len(F1), dtype=object)
+        out[face_has] = _fmt_lines("f %d/%d %d/%d %d/%d", np.stack([F1, T], axis=2)[face_has])
+        out[~face_has] = _fmt_lines("f %d %d %d", F1[~face_has])
+        lines.append("\n".join(out.tolist()))
     else:
         lines.append(_fmt_rows("f", F1))
     return "\n".join(lines) + "\n"

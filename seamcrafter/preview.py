@@ -33,18 +33,26 @@ def colormap(t: np.ndarray) -> np.ndarray:
 
 
 def _uv_boundary_segments(uv: np.ndarray) -> np.ndarray:
-    """UV-space edges (k, 2, 2) used by one face only: the outlines of the islands."""
+    """UV-space edges (k, 2, 2) used by one face only: the outlines of the islands.
+
+    uv (m, 3, 2). Corners are matched by their exact UV values: each distinct UV point gets an
+    id (one 1-D sort of the points, read as complex numbers), each edge the key lo * n + hi of
+    its two ids (one more 1-D sort); a 2-D ``np.unique(axis=0)`` of the edges' four floats took
+    1.1 s on 96k faces."""
     a = uv.reshape(-1, 2)
     b = uv[:, [1, 2, 0]].reshape(-1, 2)
-    ka = np.ascontiguousarray(a + 0.0).view(np.int64)
-    kb = np.ascontiguousarray(b + 0.0).view(np.int64)
-    swap = (ka[:, 0] > kb[:, 0]) | ((ka[:, 0] == kb[:, 0]) & (ka[:, 1] > kb[:, 1]))
-    lo = np.where(swap[:, None], kb, ka)
-    hi = np.where(swap[:, None], ka, kb)
-    keys = np.concatenate([lo, hi], axis=1)
     ok = np.isfinite(a).all(1) & np.isfinite(b).all(1)
-    keys, a, b = keys[ok], a[ok], b[ok]
-    _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    a, b = a[ok], b[ok]
+    if len(a) == 0:
+        return np.zeros((0, 2, 2))
+    # +0.0 turns -0.0 into 0.0, so the two match as one point
+    pts = np.ascontiguousarray(np.concatenate([a, b]) + 0.0).view(np.complex128).reshape(-1)
+    _, pid = np.unique(pts, return_inverse=True)
+    pid = pid.reshape(-1).astype(np.int64)
+    n = int(pid.max()) + 1
+    ia, ib = pid[: len(a)], pid[len(a):]
+    keys = np.minimum(ia, ib) * n + np.maximum(ia, ib)
+    _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
     once = counts[inv.reshape(-1)] == 1
     return np.stack([a[once], b[once]], axis=1)
 
@@ -64,10 +72,11 @@ def render_uv_preview(uv: np.ndarray, face_values: np.ndarray, resolution: int =
     rgb = np.empty((R, R, 3), dtype=np.uint8)
     rgb[:] = _BACKGROUND
     covered = ids >= 0
-    vals = face_values[ids[covered]] / vmax
+    # one colour per face, then looked up per pixel (a million pixels, often far fewer faces)
+    vals = np.asarray(face_values, dtype=np.float64) / vmax
     colours = colormap(vals)
     colours[np.isnan(vals)] = _UNMEASURED
-    rgb[covered] = colours
+    rgb[covered] = colours[ids[covered]]
     legend_h = max(40, R // 16)
     img = Image.new("RGB", (R, R + legend_h), _BACKGROUND)
     img.paste(Image.fromarray(rgb), (0, 0))
