@@ -86,13 +86,32 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
         "vertices": mesh.n_vertices,
         "seam_edges_in": int(len(edges)),
         **{k: v for k, v in rep.as_dict().items() if k not in ("seconds", "notes")},
-        "notes": rep.notes,
+        "notes": rep.notes + input_notes(mesh),
         "scores": _clean(ev.scores.as_dict()),
         "seconds": {"load": t_load, **rep.seconds},
     }
-    if mesh.dropped_faces:
-        summary["notes"] = summary["notes"] + [f"dropped {mesh.dropped_faces} faces whose corners weld to one vertex"]
     return summary
+
+
+def input_notes(mesh) -> list[str]:
+    """What about the input mesh shaped the result, for the user to fix if they want: faces
+    dropped at load, and edges between two faces wound against each other (a UV island can't
+    hold both windings without flipping one face, so every unwrap cuts there)."""
+    from .topology import edge_topology, face_links
+
+    notes = []
+    if mesh.dropped_faces:
+        notes.append(f"dropped {mesh.dropped_faces} faces whose corners weld to one vertex")
+    if len(mesh.F):
+        topo = edge_topology(mesh.F)
+        linked = np.zeros(topo.n_edges, dtype=bool)
+        linked[face_links(mesh.V, mesh.F, topo).edge] = True
+        n = int(((topo.face_count == 2) & ~linked).sum())
+        if n:
+            notes.append(f"{n} edges join faces wound in opposite directions (normals that disagree): "
+                         "cut there, as one island can't hold both windings without flipped faces; "
+                         "make the winding consistent to keep them whole")
+    return notes
 
 
 def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution: int = 1024,
@@ -173,7 +192,7 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
         "seam_edges": int(len(info["seam_edges"])),
         "generator": {k: v for k, v in gen.items() if k != "seconds"},
         "split_islands": info["unwrap"]["split_islands"],
-        "notes": list(info["unwrap"].get("notes", [])),
+        "notes": list(info["unwrap"].get("notes", [])) + input_notes(mesh),
         "seconds": {**{k: round(v, 4) for k, v in info["seconds"].items()}, "all": round(time.perf_counter() - t0, 4)},
         **({k: info[k] for k in ("candidates", "winner", "why")} if "winner" in info else {}),
     }

@@ -868,3 +868,19 @@ def test_predict_cli_says_when_a_mesh_went_in_chunks(cli, shapes, tmp_path):
     lines = {line.split(":")[0]: line for line in out.output.splitlines() if ": " in line}
     assert "its parts in 2 chunks" in lines[str(tmp_path / "out" / "balls.obj")]
     assert "chunks" not in lines[str(tmp_path / "out" / "ball.obj")]
+
+
+def test_faces_wound_against_their_neighbour_are_cut_apart_and_the_user_is_told(cli, tmp_path):
+    # a flat square of two triangles, the second wound backwards: one island would have to
+    # flip one of them, so the shared edge is cut -- 2 islands, each flat -- and a note says why
+    mesh = tmp_path / "square.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 4 3\n")
+    result = cli("predict", mesh, "-o", tmp_path / "out", "--json", "--no-preview")
+    assert result.exit_code == 0, result.output
+    rec = json.loads(result.output.strip().splitlines()[-1])
+    assert rec["islands"] == 2 and rec["flipped_fraction"] == 0.0
+    assert any("1 edges join faces wound in opposite directions" in n for n in rec["notes"]), rec["notes"]
+    # wound the same way: one island, no note
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
+    rec = json.loads(cli("predict", mesh, "-o", tmp_path / "out2", "--json", "--no-preview").output.strip().splitlines()[-1])
+    assert rec["islands"] == 1 and not any("wound" in n for n in rec["notes"])
