@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .metrics import face_geometry, normalised_jacobians
+from .tolerances import TOL
 from .topology import (
     _components,
     edge_lengths,
@@ -110,13 +111,47 @@ FLIP_DISTORTION = 1.0
 COLLAPSE_DET = 0.01
 
 
+def surface_normals(V: np.ndarray, F: np.ndarray, topo, rounds: int = 4) -> np.ndarray:
+    """(m, 3) unit normal of each face as the surface's bend is read from it: a needle face
+    (``TOL.face_needle_rel``: no width to see, a zero-area sliver at a T-junction above all)
+    takes the normal of the face across its longest edge, if that edge has two faces (a chain
+    of needles, up to ``rounds`` deep); otherwise its own.
+
+    A needle's own normal is noise or, exact, a bend no one can see: a sliver (a, b, m) with m
+    on the edge ab of a smooth sphere read as three creases, and 100 such slivers took a
+    5,120-face sphere from 3 islands to 42. Borrowed from across ab, the angles on its other
+    two edges are the bend between the faces on either side of it."""
+    p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    n = np.cross(p1 - p0, p2 - p0)
+    dbl = np.linalg.norm(n, axis=1)
+    n /= np.maximum(dbl, 1e-300)[:, None]
+    sq = np.stack([((p1 - p0) ** 2).sum(1), ((p2 - p1) ** 2).sum(1), ((p0 - p2) ** 2).sum(1)], axis=1)
+    needle = ~(dbl > TOL.face_needle_rel * sq.max(axis=1))
+    if not needle.any():
+        return n
+    # the face across each needle's longest edge (corner k owns the edge k -> k + 1)
+    faces = np.flatnonzero(needle)
+    e = topo.EMAP[faces, np.argmax(sq[faces], axis=1)]
+    two = topo.face_count[e] == 2
+    faces, e = faces[two], e[two]
+    c = topo.order[topo.start[e]]
+    other = np.where(c // 3 == faces, topo.order[topo.start[e] + 1] // 3, c // 3)
+    known = ~needle
+    for _ in range(rounds):
+        ready = known[other] & ~known[faces]
+        if not ready.any():
+            break
+        n[faces[ready]] = n[other[ready]]
+        known[faces[ready]] = True
+    return n
+
+
 def edge_costs(V: np.ndarray, F: np.ndarray, topo, opt: GeometricOptions | None = None) -> np.ndarray:
     """(k,) cut cost per edge: length x visibility weight (creases and concave edges cheap)."""
     opt = opt or GeometricOptions()
     E = topo.E
     length = np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    n = surface_normals(V, F, topo)
     weight = np.ones(len(E))
     two, c1, c2 = topo.manifold_pairs()
     f1, f2 = c1 // 3, c2 // 3
@@ -912,8 +947,7 @@ def _dihedral(V, F, topo, links=None) -> np.ndarray:
     sheet (0 without them), so a sheet bent sharply there makes a crease as on a manifold edge
     (before, such edges never did: the cake's fans of double-sided cards, paired back onto
     themselves, stayed uncut and flattened at distortion 0.9-1.7)."""
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    n = surface_normals(V, F, topo)
     out = np.zeros(topo.n_edges)
     two, c1, c2 = topo.manifold_pairs()
     out[two] = np.arccos(np.clip((n[c1 // 3] * n[c2 // 3]).sum(axis=1), -1.0, 1.0))

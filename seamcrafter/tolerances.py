@@ -14,6 +14,11 @@ class Tolerances:
     # A face is degenerate in 3D when its double area is below this fraction of its longest edge
     # squared (i.e. its smallest altitude is ~1e-8 of its longest edge: a needle or a point).
     face_degenerate_rel: float = 1e-8
+    # A face is a needle (no width to see) when its double area is below this fraction of its
+    # longest edge squared: its smallest altitude under 1/1000 of its longest edge. Its normal,
+    # exact or not, says nothing about the surface's bend, so crease angles and cut costs read
+    # the normal of the face across its longest edge (see geometric.surface_normals).
+    face_needle_rel: float = 1e-3
     # A UV island is collapsed when its UV area is below this fraction of its 3D area, measured
     # after both are expressed relative to their own bounding boxes (see metrics.island_scales).
     island_collapsed_rel: float = 1e-10

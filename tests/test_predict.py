@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from seamcrafter.geometric import GeometricOptions, _straightness, design_creases, geometric_seams
+from seamcrafter.geometric import GeometricOptions, _straightness, design_creases, geometric_seams, surface_normals
 from seamcrafter.jobs import PREDICT_MANIFEST, predict_file, predict_many
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
@@ -884,3 +884,27 @@ def test_faces_wound_against_their_neighbour_are_cut_apart_and_the_user_is_told(
     mesh.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
     rec = json.loads(cli("predict", mesh, "-o", tmp_path / "out2", "--json", "--no-preview").output.strip().splitlines()[-1])
     assert rec["islands"] == 1 and not any("wound" in n for n in rec["notes"])
+
+
+def _t_junction_sliver(bent: bool):
+    """Two sides of the edge a-b: f2 = (b, a, y) on one, (a, m, x) and (m, b, x) on the other,
+    m the midpoint of a-b, and the zero-area sliver (a, b, m) joining them (a T-junction
+    closed by a degenerate face). bent: the second side stands up at 90 degrees."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0, 0], [0.5, -1, 0], [0.5, 0, 1] if bent else [0.5, 1, 0]], float)
+    a, b, m, y, x = range(5)
+    F = np.array([[b, a, y], [a, m, x], [m, b, x], [a, b, m]])
+    return V, F
+
+
+@pytest.mark.parametrize("bent", [False, True])
+def test_a_zero_area_sliver_reads_the_bend_between_the_faces_beside_it(bent):
+    V, F = _t_junction_sliver(bent)
+    topo = edge_topology(F)
+    n = surface_normals(V, F, topo)
+    # the sliver (face 3) takes the normal of f2 (face 0), across its longest edge a-b
+    assert np.allclose(n[3], n[0]) and np.allclose(n[0], [0, 0, 1])
+    crease, noise = design_creases(V, F, topo, face_links(V, F, topo), GeometricOptions(), 1)
+    got = {tuple(e) for e in topo.E[crease].tolist()}
+    # flat: no crease (its own normal, zero, read as 90 degrees against every neighbour);
+    # bent: the fold runs a-m-b, and a-b (sliver to f2) is flat
+    assert got == ({(0, 2), (1, 2)} if bent else set())
