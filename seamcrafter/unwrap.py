@@ -167,7 +167,7 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     rep.orientation_edges_cut = int(((topo.face_count == 2) & ~linked & joined).sum())
 
     geo = face_geometry(V, F) if geo is None else geo
-    joined = _attach_degenerate_faces(m, links, joined, geo.degenerate)
+    joined = _attach_degenerate_faces(m, links, joined, geo.degenerate, V, F)
     n_isl, island = face_components(m, links, joined)
     rep.seconds["cut"] = time.perf_counter() - t0
 
@@ -190,7 +190,8 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
         # that flattening standing for their first solve (on 200k faces, a 2 s LSCM solve)
         for i, x in flipped.items():
             faces = pieces[i]
-            cache = {"lscm": x[2][np.unique(x[1][~geo.degenerate[faces]])]}
+            Vl = V[wedge_vertex[np.unique(wedge_of_corner[faces])]]
+            cache = {"lscm": x[2][np.unique(_solve_faces(Vl, x[1], geo.degenerate[faces])[0])]}
             flat[i] = _flatten_piece(V, faces, wedge_of_corner, wedge_vertex, geo.degenerate, opt, 0, cache)
             kept[i] = flat[i]
     todo = [i for i in range(n_isl) if i not in kept]
@@ -358,19 +359,22 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
 # ----------------------------------------------------------------------------------------------
 
 
-def _attach_degenerate_faces(m, links, joined, degenerate):
+def _attach_degenerate_faces(m, links, joined, degenerate, V=None, F=None):
     """Give each face degenerate in 3D to exactly one neighbouring flat piece.
 
     Islands are grown from the non-degenerate faces; a degenerate face joins the island that
     reaches it first. Edges between different islands are then cut, so no chain of zero-area
-    faces can glue two pieces that have to be flattened separately.
+    faces can glue two pieces that have to be flattened separately -- except across a
+    T-junction sliver (with V (n, 3), F (m, 3)): a degenerate face glued on all three edges to
+    non-degenerate faces, which the solve closes (``_solve_faces``) into one surface with them.
     """
     if not degenerate.any():
         return joined
     ok = joined[links.edge]
     f1, f2, e_ids = links.a[ok] // 3, links.b[ok] // 3, links.edge[ok]
     good = ~degenerate[f1] & ~degenerate[f2]
-    n, lab = _components(m, f1[good], f2[good])
+    extra = _t_junction_links(m, links.a[ok], links.b[ok], degenerate, V, F) if V is not None else np.zeros((0, 2), np.int64)
+    n, lab = _components(m, np.concatenate([f1[good], extra[:, 0]]), np.concatenate([f2[good], extra[:, 1]]))
     label = np.where(degenerate, -1, lab)
     while True:  # multi-source BFS, one ring per round
         a_set, b_set = label[f1] >= 0, label[f2] >= 0
@@ -388,6 +392,29 @@ def _attach_degenerate_faces(m, links, joined, degenerate):
     joined = joined.copy()
     joined[e_ids[label[f1] != label[f2]]] = False
     return joined
+
+
+def _t_junction_links(m, ca, cb, degenerate, V, F):
+    """(t, 2) pairs of non-degenerate faces joined through a T-junction sliver: for each
+    degenerate face glued (corner pairs ca, cb) on all three edges to non-degenerate faces, the
+    face across its longest edge paired with each of the two across its others."""
+    partner = np.full(3 * m, -1, dtype=np.int64)
+    partner[ca] = cb
+    partner[cb] = ca
+    d = np.flatnonzero(degenerate)
+    corners = d[:, None] * 3 + np.arange(3)
+    across = np.where(partner[corners] >= 0, partner[corners] // 3, -1)
+    full = (across >= 0).all(axis=1)
+    full[full] &= ~degenerate[across[full]].any(axis=1)
+    d, across = d[full], across[full]
+    if len(d) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    P = V[F[d]]
+    sq = ((P[:, [1, 2, 0]] - P) ** 2).sum(axis=2)  # edge k: corner k -> k + 1
+    k = np.argmax(sq, axis=1)
+    long_face = across[np.arange(len(d)), k]
+    others = across[np.arange(len(d))[:, None], (k[:, None] + np.array([1, 2])) % 3]
+    return np.stack([np.repeat(long_face, 2), others.reshape(-1)], axis=1)
 
 
 def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
@@ -612,10 +639,12 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
     f_start = np.concatenate([[0], np.cumsum(sizes)])
     deg = degenerate[faces]
 
-    # the solid (non-degenerate) faces of the pieces the batch takes: one part each
-    ok = np.bincount(face_piece[~deg], minlength=P) > 0
-    solid = np.flatnonzero(~deg & ok[face_piece])
-    Fs = Fw[solid]
+    # the faces solved for (the solid, non-degenerate ones, T-junctions closed: _solve_faces)
+    # of the pieces the batch takes: one part each
+    S, S_src, junctions = _solve_faces(Vw, Fw, deg)
+    S_piece = face_piece[S_src]
+    ok = np.bincount(S_piece, minlength=P) > 0
+    Fs = S[ok[S_piece]]
     n_w = len(Vw)
     if len(Fs):
         _, comp = _components(n_w, np.concatenate([Fs[:, 0], Fs[:, 1]]), np.concatenate([Fs[:, 1], Fs[:, 2]]))
@@ -626,13 +655,9 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
     uv_w = np.full((n_w, 2), np.nan)
     lscm_w = arap_w = None
     if ok.any():
-        solid = np.flatnonzero(~deg & ok[face_piece])
-        Fs = Fw[solid]
-        sp_face = face_piece[solid]
+        Fs, sp_face = S[ok[S_piece]], S_piece[ok[S_piece]]
         pins, ok = _batch_pins(Vw, Fs, w_piece, ok)
-        solid = np.flatnonzero(~deg & ok[face_piece])
-        Fs = Fw[solid]
-        sp_face = face_piece[solid]
+        Fs, sp_face = S[ok[S_piece]], S_piece[ok[S_piece]]
     if ok.any():
         pin_of = np.full((P, 2), -1, dtype=np.int64)
         pin_of[w_piece[pins[:, 0]]] = pins
@@ -641,9 +666,7 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
         bad_p = np.bincount(sp_face[~np.isfinite(s)], minlength=P) > 0
         area_abs = np.bincount(sp_face, weights=np.where(np.isfinite(s), np.abs(s), 0.0), minlength=P)
         ok &= ~bad_p & (area_abs > 0)
-        solid = np.flatnonzero(~deg & ok[face_piece])
-        Fs = Fw[solid]
-        sp_face = face_piece[solid]
+        Fs, sp_face = S[ok[S_piece]], S_piece[ok[S_piece]]
         uv_w = lscm_w.copy()
         if first == 0 and opt.arap_iterations > 0 and len(Fs):
             sv = np.unique(Fs)
@@ -662,6 +685,7 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
                 arap_w[sv] = uv_a
                 uv_w = arap_w.copy()
     if ok.any():
+        _close_t_junctions(uv_w, junctions)
         # mirror pieces laid out clockwise; count flips; with fallbacks, check the stretch
         s = _signed_areas(uv_w, Fs)
         mirror = np.bincount(sp_face, weights=np.nan_to_num(s), minlength=P) < 0
@@ -686,7 +710,7 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
             cache = {}
             if ok[p]:  # the batch's solve is the cascade's first attempt: don't redo it
                 sl = slice(w_start[p], w_start[p + 1])
-                sv_p = np.unique(Fw[f_start[p]:f_start[p + 1]][~deg[f_start[p]:f_start[p + 1]]]) - w_start[p]
+                sv_p = np.unique(S[S_piece == p]) - w_start[p]
                 if lscm_w is not None:
                     cache["lscm"] = lscm_w[sl][sv_p]
                 if arap_w is not None:
@@ -1264,6 +1288,94 @@ def _isometric_triangle(Vl, tri):
     return np.array([[0.0, 0.0], [l1, 0.0], [x, y]])
 
 
+def _solve_faces(V, F, degenerate):
+    """The faces (k, 3) a flattening solves for, the face of F (k,) each came from, and the
+    T-junctions closed: (j, 3) rows (m, a, b) and (j,) t, m at a + t (b - a) in 3D. The faces
+    are F's non-degenerate ones, with every T-junction closed.
+
+    V (n, 3), F (m, 3), degenerate (m,) bool (faces degenerate in 3D: no solve can weigh them).
+    A degenerate face (a, b, m) has its third vertex m on its longest edge a-b. Left out of the
+    solve, it would leave a crack there: the face g = (b, a, y) across a-b on one side, the
+    faces ending at m on the other, joined only at a and b -- a free boundary inside the
+    surface, which a conformal map opens or folds over (100 such slivers took a 5,120-face
+    sphere from 3 islands to 42: every fold is an overlap the repair splits). So g is split at m
+    into (b, m, y) and (m, a, y) for the solve instead: the surface is whole again and m is
+    laid out between a and b. g keeps its own corners in the layout (its UVs are a, b, y's),
+    so a straight edge a-b in the layout: ``_close_t_junctions`` then puts m on it.
+
+    Only clean T-junctions: each of the sliver's edges glued to exactly one other face, none of
+    them degenerate, each g split once. Chains of slivers (the wine rack's runs of 2-3 along a
+    slat) are left out of the solve as before: closed one by one they put some m far off its
+    edge, and moving it back tore the faces around it (measured: distortion 0.029 -> 0.11).
+    """
+    F = np.asarray(F, dtype=np.int64)
+    src = np.arange(len(F))
+    none = (np.zeros((0, 3), dtype=np.int64), np.zeros(0))
+    keep = ~degenerate
+    if not degenerate.any():
+        return F, src, none
+    # half-edges of the faces touching a degenerate face's vertices (the only ones looked up)
+    hot = np.zeros(int(F.max()) + 1, dtype=bool)
+    hot[F[degenerate].reshape(-1)] = True
+    near = np.flatnonzero(hot[F].any(axis=1))
+    half, count = {}, {}
+    for f, c in zip(near.tolist(), F[near].tolist()):
+        for k in range(3):
+            h = (c[k], c[(k + 1) % 3])
+            half[h] = f
+            count[h] = count.get(h, 0) + 1
+    split, junctions, added, added_src = set(), [], [], []
+    for d in np.flatnonzero(degenerate).tolist():
+        c = F[d].tolist()
+        across = []
+        for k in range(3):
+            h = (c[(k + 1) % 3], c[k])
+            across.append(half.get(h) if count.get(h, 0) == 1 and count.get(h[::-1], 0) == 1 else None)
+        if any(g is None or g == d or degenerate[g] for g in across) or len(set(c)) < 3:
+            continue
+        lens = [float(((V[c[(k + 1) % 3]] - V[c[k]]) ** 2).sum()) for k in range(3)]
+        k = int(np.argmax(lens))
+        a, b, m = c[k], c[(k + 1) % 3], c[(k + 2) % 3]
+        g = across[k]
+        if g in split:
+            continue
+        cg = F[g].tolist()
+        j = cg.index(b)
+        y = cg[(j + 2) % 3]
+        if cg[(j + 1) % 3] != a or y == m:
+            continue
+        split.add(g)
+        ab = V[b] - V[a]
+        den = float(ab @ ab)
+        junctions.append((m, a, b, float((V[m] - V[a]) @ ab / den) if den > 0 else 0.5))
+        added += [(b, m, y), (m, a, y)]
+        added_src += [g, g]
+    if not split:
+        return F[keep], src[keep], none
+    keep[list(split)] = False
+    S = np.concatenate([F[keep], np.array(added, dtype=np.int64)])
+    J = np.array([j[:3] for j in junctions], dtype=np.int64)
+    return S, np.concatenate([src[keep], np.array(added_src, dtype=np.int64)]), (J, np.array([j[3] for j in junctions]))
+
+
+def _close_t_junctions(uv, junctions) -> None:
+    """Put each T-junction's middle vertex on the edge it lies on (``_solve_faces``), in place:
+    uv (n, 2), junctions ((j, 3) rows (m, a, b), (j,) t): uv[m] = uv[a] + t (uv[b] - uv[a]).
+
+    The face across a-b keeps a straight edge there in any layout, while the solve lays m out
+    by its own faces, a little off that line: to one side the sliver opens (harmless), to the
+    other the faces at m overlap the face across (measured: every island of a sphere with 100
+    slivers overlapped). On the line, the sliver has no area and nothing overlaps. Twice in
+    order, for chains (a junction's a or b another's m)."""
+    J, t = junctions
+    if len(J) == 0:
+        return
+    for _ in range(2):
+        for (m, a, b), s in zip(J.tolist(), t.tolist()):
+            if np.isfinite(uv[a]).all() and np.isfinite(uv[b]).all():
+                uv[m] = uv[a] + s * (uv[b] - uv[a])
+
+
 def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0, cache=None):
     """UVs (w, 2) for one island's local vertices, oriented counter-clockwise.
 
@@ -1271,7 +1383,7 @@ def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0, cach
     out of the solve; their vertices are placed afterwards). Returns (uv, used_fallback).
     """
     uv = np.full((len(Vl), 2), np.nan)
-    solid = Fl[~degenerate]
+    solid, _, junctions = _solve_faces(Vl, Fl, degenerate)
     if len(solid) == 0:
         # an island made only of degenerate faces: lay its points along its longest direction
         c = Vl - Vl.mean(axis=0)
@@ -1288,6 +1400,7 @@ def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0, cach
     else:
         uvs, fell_back = _flatten_solid(Vs, Fs, opt, level, cache)
     uv[used] = uvs
+    _close_t_junctions(uv, junctions)
     if len(used) < len(Vl):
         _place_leftovers(Vl, Fl, uv)
     return uv, fell_back

@@ -528,3 +528,71 @@ def test_fallback_bar_on_a_rough_piece_reads_the_noise_at_each_faces_scale(shape
         assert bar == pytest.approx(max(opt.fallback_max_distortion,
                                         min(opt.fallback_max_ratio * expect, opt.fallback_noise_cap)))
     assert at_face > at_piece  # the noisy one: its faces are anisotropic whatever their scale
+
+
+def _t_junction_square():
+    """A unit square: f2 = (b, a, y) below the edge a-b, (a, m, x) and (m, b, x) above it with m
+    the midpoint of a-b, and the zero-area sliver (a, b, m) closing the T-junction."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0, 0], [0.5, -1, 0], [0.5, 1, 0]], float)
+    a, b, m, y, x = range(5)
+    F = np.array([[b, a, y], [a, m, x], [m, b, x], [a, b, m]])
+    return V, F
+
+
+def test_a_t_junction_is_closed_for_the_solve_by_splitting_the_face_across_it():
+    from seamcrafter.unwrap import _solve_faces
+
+    V, F = _t_junction_square()
+    S, src, (J, t) = _solve_faces(V, F, np.array([False, False, False, True]))
+    # f2 (b, a, y) is solved as (b, m, y) and (m, a, y); the sliver is left out
+    assert sorted(map(tuple, S.tolist())) == sorted([(0, 2, 4), (2, 1, 4), (1, 2, 3), (2, 0, 3)])
+    assert sorted(src.tolist()) == [0, 0, 1, 2]
+    assert J.tolist() == [[2, 0, 1]] and np.allclose(t, [0.5])
+    # no degenerate face: the faces as they are
+    S, src, (J, _) = _solve_faces(V, F[:3], np.zeros(3, dtype=bool))
+    assert np.array_equal(S, F[:3]) and len(J) == 0
+
+
+def test_a_t_junction_sliver_neither_cracks_nor_overlaps_the_layout():
+    # left out of the solve, the sliver would leave a free slit between f2 and the faces at m;
+    # closed, the flat square lays out isometrically in one piece, m on the edge a-b
+    V, F = _t_junction_square()
+    uv, rep, _ = unwrap(V, F, np.zeros((0, 2), dtype=np.int64))
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1 and s.distortion < 1e-12 and s.flipped_fraction == 0 and s.overlap_fraction == 0
+    a, b, m = uv[3, 0], uv[3, 1], uv[3, 2]  # the sliver's corners
+    assert np.allclose(m, (a + b) / 2)
+
+
+def test_a_sphere_with_t_junction_slivers_unwraps_as_the_sphere_does():
+    # 40 T-junctions closed by zero-area slivers on an icosphere: creases, the solve and the
+    # overlap checks all see through them (before: 42 islands where the sphere alone has 3)
+    import trimesh
+
+    from seamcrafter.geometric import geometric_seams
+
+    s = trimesh.creation.icosphere(subdivisions=3)
+    V, F = [list(v) for v in s.vertices], [list(f) for f in s.faces]
+    half = {}
+    for i, f in enumerate(F):
+        for k in range(3):
+            half[(f[k], f[(k + 1) % 3])] = i
+    used = set()
+    for i in range(0, len(s.faces), 8):
+        a, b, x = F[i]
+        j = half[(b, a)]
+        if i in used or j in used or len(used) >= 80:
+            continue
+        used |= {i, j}
+        m = len(V)
+        V.append(list((np.array(V[a]) + np.array(V[b])) / 2))
+        F[i] = [a, m, x]
+        F += [[m, b, x], [a, b, m]]
+    V, F = np.array(V), np.array(F)
+    seams, _ = geometric_seams(V, F)
+    uv, rep, _ = unwrap(V, F, seams)
+    plain_seams, _ = geometric_seams(s.vertices, s.faces)
+    plain = evaluate(s.vertices, s.faces, unwrap(s.vertices, s.faces, plain_seams)[0]).scores
+    got = evaluate(V, F, uv).scores
+    assert got.flipped_fraction == 0 and got.overlap_fraction == 0
+    assert got.islands <= plain.islands + 1
