@@ -17,7 +17,7 @@ import numpy as np
 from .geometric import GeometricOptions, geometric_seams, merge_islands, random_seams, search_creases, search_proxy
 from .metrics import Scores, dominates, evaluate, face_geometry
 from .pack import pack_islands
-from .unwrap import UnwrapOptions, UnwrapReport, unwrap
+from .unwrap import UnwrapOptions, UnwrapReport, snap_degenerate_islands, unwrap
 
 
 @dataclass
@@ -290,6 +290,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     uv = np.full((m, 3, 2), np.nan)
     for (faces, Fl, _), uv_p in zip(pieces, placed):
         uv[faces] = uv_p[Fl]
+    snapped = snap_degenerate_islands(V, F, uv)
     t_pack = time.perf_counter() - t
     gen: dict = {"parts_chunks": len(chunks)}
     if noise:
@@ -313,7 +314,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
                     rep.seconds[name] = rep.seconds.get(name, 0.0) + sec
             else:
                 setattr(rep, key, getattr(rep, key) + v)
-    rep.islands = len(pieces)
+    rep.islands = len(pieces) - snapped
     rep.seconds["pack"] = rep.seconds.get("pack", 0.0) + t_pack
     edges = np.concatenate([r["edges"] for r in results]) if results else np.zeros((0, 2), dtype=np.int64)
     info = {

@@ -291,7 +291,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     rep.seconds["repair"] = time.perf_counter() - t - t_pack
     rep.seconds["pack"] = t_pack
     n_isl = len(flat)
-    rep.islands = int(n_isl)
+    rep.islands = int(n_isl) - snap_degenerate_islands(V, F, corner_uv)
     rep.seconds["total"] = time.perf_counter() - t0
     if return_islands:
         final = FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, degenerate, area, extra, rep,
@@ -357,6 +357,61 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
 # ----------------------------------------------------------------------------------------------
 # cutting helpers
 # ----------------------------------------------------------------------------------------------
+
+
+def snap_degenerate_islands(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> int:
+    """Lay each UV island made only of faces degenerate in 3D onto a neighbour's edge, in
+    place; returns how many islands went.
+
+    V (n, 3), F (m, 3), uv (m, 3, 2) per-corner UVs. A zero-area face that no flat face is glued
+    to (one hanging off a non-manifold edge, say) comes out of the unwrap as an island of its
+    own: nothing to see or texture, yet one more island to count (3 corpus meshes had 2 each).
+    Its two corners on an edge it shares with a face of a real island take that face's UVs
+    there, the third goes on the segment between them (where it lies in 3D): the face then
+    joins that island (islands join across non-manifold edges whose corners agree), with zero
+    area, so it can neither flip nor overlap anything. A few rounds, for chains of them.
+    """
+    from .topology import uv_islands
+
+    degenerate = face_geometry(V, F).degenerate
+    if not degenerate.any():
+        return 0
+    n, lab = uv_islands(F, uv)
+    if n == 0:
+        return 0
+    real = np.bincount(lab[(lab >= 0) & ~degenerate], minlength=n) > 0
+    todo = np.flatnonzero(degenerate & (lab >= 0) & ~real[np.maximum(lab, 0)])
+    if len(todo) == 0:
+        return 0
+    lone = set(np.unique(lab[todo]).tolist())
+    topo = edge_topology(F)
+    good = (lab >= 0) & real[np.maximum(lab, 0)]
+    for _ in range(4):
+        moved = []
+        for d in todo.tolist():
+            for k in range(3):
+                e = topo.EMAP[d, k]
+                others = [int(c) // 3 for c in topo.order[topo.start[e]:topo.start[e + 1]] if int(c) // 3 != d]
+                g = next((f for f in sorted(others) if good[f]), None)
+                if g is None:
+                    continue
+                a, b, c = F[d, k], F[d, (k + 1) % 3], F[d, (k + 2) % 3]
+                ga = uv[g, list(F[g]).index(a)]
+                gb = uv[g, list(F[g]).index(b)]
+                ab = V[b] - V[a]
+                den = float(ab @ ab)
+                t = float(np.clip((V[c] - V[a]) @ ab / den, 0.0, 1.0)) if den > 0 else 0.5
+                uv[d, k], uv[d, (k + 1) % 3], uv[d, (k + 2) % 3] = ga, gb, ga + t * (gb - ga)
+                moved.append(d)
+                break
+        if not moved:
+            break
+        good[moved] = True
+        todo = np.setdiff1d(todo, moved)
+        if len(todo) == 0:
+            break
+    left = set(np.unique(lab[todo]).tolist()) if len(todo) else set()
+    return len(lone) - len(left)
 
 
 def _attach_degenerate_faces(m, links, joined, degenerate, V=None, F=None):

@@ -596,3 +596,17 @@ def test_a_sphere_with_t_junction_slivers_unwraps_as_the_sphere_does():
     got = evaluate(V, F, uv).scores
     assert got.flipped_fraction == 0 and got.overlap_fraction == 0
     assert got.islands <= plain.islands + 1
+
+
+def test_a_zero_area_face_hanging_off_an_edge_joins_the_island_there():
+    # a square of two triangles, and a zero-area face (a, c, m) on its diagonal a-c (m the
+    # diagonal's midpoint): glued to nothing (the diagonal is non-manifold now), it was an
+    # island of its own; laid onto the diagonal it joins the square, with zero area
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 0]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3], [0, 2, 4]])
+    uv, rep, _ = unwrap(V, F, np.zeros((0, 2), dtype=np.int64))
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1 and rep.islands == 1
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0 and s.distortion < 1e-12
+    a, c, m = uv[2]
+    assert np.allclose(a, uv[0, 0]) and np.allclose(c, uv[0, 2]) and np.allclose(m, (a + c) / 2)
