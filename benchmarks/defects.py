@@ -138,13 +138,11 @@ def main() -> None:
     out = Path(args.out)
     made = make(out / "meshes")
 
-
     def show(r):
         name = Path(r["mesh"]).name
         line = (f"{name}: {r['islands']} islands, distortion {r['distortion']:.4f}, {r['seconds']['all']:.1f} s"
                 if r.get("ok", True) else f"{name}: error: {r['error']}")
         print(line, flush=True)
-
 
     records = predict_many([out / "meshes" / n for n, _ in made], out / "predict", preview=False,
                            limit_s=args.limit_s, resume=False, on_record=show)
