@@ -30,7 +30,7 @@ def _obj(path: Path, V, F) -> None:
         fh.writelines("f " + " ".join(str(i + 1) for i in f) + "\n" for f in np.asarray(F))
 
 
-def _split_with_slivers(V, F, count, rng):
+def split_with_slivers(V, F, count, rng):
     """T-junctions: for ``count`` edges a-b, the face (a, b, x) is split at the midpoint m into
     (a, m, x) and (m, b, x), and the zero-area sliver (a, b, m) closes the junction."""
     V, F = [list(v) for v in V], [list(f) for f in F]
@@ -66,7 +66,7 @@ def make(out: Path) -> list[tuple[str, str]]:
     s = trimesh.creation.icosphere(subdivisions=4)
     V, F = np.asarray(s.vertices), np.asarray(s.faces)
     put("sphere", "the clean icosphere (reference)", V, F)
-    put("sphere_slivers", "100 T-junctions closed by zero-area slivers", *_split_with_slivers(V, F, 100, rng))
+    put("sphere_slivers", "100 T-junctions closed by zero-area slivers", *split_with_slivers(V, F, 100, rng))
     mid = np.concatenate([V, (V[F[:100, 0]] + V[F[:100, 1]]) / 2])
     put("sphere_hanging_zero_area", "100 zero-area faces hanging off edges (non-manifold)", mid,
         np.concatenate([F, np.stack([F[:100, 0], F[:100, 1], len(V) + np.arange(100)], 1)]))

@@ -565,35 +565,27 @@ def test_a_t_junction_sliver_neither_cracks_nor_overlaps_the_layout():
 
 
 def test_a_sphere_with_t_junction_slivers_unwraps_as_the_sphere_does():
-    # 40 T-junctions closed by zero-area slivers on an icosphere: creases, the solve and the
-    # overlap checks all see through them (before: 42 islands where the sphere alone has 3)
+    # 40 T-junctions closed by zero-area slivers on an icosphere (benchmarks/defects.py makes
+    # them): creases, the solve and the overlap checks all see through them (before: 42
+    # islands on a bigger sphere where the sphere alone has 3)
+    import importlib.util
+    from pathlib import Path
+
     import trimesh
 
     from seamcrafter.geometric import geometric_seams
 
+    spec = importlib.util.spec_from_file_location("defects", Path(__file__).resolve().parents[1] / "benchmarks" / "defects.py")
+    defects = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(defects)
     s = trimesh.creation.icosphere(subdivisions=3)
-    V, F = [list(v) for v in s.vertices], [list(f) for f in s.faces]
-    half = {}
-    for i, f in enumerate(F):
-        for k in range(3):
-            half[(f[k], f[(k + 1) % 3])] = i
-    used = set()
-    for i in range(0, len(s.faces), 8):
-        a, b, x = F[i]
-        j = half[(b, a)]
-        if i in used or j in used or len(used) >= 80:
-            continue
-        used |= {i, j}
-        m = len(V)
-        V.append(list((np.array(V[a]) + np.array(V[b])) / 2))
-        F[i] = [a, m, x]
-        F += [[m, b, x], [a, b, m]]
-    V, F = np.array(V), np.array(F)
+    V, F = defects.split_with_slivers(s.vertices, s.faces, 40, np.random.default_rng(0))
     seams, _ = geometric_seams(V, F)
     uv, rep, _ = unwrap(V, F, seams)
     plain_seams, _ = geometric_seams(s.vertices, s.faces)
     plain = evaluate(s.vertices, s.faces, unwrap(s.vertices, s.faces, plain_seams)[0]).scores
     got = evaluate(V, F, uv).scores
+    assert (F.max() + 1, len(F)) == (len(s.vertices) + 40, len(s.faces) + 80)
     assert got.flipped_fraction == 0 and got.overlap_fraction == 0
     assert got.islands <= plain.islands + 1
 
