@@ -281,42 +281,81 @@ def face_links(V: np.ndarray, F: np.ndarray, topo: EdgeTopology) -> Links:
     edges, ca, cb = [two[ok]], [c1[ok]], [c2[ok]]
     nm = np.flatnonzero(topo.face_count > 2)
     if len(nm):
-        V = np.asarray(V, dtype=np.float64)
-        pe, pa, pb = [], [], []
-        for e in nm.tolist():
-            cs = topo.order[topo.start[e] : topo.start[e + 1]]
-            lo, hi = topo.E[e]
-            d = V[hi] - V[lo]
-            dn = np.linalg.norm(d)
-            if dn == 0:
-                continue
-            d = d / dn
-            helper = np.eye(3)[int(np.argmin(np.abs(d)))]
-            x = np.cross(d, helper)
-            x /= np.linalg.norm(x)
-            y = np.cross(d, x)
-            third = F[cs // 3, (cs % 3 + 2) % 3]
-            w = V[third] - V[lo]
-            theta = np.arctan2(w @ y, w @ x)
-            forward = Ff[cs] == lo  # half-edge lo -> hi
-            i, j = np.nonzero(forward[:, None] & ~forward[None, :])
-            if len(i) == 0:
-                continue
-            gap = np.abs((theta[i] - theta[j] + np.pi) % (2 * np.pi) - np.pi)  # in [0, pi]
-            used = set()
-            for k in np.argsort(np.pi - gap, kind="stable").tolist():
-                if i[k] in used or j[k] in used:
-                    continue
-                used.add(i[k])
-                used.add(j[k])
-                pe.append(e)
-                pa.append(int(cs[i[k]]))
-                pb.append(int(cs[j[k]]))
-        if pe:
-            edges.append(np.array(pe, dtype=np.int64))
-            ca.append(np.array(pa, dtype=np.int64))
-            cb.append(np.array(pb, dtype=np.int64))
+        pe, pa, pb = _sheet_pairs(np.asarray(V, dtype=np.float64), F, topo, nm)
+        edges.append(pe)
+        ca.append(pa)
+        cb.append(pb)
     return Links(np.concatenate(edges), np.concatenate(ca), np.concatenate(cb))
+
+
+def _row_dots(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """(k,) dot product of each row of X and Y (k, 3), bit for bit what ``X[r] @ Y[r]`` gives
+    one row (a sum of products rounds otherwise, in 1 row of 10 for norms)."""
+    return np.matmul(X[:, None, :], Y[:, :, None])[:, 0, 0]
+
+
+def _row_norms(X: np.ndarray) -> np.ndarray:
+    """(k,) Euclidean norm of each row of X (k, 3), as np.linalg.norm gives one row."""
+    return np.sqrt(_row_dots(X, X))
+
+
+def _sheet_pairs(V, F, topo: EdgeTopology, nm: np.ndarray):
+    """face_links' pairs on the non-manifold edges nm (k,): (edge ids, corner a, corner b).
+
+    Around each edge, every face's third corner gets an angle theta in a frame of the edge;
+    pairs of opposite-direction faces are taken greedily, the one closest to flat (theta apart
+    by nearest pi) first, ties in the order of the edge's corners. The frames and angles of all
+    edges are computed at once (one edge at a time, a double-sided sphere of 10k faces spent
+    24 s of its 26 here); only the greedy choice, a few pairs an edge, is a Python loop."""
+    Ff = F.reshape(-1)
+    cnt = topo.face_count[nm]
+    cs = topo.order[np.repeat(topo.start[nm], cnt) + (np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt))]
+    ce = np.repeat(np.arange(len(nm)), cnt)  # each corner's position in nm
+    lo, hi = topo.E[nm, 0], topo.E[nm, 1]
+    d = V[hi] - V[lo]
+    dn = _row_norms(d)
+    good = dn > 0
+    d = d / np.where(good, dn, 1.0)[:, None]
+    helper = np.eye(3)[np.argmin(np.abs(d), axis=1)]
+    x = np.cross(d, helper)
+    x /= np.maximum(_row_norms(x), 1e-300)[:, None]
+    y = np.cross(d, x)
+    w = V[F[cs // 3, (cs % 3 + 2) % 3]] - V[lo[ce]]
+    wy, wx = _row_dots(w, y[ce]), _row_dots(w, x[ce])
+    theta = np.arctan2(wy, wx)
+    # a face degenerate on the edge (its third corner on the edge's line) has an angle of
+    # rounding noise (-1.4e-17 or 0 picks 0 or pi): on edges with one, the angles are computed
+    # as they always were, edge by edge (a matrix-vector product rounds otherwise than a row's
+    # dot product), so those faces pair as before (the wine rack moved 177 -> 186 islands)
+    noisy = ~(np.hypot(wx, wy) > 1e-9 * np.sqrt(_row_dots(w, w)))
+    for k in np.unique(ce[noisy]).tolist():
+        sl = slice(int(np.searchsorted(ce, k)), int(np.searchsorted(ce, k, side="right")))
+        theta[sl] = np.arctan2(w[sl] @ y[k], w[sl] @ x[k])
+    forward = Ff[cs] == lo[ce]  # half-edge lo -> hi
+    # candidate pairs (a forward corner, a backward one) of each edge, in the order
+    # np.nonzero gives them for the edge's (forward x backward) table
+    first = np.concatenate([[0], np.cumsum(cnt)])
+    # all (i, j) of an edge: i, j in 0..cnt-1, row-major
+    pairs_per = cnt * cnt
+    pe_rep = np.repeat(np.arange(len(nm)), pairs_per)
+    r = np.arange(int(pairs_per.sum())) - np.repeat(np.cumsum(pairs_per) - pairs_per, pairs_per)
+    i = first[pe_rep] + r // cnt[pe_rep]
+    j = first[pe_rep] + r % cnt[pe_rep]
+    keep = forward[i] & ~forward[j] & good[pe_rep]
+    i, j, pe_rep = i[keep], j[keep], pe_rep[keep]
+    gap = np.abs((theta[i] - theta[j] + np.pi) % (2 * np.pi) - np.pi)  # in [0, pi]
+    order = np.lexsort((np.arange(len(i)), np.pi - gap, pe_rep))
+    out_e, out_a, out_b = [], [], []
+    used = np.zeros(len(cs), dtype=bool)
+    for k in order.tolist():
+        a, b = int(i[k]), int(j[k])
+        if used[a] or used[b]:
+            continue
+        used[a] = used[b] = True
+        out_e.append(int(nm[pe_rep[k]]))
+        out_a.append(int(cs[a]))
+        out_b.append(int(cs[b]))
+    return (np.array(out_e, dtype=np.int64), np.array(out_a, dtype=np.int64), np.array(out_b, dtype=np.int64))
 
 
 def _as_links(F, topo_or_links) -> Links:

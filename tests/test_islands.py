@@ -177,3 +177,50 @@ def test_small_graph_labelling_equals_scipys(seed):
     got_n, got = _jump_components(n, i, j)
     assert got_n == want_n
     assert np.array_equal(got, want)
+
+
+def _sheets_one_edge_at_a_time(V, F, topo, e):
+    """face_links' pairing on one non-manifold edge e, written out edge by edge (the oracle):
+    the angle of each face's third corner about the edge, then greedily the opposite-direction
+    pair closest to flat first, ties in corner order."""
+    cs = topo.order[topo.start[e]:topo.start[e + 1]]
+    lo, hi = topo.E[e]
+    d = (V[hi] - V[lo]) / np.linalg.norm(V[hi] - V[lo])
+    x = np.cross(d, np.eye(3)[int(np.argmin(np.abs(d)))])
+    x /= np.linalg.norm(x)
+    y = np.cross(d, x)
+    w = V[F[cs // 3, (cs % 3 + 2) % 3]] - V[lo]
+    theta = np.arctan2(w @ y, w @ x)
+    forward = F.reshape(-1)[cs] == lo
+    i, j = np.nonzero(forward[:, None] & ~forward[None, :])
+    gap = np.abs((theta[i] - theta[j] + np.pi) % (2 * np.pi) - np.pi)
+    used, pairs = set(), set()
+    for k in np.argsort(np.pi - gap, kind="stable").tolist():
+        if i[k] not in used and j[k] not in used:
+            used |= {i[k], j[k]}
+            pairs.add((int(cs[i[k]]), int(cs[j[k]])))
+    return pairs
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_sheets_on_non_manifold_edges_pair_as_one_edge_at_a_time_would(seed):
+    # fans of 3-7 faces on each of a few edges, both windings, random angles (none degenerate):
+    # face_links' all-edges-at-once pairing equals the edge-by-edge greedy one
+    from seamcrafter.topology import face_links
+
+    rng = np.random.default_rng(seed)
+    V, F = [], []
+    for _ in range(6):
+        base = len(V)
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        V += [a, b]
+        for _ in range(int(rng.integers(3, 8))):
+            V.append((a + b) / 2 + rng.normal(size=3))
+            F.append([base, base + 1, len(V) - 1] if rng.random() < 0.5 else [base + 1, base, len(V) - 1])
+    V, F = np.array(V), np.array(F)
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    nm = np.flatnonzero(topo.face_count > 2)
+    for e in nm.tolist():
+        got = {(int(a), int(b)) for a, b, ee in zip(links.a, links.b, links.edge) if ee == e}
+        assert got == _sheets_one_edge_at_a_time(V, F, topo, e)
