@@ -908,3 +908,12 @@ def test_a_zero_area_sliver_reads_the_bend_between_the_faces_beside_it(bent):
     # flat: no crease (its own normal, zero, read as 90 degrees against every neighbour);
     # bent: the fold runs a-m-b, and a-b (sliver to f2) is flat
     assert got == ({(0, 2), (1, 2)} if bent else set())
+
+
+def test_faces_wound_alike_are_told_from_faces_wound_against_each_other():
+    from seamcrafter.geometric import _wound_alike
+
+    for F, alike in (([[0, 1, 2], [0, 2, 3]], True), ([[0, 1, 2], [0, 3, 2]], False)):
+        topo = edge_topology(np.array(F))
+        two, c1, c2 = topo.manifold_pairs()
+        assert _wound_alike(np.array(F), c1, c2).tolist() == [alike]  # the diagonal 0-2
