@@ -1345,7 +1345,8 @@ def _isometric_triangle(Vl, tri):
 
 def _solve_faces(V, F, degenerate):
     """The faces (k, 3) a flattening solves for, the face of F (k,) each came from, and the
-    T-junctions closed: (j, 3) rows (m, a, b) and (j,) t, m at a + t (b - a) in 3D. The faces
+    T-junctions closed: (j, 4) rows (m, a, b, y) and (j,) t, m at a + t (b - a) in 3D, y the
+    far corner of the face across a-b. The faces
     are F's non-degenerate ones, with every T-junction closed.
 
     V (n, 3), F (m, 3), degenerate (m,) bool (faces degenerate in 3D: no solve can weigh them).
@@ -1365,7 +1366,7 @@ def _solve_faces(V, F, degenerate):
     """
     F = np.asarray(F, dtype=np.int64)
     src = np.arange(len(F))
-    none = (np.zeros((0, 3), dtype=np.int64), np.zeros(0))
+    none = (np.zeros((0, 4), dtype=np.int64), np.zeros(0))
     keep = ~degenerate
     if not degenerate.any():
         return F, src, none
@@ -1402,33 +1403,44 @@ def _solve_faces(V, F, degenerate):
         split.add(g)
         ab = V[b] - V[a]
         den = float(ab @ ab)
-        junctions.append((m, a, b, float((V[m] - V[a]) @ ab / den) if den > 0 else 0.5))
+        junctions.append((m, a, b, y, float((V[m] - V[a]) @ ab / den) if den > 0 else 0.5))
         added += [(b, m, y), (m, a, y)]
         added_src += [g, g]
     if not split:
         return F[keep], src[keep], none
     keep[list(split)] = False
     S = np.concatenate([F[keep], np.array(added, dtype=np.int64)])
-    J = np.array([j[:3] for j in junctions], dtype=np.int64)
-    return S, np.concatenate([src[keep], np.array(added_src, dtype=np.int64)]), (J, np.array([j[3] for j in junctions]))
+    J = np.array([j[:4] for j in junctions], dtype=np.int64)
+    return S, np.concatenate([src[keep], np.array(added_src, dtype=np.int64)]), (J, np.array([j[4] for j in junctions]))
+
+
+# how far a T-junction's middle vertex is laid off its edge, as a share of the edge: enough for
+# the zero-area sliver to stay positive in float32 UVs, too little to change any measure
+SLIVER_LIFT = 1e-4
 
 
 def _close_t_junctions(uv, junctions) -> None:
     """Put each T-junction's middle vertex on the edge it lies on (``_solve_faces``), in place:
-    uv (n, 2), junctions ((j, 3) rows (m, a, b), (j,) t): uv[m] = uv[a] + t (uv[b] - uv[a]).
+    uv (n, 2), junctions ((j, 4) rows (m, a, b, y), (j,) t): uv[m] = uv[a] + t (uv[b] - uv[a]),
+    then ``SLIVER_LIFT`` x |ab| off the line, away from y.
 
     The face across a-b keeps a straight edge there in any layout, while the solve lays m out
     by its own faces, a little off that line: to one side the sliver opens (harmless), to the
     other the faces at m overlap the face across (measured: every island of a sphere with 100
-    slivers overlapped). On the line, the sliver has no area and nothing overlaps. Twice in
-    order, for chains (a junction's a or b another's m)."""
+    slivers overlapped). On the line nothing overlaps; a hair off it, away from the face
+    across, the sliver keeps a positive orientation once positions and UVs are rounded to
+    float32 (a GLB file), where it may no longer be degenerate (exactly on the line, a GLB of
+    craft_speederd re-scored with one such face flipped)."""
     J, t = junctions
     if len(J) == 0:
         return
-    for _ in range(2):
-        for (m, a, b), s in zip(J.tolist(), t.tolist()):
-            if np.isfinite(uv[a]).all() and np.isfinite(uv[b]).all():
-                uv[m] = uv[a] + s * (uv[b] - uv[a])
+    m, a, b, y = J[:, 0], J[:, 1], J[:, 2], J[:, 3]
+    ok = np.isfinite(uv[a]).all(axis=1) & np.isfinite(uv[b]).all(axis=1) & np.isfinite(uv[y]).all(axis=1)
+    m, a, b, y, t = m[ok], a[ok], b[ok], y[ok], t[ok]
+    ab = uv[b] - uv[a]
+    left = np.stack([-ab[:, 1], ab[:, 0]], axis=1)  # ab turned left
+    y_side = np.sign(ab[:, 0] * (uv[y, 1] - uv[a, 1]) - ab[:, 1] * (uv[y, 0] - uv[a, 0]))
+    uv[m] = uv[a] + t[:, None] * ab - (SLIVER_LIFT * y_side)[:, None] * left
 
 
 def _flatten_island(Vl, Fl, degenerate, opt: UnwrapOptions, level: int = 0, cache=None):

@@ -547,7 +547,7 @@ def test_a_t_junction_is_closed_for_the_solve_by_splitting_the_face_across_it():
     # f2 (b, a, y) is solved as (b, m, y) and (m, a, y); the sliver is left out
     assert sorted(map(tuple, S.tolist())) == sorted([(0, 2, 4), (2, 1, 4), (1, 2, 3), (2, 0, 3)])
     assert sorted(src.tolist()) == [0, 0, 1, 2]
-    assert J.tolist() == [[2, 0, 1]] and np.allclose(t, [0.5])
+    assert J.tolist() == [[2, 0, 1, 3]] and np.allclose(t, [0.5])
     # no degenerate face: the faces as they are
     S, src, (J, _) = _solve_faces(V, F[:3], np.zeros(3, dtype=bool))
     assert np.array_equal(S, F[:3]) and len(J) == 0
@@ -555,13 +555,19 @@ def test_a_t_junction_is_closed_for_the_solve_by_splitting_the_face_across_it():
 
 def test_a_t_junction_sliver_neither_cracks_nor_overlaps_the_layout():
     # left out of the solve, the sliver would leave a free slit between f2 and the faces at m;
-    # closed, the flat square lays out isometrically in one piece, m on the edge a-b
+    # closed, the flat square lays out in one piece, m on the edge a-b but for a hair
+    # (SLIVER_LIFT of it) towards the faces at m, so the sliver is positive in the layout
+    from seamcrafter.unwrap import SLIVER_LIFT
+
     V, F = _t_junction_square()
     uv, rep, _ = unwrap(V, F, np.zeros((0, 2), dtype=np.int64))
     s = evaluate(V, F, uv).scores
-    assert s.islands == 1 and s.distortion < 1e-12 and s.flipped_fraction == 0 and s.overlap_fraction == 0
+    assert s.islands == 1 and s.distortion < 10 * SLIVER_LIFT and s.flipped_fraction == 0 and s.overlap_fraction == 0
     a, b, m = uv[3, 0], uv[3, 1], uv[3, 2]  # the sliver's corners
-    assert np.allclose(m, (a + b) / 2)
+    ab = np.linalg.norm(b - a)
+    assert np.linalg.norm(m - (a + b) / 2) == pytest.approx(SLIVER_LIFT * ab, rel=1e-6)
+    cross = (b - a)[0] * (m - a)[1] - (b - a)[1] * (m - a)[0]
+    assert cross > 0  # the sliver (a, b, m) runs counter-clockwise, as its neighbours do
 
 
 def test_a_sphere_with_t_junction_slivers_unwraps_as_the_sphere_does():
