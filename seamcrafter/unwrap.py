@@ -1344,10 +1344,9 @@ def _isometric_triangle(Vl, tri):
 
 
 def _solve_faces(V, F, degenerate):
-    """The faces (k, 3) a flattening solves for, the face of F (k,) each came from, and the
-    T-junctions closed: (j, 4) rows (m, a, b, y) and (j,) t, m at a + t (b - a) in 3D, y the
-    far corner of the face across a-b. The faces
-    are F's non-degenerate ones, with every T-junction closed.
+    """The faces (k, 3) a flattening solves for -- F's non-degenerate ones, every T-junction
+    closed -- the face of F (k,) each came from, and the T-junctions closed: (j, 4) rows
+    (m, a, b, y) and (j,) t, m at a + t (b - a) in 3D, y the far corner of the face across a-b.
 
     V (n, 3), F (m, 3), degenerate (m,) bool (faces degenerate in 3D: no solve can weigh them).
     A degenerate face (a, b, m) has its third vertex m on its longest edge a-b. Left out of the
