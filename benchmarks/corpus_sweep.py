@@ -3,7 +3,8 @@
 How the search's knobs were chosen: run once with the defaults, once with a change, compare.
 Each mesh runs in a child process with a time limit (a crash or stall is a row with an error);
 the code is imported before the children fork, so editing the checkout mid-run can't mix
-versions. Quality figures are deterministic; times depend on --workers and the machine.
+versions. Quality figures are deterministic; times depend on --workers and the machine (cpu_s,
+the child's CPU seconds, is steadier than runtime_s on a machine shared with others).
 
     python benchmarks/corpus_sweep.py ../shared/corpus --out bench-out/sweep-default.csv
     python benchmarks/corpus_sweep.py ../shared/corpus --set max_cuts=200 \
@@ -32,7 +33,7 @@ import seamcrafter.predict  # noqa: F401
 from seamcrafter.isolate import run_isolated
 from seamcrafter.jobs import find_meshes
 
-COLUMNS = ["mesh", "faces", "runtime_s", "distortion", "islands", "flipped", "overlap", "error"]
+COLUMNS = ["mesh", "faces", "runtime_s", "cpu_s", "distortion", "islands", "flipped", "overlap", "error"]
 
 
 def _one(path, overrides, workers=None):
@@ -43,11 +44,11 @@ def _one(path, overrides, workers=None):
     mesh = load_mesh(path)
     opt = PredictOptions(workers=workers)  # a mesh's parts: the CPUs the meshes at once leave it
     opt = replace(opt, geometric=replace(opt.geometric, **overrides))
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     uv, _info = predict_uv(mesh, opt)
-    seconds = time.perf_counter() - t
+    seconds, cpu = time.perf_counter() - t, time.process_time() - c
     s = evaluate(mesh.V, mesh.F, uv).scores
-    return {"mesh": Path(path).name, "faces": len(mesh.F), "runtime_s": seconds, "distortion": s.distortion,
+    return {"mesh": Path(path).name, "faces": len(mesh.F), "runtime_s": seconds, "cpu_s": cpu, "distortion": s.distortion,
             "islands": s.islands, "flipped": s.flipped_fraction, "overlap": s.overlap_fraction, "error": ""}
 
 
@@ -79,7 +80,8 @@ def compare(new_csv, base_csv):
                      f"mean {statistics.mean(float(d[k]['distortion']) for k in common):.4f}, "
                      f"median islands {statistics.median(int(d[k]['islands']) for k in common)}, "
                      f"total islands {sum(int(d[k]['islands']) for k in common)}, "
-                     f"total time {sum(float(d[k]['runtime_s']) for k in common):.0f} s")
+                     f"total time {sum(float(d[k]['runtime_s']) for k in common):.0f} s"
+                     + (f", CPU {sum(float(d[k]['cpu_s']) for k in common):.0f} s" if all(d[k].get("cpu_s") for k in common) else ""))
     diff = [(float(b[k]["distortion"]) - float(a[k]["distortion"]), k) for k in common
             if abs(float(b[k]["distortion"]) - float(a[k]["distortion"])) > 1e-9 or a[k]["islands"] != b[k]["islands"]]
     lines.append(f"{len(diff)} of {len(common)} meshes changed: {sum(d < 0 for d, _ in diff)} lower distortion, "

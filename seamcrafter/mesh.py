@@ -308,9 +308,67 @@ def glb_bytes(mesh: Mesh) -> bytes:
     positions = mesh.V[wedge_vertex]
     kwargs = {}
     if mesh.uv is not None and np.isfinite(wedge_uv).all():
-        kwargs["visual"] = TextureVisuals(uv=wedge_uv)
+        kwargs["visual"] = TextureVisuals(uv=float32_safe_uv(wedge_of_corner, wedge_uv))
     tm = trimesh.Trimesh(vertices=positions, faces=wedge_of_corner, process=False, **kwargs)
     return tm.export(file_type="glb")
+
+
+# nudges float32_safe_uv tries at most, each this many float32 steps (ulps) farther
+GLB_UV_NUDGE_ROUNDS = 8
+GLB_UV_NUDGE_ULPS = 4
+
+
+def _glb_uv_stored(uv: np.ndarray) -> np.ndarray:
+    """The float32 TEXCOORD_0 a GLB holds for uv (w, 2): glTF's v runs downwards, so (u, 1 - v)."""
+    return np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1).astype(np.float32)
+
+
+def _glb_uv_read(stored: np.ndarray) -> np.ndarray:
+    """What a reader (trimesh) gets back from ``stored``: 1 - v again, in float32."""
+    return np.stack([stored[:, 0], np.float32(1.0) - stored[:, 1]], axis=1).astype(np.float64)
+
+
+def _uv_area_sign(uv: np.ndarray, F: np.ndarray) -> np.ndarray:
+    a = uv[F[:, 1]] - uv[F[:, 0]]
+    b = uv[F[:, 2]] - uv[F[:, 0]]
+    return np.sign(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def float32_safe_uv(F: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """uv (w, 2) float64 of the triangles F (m, 3) nudged so that every triangle keeps its
+    orientation once a GLB stores the UVs in float32 and a reader flips v back.
+
+    A needle triangle's UV area can be ~1e-10 of its island's: float32 round-off (6e-8 at 1.0)
+    moves its apex across its long edge, and the file then holds a flipped face that the float64
+    layout didn't have. Such a face's apex (the corner opposite its longest UV edge) moves away
+    from that edge, GLB_UV_NUDGE_ULPS float32 steps more each round, until both the stored and
+    the read-back triangles have the float64 sign. Zero-area triangles are left as they are.
+    Returns a copy; the moves are a few 1e-7 of the UV range, only at needle triangles."""
+    uv = np.array(uv, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    want = _uv_area_sign(uv, F)
+    ulp = float(np.spacing(np.float32(max(1.0, float(np.abs(uv).max()) if len(uv) else 1.0))))
+    for k in range(1, GLB_UV_NUDGE_ROUNDS + 1):
+        stored = _glb_uv_stored(uv)
+        # storing mirrors v: a triangle's stored sign is the opposite of its sign
+        bad = (want != 0) & ((_uv_area_sign(_glb_uv_read(stored), F) != want)
+                             | (_uv_area_sign(stored.astype(np.float64), F) != -want))
+        if not bad.any():
+            break
+        Fb = F[bad]
+        P = uv[Fb]  # (b, 3, 2)
+        edge_len = np.stack([np.linalg.norm(P[:, (i + 2) % 3] - P[:, (i + 1) % 3], axis=1) for i in range(3)], axis=1)
+        apex = np.argmax(edge_len, axis=1)  # the corner opposite the longest edge
+        rows = np.arange(len(Fb))
+        p, q, r = P[rows, apex], P[rows, (apex + 1) % 3], P[rows, (apex + 2) % 3]
+        d = r - q
+        normal = np.stack([-d[:, 1], d[:, 0]], axis=1)  # left of q -> r: where a positive apex lies
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+        step = (want[bad] * k * GLB_UV_NUDGE_ULPS * ulp)[:, None] * normal
+        # p sits near the line q-r: moving it along the normal sets the sign, whatever side it is on
+        target = q + ((p - q) * d).sum(axis=1, keepdims=True) / np.maximum((d * d).sum(axis=1, keepdims=True), 1e-300) * d
+        uv[Fb[rows, apex]] = target + step
+    return uv
 
 
 def mesh_bytes(mesh: Mesh, path, header: str | None = None) -> bytes:

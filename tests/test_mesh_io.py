@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from seamcrafter.errors import MeshError, OutputError
-from seamcrafter.mesh import Mesh, load_mesh, write_mesh
+from seamcrafter.mesh import Mesh, _glb_uv_read, _glb_uv_stored, _uv_area_sign, float32_safe_uv, load_mesh, write_mesh
 from seamcrafter.metrics import evaluate
 from seamcrafter.topology import uv_islands, uv_seam_edges
 
@@ -74,6 +74,53 @@ def test_glb_round_trip_keeps_vertex_order_and_fingerprint(tmp_path):
     assert np.array_equal(back.V, V)
     assert np.array_equal(back.F, F)
     assert back.fingerprint() == mesh.fingerprint()
+
+
+def _needle_square(t, e):
+    """A unit square's two triangles (0, 1, 2), (0, 2, 3); in UV, the second is a needle: its
+    apex sits e off the diagonal at t along it, on the side that keeps it positive."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [0, 2, 3]])
+    a, c = np.array([0.1, 0.1]), np.array([0.9, 0.9])
+    apex = a + t * (c - a) + e * np.array([-1.0, 1.0])
+    W = np.array([a, [0.9, 0.1], c, apex])  # one wedge per vertex: one island
+    return V, F, W
+
+
+def _flips_in_float32(F, W):
+    return _uv_area_sign(_glb_uv_read(_glb_uv_stored(W)), F) != _uv_area_sign(W, F)
+
+
+def test_glb_keeps_a_needle_uv_triangle_unflipped(tmp_path):
+    # the apex is 2e-8 off the diagonal (altitude/length 7e-8: not degenerate at 1e-8), under
+    # float32's step at 0.5 (6e-8): rounding puts it on or across the diagonal. Pick a spot
+    # where it lands across, so the test shows the nudge doing its job
+    rng = np.random.default_rng(0)
+    for t in rng.uniform(0.2, 0.8, 200):
+        V, F, W = _needle_square(t, 2e-8)
+        if _flips_in_float32(F, W)[1] and _uv_area_sign(_glb_uv_read(_glb_uv_stored(W)), F)[1] < 0:
+            break
+    else:
+        pytest.fail("no float32 flip found to test with")
+    assert evaluate(V, F, W[F]).scores.flipped_fraction == 0.0
+    safe = float32_safe_uv(F, W)
+    assert not _flips_in_float32(F, safe).any()
+    assert np.abs(safe - W).max() < 1e-6  # a few float32 steps, at the apex only
+    assert np.array_equal(safe[:3], W[:3])
+    write_mesh(Mesh(V=V, F=F, uv=W[F]), tmp_path / "needle.glb")
+    back = load_mesh(tmp_path / "needle.glb")
+    s = evaluate(back.V, back.F, back.uv).scores
+    assert s.flipped_fraction == 0.0 and s.zero_area_uv_faces == 0
+    assert np.allclose(back.uv, W[F], atol=1e-6)
+
+
+def test_float32_safe_uv_leaves_well_shaped_and_zero_area_triangles_alone(shapes):
+    V, F = shapes.grid(4, spacing=0.2)
+    W = V[:, :2] * 0.9 + 0.05
+    assert np.array_equal(float32_safe_uv(F, W), W)
+    W[F[0, 2]] = (W[F[0, 0]] + W[F[0, 1]]) / 2  # face 0 now has zero area: nothing to keep
+    assert _uv_area_sign(W, F)[0] == 0
+    assert np.array_equal(float32_safe_uv(F, W), W)
 
 
 def test_mesh_without_uv_round_trips_through_obj_without_uv(tmp_path, shapes):
