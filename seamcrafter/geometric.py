@@ -45,10 +45,6 @@ class GeometricOptions:
     cut_spacing: float = 0.15  # ... at least this x sqrt(island area) apart
     faces_per_cut: int = 4000  # islands bigger than cuts_per_round x this take more per round
     cuts_per_round_growth: int = 16  # ... and so do islands with k x this cuts made (k per round)
-    # ... and islands far over the target: r x cuts_per_round when r x this x the target
-    # (at most cuts_per_round_excess_cap x), so a badly stretched island needs fewer flattenings
-    cuts_per_round_excess: float = 0.0
-    cuts_per_round_excess_cap: int = 4
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
     noise_slit_share: float = 0.75  # creases of which more than this share end in mid-surface
@@ -659,9 +655,6 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         opened = made > 0  # ... and waits for the next flattening
         # an island still over the target after many cuts takes more per flattening
         quota = np.maximum(per_round[ids], cuts[ids] // opt.cuts_per_round_growth) if opt.cuts_per_round_growth else per_round[ids]
-        if opt.cuts_per_round_excess > 0:
-            excess = np.floor(dist / (opt.cuts_per_round_excess * opt.target_distortion))
-            quota = np.maximum(quota, per_round[ids] * np.clip(excess, 1, opt.cuts_per_round_excess_cap).astype(np.int64))
         for k in range(int(quota.max())):
             want = go & ~opened & (made == k) & (k < quota)  # islands whose every cut so far worked
             if not want.any():
