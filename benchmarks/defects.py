@@ -9,7 +9,7 @@ edges, duplicated faces, a double-sided copy, half the faces wound backwards, a 
 (every face its own vertices, jittered 1e-7), a tiny hole, stray vertices, sizes of 1e-12 and
 1e12 and an offset of 1e7; plus a Moebius strip, fins on one edge, a bowtie, quads and an
 n-gon, needle slivers, a zigzag strip, three overlapping tori, random non-manifold triangles,
-a flat 96k-face grid; and files that must fail with a one-line error (empty, binary junk, NaN
+a flat 96k-face grid (the soup a second time with --weld); and files that must fail with a one-line error (empty, binary junk, NaN
 coordinates, an index out of range, no faces). Writes the meshes, predict's outputs,
 results.json and results.md into --out.
 """
@@ -128,6 +128,9 @@ def make(out: Path) -> list[tuple[str, str]]:
     return made
 
 
+WELDED = {"sphere_soup": 1e-6}  # meshes predicted a second time with --weld (this share)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="bench-out/defects")
@@ -146,6 +149,12 @@ def main() -> None:
 
     records = predict_many([out / "meshes" / n for n, _ in made], out / "predict", preview=False,
                            limit_s=args.limit_s, resume=False, on_record=show)
+    # the soup once more, welded within a share of the diagonal (seamcraft predict --weld)
+    for name, share in WELDED.items():
+        i = next(k for k, (n, _) in enumerate(made) if n.startswith(name + "."))
+        made.append((made[i][0], f"{made[i][1]}, predicted with --weld {share:g}"))
+        records += predict_many([out / "meshes" / made[i][0]], out / "predict-weld", preview=False,
+                                limit_s=args.limit_s, resume=False, on_record=show, weld=share)
     rows = []
     for (name, desc), r in zip(made, records):
         ok = r.get("ok", True)

@@ -23,6 +23,13 @@ EXIT_USAGE = 2
 EXIT_INTERNAL = 3
 
 
+# --weld, for every command that loads meshes to cut or score them: load_mesh's weld_distance
+weld_option = click.option(
+    "--weld", default=0.0, show_default=True, type=click.FloatRange(0.0, 0.01), metavar="SHARE",
+    help="Also weld vertices closer than this share of the bounding box's diagonal (1e-6: a polygon "
+         "soup whose copies of a vertex differ by round-off); 0: only vertices at the same position.")
+
+
 def fail(message: str, code: int = EXIT_INPUT):
     click.echo(f"error: {message}", err=True)
     sys.exit(code)

@@ -12,7 +12,7 @@ from seamcrafter.jobs import find_meshes, predict_many
 from seamcrafter.predict import PredictOptions
 from seamcrafter.unwrap import UnwrapOptions
 
-from .common import EXIT_INPUT, ProgressBar, fail, handle_errors
+from .common import EXIT_INPUT, ProgressBar, fail, handle_errors, weld_option
 
 _G = GeometricOptions()  # the CLI's defaults are the library's
 
@@ -49,9 +49,10 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--limit-s", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
               help="Time limit per mesh (seconds; 0: none); past it the mesh counts as failed.")
 @click.option("--force", is_flag=True, help="Predict again meshes an earlier run into the same folder finished.")
+@weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, merge, max_islands, flatten, checkpoint, k, seed,
-                temperature, top_p, refine, restarts, no_preview, as_json, workers, limit_s, force):
+                temperature, top_p, refine, restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 
@@ -116,7 +117,7 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         for note in r.get("notes", []):
             click.echo(f"  note: {note}")
 
-    run = dict(fmt=fmt, preview=not no_preview, options=opts, workers=workers, limit_s=limit_s, resume=not force)
+    run = dict(fmt=fmt, preview=not no_preview, options=opts, workers=workers, limit_s=limit_s, resume=not force, weld=weld)
     bar = ProgressBar()
     bar.label = "predicting"
     with bar:

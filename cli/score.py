@@ -15,7 +15,7 @@ from seamcrafter.io_util import atomic_write_text, ensure_writable
 from seamcrafter.isolate import can_fork, failure_reason, map_isolated
 from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_file, warm_up
 
-from .common import EXIT_INPUT, ProgressBar, fail, handle_errors
+from .common import EXIT_INPUT, ProgressBar, fail, handle_errors, weld_option
 
 COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet", "flipped_fraction",
            "overlap_fraction", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
@@ -34,8 +34,9 @@ COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symme
               help="Meshes scored at once, each in its own process.")
 @click.option("--limit-s", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
               help="Time limit per mesh (seconds; 0: none), each mesh then in its own process.")
+@weld_option
 @handle_errors
-def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_resolution, workers, limit_s):
+def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_resolution, workers, limit_s, weld):
     """Score UV maps: distortion, islands, and more (docs/metrics.md defines each number).
 
     INPUTS are meshes with UVs, or folders of them (searched recursively). With --seams FILE,
@@ -73,7 +74,7 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
         return str(Path(preview) / names[p]) if many else preview
 
     isolate = (workers > 1 or limit_s > 0) and can_fork()
-    job = partial(_score_one, seams_path=seams_path, res=overlap_resolution)
+    job = partial(_score_one, seams_path=seams_path, res=overlap_resolution, weld=weld)
     if isolate:
         warm_up(predict=seams_path is not None)
     items = [(p, preview_for(p)) for p in paths]
@@ -116,10 +117,10 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
         raise SystemExit(EXIT_INPUT)
 
 
-def _score_one(item, seams_path, res):
+def _score_one(item, seams_path, res, weld=0.0):
     p, preview_path = item
     try:
-        return score_file(p, seams_path=seams_path, preview_path=preview_path, overlap_resolution=res)
+        return score_file(p, seams_path=seams_path, preview_path=preview_path, overlap_resolution=res, weld=weld)
     except SeamcraftError as err:
         return failed_record(p, err)
 

@@ -9,7 +9,7 @@ import click
 from seamcrafter.jobs import unwrap_file
 from seamcrafter.unwrap import UnwrapOptions
 
-from .common import fail, handle_errors
+from .common import fail, handle_errors, weld_option
 
 
 @click.command("unwrap")
@@ -24,8 +24,9 @@ from .common import fail, handle_errors
 @click.option("--arap-iterations", default=20, show_default=True, type=click.IntRange(0, 1000), help="ARAP iterations after LSCM.")
 @click.option("--gap", default=0.004, show_default=True, type=click.FloatRange(0, 0.1), help="Space between packed islands (fraction of the square).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@weld_option
 @handle_errors
-def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, method, arap_iterations, gap, as_json):
+def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, method, arap_iterations, gap, as_json, weld):
     """Cut MESH along seams, flatten every island (LSCM, then ARAP) and pack them into [0,1]^2.
 
     Islands that are still closed or have handles get the fewest extra cuts that make them disks;
@@ -41,7 +42,7 @@ def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, meth
         fail("give exactly one of --seams FILE or --seams-from-uv", 2)
     opts = UnwrapOptions(method=method, arap_iterations=arap_iterations, gap=gap)
     s = unwrap_file(mesh, output, seams_path=seams_path, from_uv=seams_from_uv, preview_path=preview,
-                    seams_out=seams_out, options=opts)
+                    seams_out=seams_out, options=opts, weld=weld)
     if as_json:
         click.echo(json.dumps(s, indent=2))
         return

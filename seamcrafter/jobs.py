@@ -50,8 +50,9 @@ def seams_of(mesh: Mesh, seams_path=None, from_uv: bool = False) -> np.ndarray:
 
 
 def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_path=None, seams_out=None,
-                options: UnwrapOptions | None = None) -> dict:
+                options: UnwrapOptions | None = None, weld: float = 0.0) -> dict:
     """Cut ``mesh_path`` along its seams, flatten, pack, and write ``out_path`` (.obj or .glb).
+    ``weld``: load_mesh's weld_distance.
 
     Returns a summary dict (islands, cuts made, seconds, scores of the result).
     """
@@ -63,7 +64,7 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
 
         raise OutputError(out_path, "output must be .obj or .glb")
     t0 = time.perf_counter()
-    mesh = load_mesh(mesh_path)
+    mesh = load_mesh(mesh_path, weld_distance=weld)
     t_load = time.perf_counter() - t0
     edges = seams_of(mesh, seams_path, from_uv)
     uv, rep, extra = unwrap(mesh.V, mesh.F, edges, options)
@@ -94,12 +95,12 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
 
 
 def input_notes(mesh) -> list[str]:
-    """What about the input mesh shaped the result, for the user to fix if they want: faces
-    dropped at load, and edges between two faces wound against each other (a UV island can't
+    """What about the input mesh shaped the result, for the user to fix if they want: what
+    loading changed (vertices welded within a distance, faces dropped), and edges between two faces wound against each other (a UV island can't
     hold both windings without flipping one face, so every unwrap cuts there)."""
     from .topology import edge_topology, face_links
 
-    notes = []
+    notes = list(mesh.notes)
     if mesh.dropped_faces:
         notes.append(f"dropped {mesh.dropped_faces} faces whose corners weld to one vertex")
     if len(mesh.F):
@@ -115,8 +116,9 @@ def input_notes(mesh) -> list[str]:
 
 
 def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution: int = 1024,
-               options: UnwrapOptions | None = None) -> dict:
+               options: UnwrapOptions | None = None, weld: float = 0.0) -> dict:
     """Score one mesh's UV map (or, with ``seams_path``, the UV map ``unwrap`` makes from it).
+    ``weld``: load_mesh's weld_distance.
 
     Returns a flat record: mesh, the scores of :class:`seamcrafter.metrics.Scores`, seconds.
     """
@@ -124,7 +126,7 @@ def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution
         ensure_writable(preview_path)
     seconds = {}
     t = time.perf_counter()
-    mesh = load_mesh(mesh_path)
+    mesh = load_mesh(mesh_path, weld_distance=weld)
     seconds["load"] = time.perf_counter() - t
     if seams_path is not None:
         t = time.perf_counter()
@@ -150,9 +152,10 @@ def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution
     return rec
 
 
-def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, options=None) -> dict:
+def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, options=None, weld: float = 0.0) -> dict:
     """Seams + unwrapped mesh (+ preview) for one mesh, written into ``out_dir`` as
-    ``<stem>.seams.json``, ``<stem>.<fmt>`` and ``<stem>.png``, all or nothing.
+    ``<stem>.seams.json``, ``<stem>.<fmt>`` and ``<stem>.png``, all or nothing. ``weld``:
+    load_mesh's weld_distance (the outputs are of the welded mesh).
 
     Returns a summary dict (paths, islands, distortion, seconds)."""
     from .predict import predict_uv
@@ -165,7 +168,7 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
     for p in paths.values():
         ensure_writable(p)
     t0 = time.perf_counter()
-    mesh = load_mesh(mesh_path)
+    mesh = load_mesh(mesh_path, weld_distance=weld)
     uv, info = predict_uv(mesh, options)
     ev = evaluate(mesh.V, mesh.F, uv)
     out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(paths["mesh"]))
@@ -203,9 +206,9 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
 PREDICT_MANIFEST = ".seamcraft-predict.jsonl"
 
 
-def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None) -> str:
+def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None, weld: float = 0.0) -> str:
     """What a prediction depends on besides the mesh file: seamcraft's version, the output
-    format, the preview, every option, and the checkpoint file (size, mtime) if any."""
+    format, the preview, the weld distance, every option, and the checkpoint file (size, mtime) if any."""
     import hashlib
     from dataclasses import asdict
 
@@ -215,6 +218,8 @@ def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None) ->
     opt = options or PredictOptions()
     options = {k: v for k, v in asdict(opt).items() if k != "workers"}  # how many processes never changes a result
     d = {"version": __version__, "code": _code_digest(), "format": fmt, "preview": bool(preview), "options": options}
+    if weld:
+        d["weld"] = float(weld)
     if opt.checkpoint:
         from .train import resolve_checkpoint
 
@@ -236,10 +241,10 @@ def _code_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _predict_record(mesh_path, out_dir, fmt, preview, options) -> dict:
+def _predict_record(mesh_path, out_dir, fmt, preview, options, weld=0.0) -> dict:
     """predict_file's summary, or the failed record of a SeamcraftError (a bad mesh)."""
     try:
-        rec = predict_file(mesh_path, out_dir, fmt=fmt, preview=preview, options=options)
+        rec = predict_file(mesh_path, out_dir, fmt=fmt, preview=preview, options=options, weld=weld)
         rec["ok"] = True
         return rec
     except SeamcraftError as err:
@@ -262,7 +267,7 @@ def _read_manifest(path: Path) -> dict:
 
 
 def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options=None, workers: int = 1,
-                 limit_s: float = 0.0, resume: bool = True, on_record=None) -> list[dict]:
+                 limit_s: float = 0.0, resume: bool = True, on_record=None, weld: float = 0.0) -> list[dict]:
     """:func:`predict_file` for many meshes: records (in the order of ``paths``).
 
     Each mesh runs in a process of its own (where the OS can fork), ``workers`` at once: a
@@ -282,7 +287,7 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     manifest = out_dir / PREDICT_MANIFEST
     if paths:
         ensure_writable(manifest)
-    fingerprint = predict_fingerprint(fmt, preview, options)
+    fingerprint = predict_fingerprint(fmt, preview, options, weld)
     done = _read_manifest(manifest) if resume else {}
     records: list = [None] * len(paths)
     keys: list = [None] * len(paths)
@@ -312,7 +317,7 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         return records
     if not can_fork():  # no cheap child processes here: in this one
         for i in todo:
-            finish(i, _run_here(paths[i], out_dir, fmt, preview, options))
+            finish(i, _run_here(paths[i], out_dir, fmt, preview, options, weld))
         return records
 
     def done_one(k, outcome):
@@ -328,15 +333,15 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         from .predict import PredictOptions
 
         options = replace(options or PredictOptions(), workers=max(1, cpu_count() // min(workers, len(todo))))
-    job = partial(_predict_record, out_dir=out_dir, fmt=fmt, preview=preview, options=options)
+    job = partial(_predict_record, out_dir=out_dir, fmt=fmt, preview=preview, options=options, weld=weld)
     map_isolated(job, [paths[i] for i in todo], workers=workers,
                  timeout=float(limit_s) if limit_s and limit_s > 0 else float("inf"), on_done=done_one)
     return records
 
 
-def _run_here(mesh_path, out_dir, fmt, preview, options) -> dict:
+def _run_here(mesh_path, out_dir, fmt, preview, options, weld=0.0) -> dict:
     try:
-        return _predict_record(mesh_path, out_dir, fmt, preview, options)
+        return _predict_record(mesh_path, out_dir, fmt, preview, options, weld)
     except MemoryError:
         return {"mesh": str(mesh_path), "ok": False, "error": "out of memory"}
     except Exception as exc:  # a bug: this mesh's failure, not the batch's

@@ -36,7 +36,7 @@ class Mesh:
     source: str | None = None
     # faces dropped at load because two of their corners welded to the same vertex
     dropped_faces: int = 0
-    notes: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what else loading changed, for the user
 
     @property
     def n_vertices(self) -> int:
@@ -66,8 +66,27 @@ class Mesh:
 # ----------------------------------------------------------------------------------------------
 
 
-def weld(positions: np.ndarray, faces: np.ndarray):
-    """Weld vertices with identical positions.
+def close_vertices(positions: np.ndarray, distance: float) -> np.ndarray:
+    """(k,) for each position, the first position (lowest index) of its cluster: positions
+    closer than ``distance`` to each other, joined transitively. positions (k, 3)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    k = len(positions)
+    pairs = cKDTree(positions).query_pairs(distance, output_type="ndarray") if distance > 0 and k else np.zeros((0, 2), int)
+    if len(pairs) == 0:
+        return np.arange(k)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(k, k))
+    _, label = connected_components(g, directed=False)
+    first = np.full(label.max() + 1, k, dtype=np.int64)
+    np.minimum.at(first, label, np.arange(k))
+    return first[label]
+
+
+def weld(positions: np.ndarray, faces: np.ndarray, distance: float = 0.0):
+    """Weld vertices with identical positions -- and, with ``distance`` > 0, vertices closer
+    than that to each other (clusters joined transitively), each at its first vertex's place.
 
     positions (k, 3), faces (m, 3) indexing positions.
     Returns V (n, 3) in order of first occurrence and F (m, 3) indexing V.
@@ -75,6 +94,8 @@ def weld(positions: np.ndarray, faces: np.ndarray):
     positions = np.asarray(positions, dtype=np.float64)
     if len(positions) == 0:
         return positions.reshape(0, 3), np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if distance > 0:
+        positions = positions[close_vertices(positions, distance)]
     # +0.0 turns -0.0 into 0.0 so the two weld together
     uniq, first, inverse = np.unique(positions + 0.0, axis=0, return_index=True, return_inverse=True)
     order = np.argsort(first)  # keep the file's vertex order
@@ -122,9 +143,12 @@ def _obj_has_vt(path: Path) -> bool:
     return False
 
 
-def load_mesh(path) -> Mesh:
+def load_mesh(path, weld_distance: float = 0.0) -> Mesh:
     """Load a mesh file (OBJ, GLB/glTF, PLY, OFF, STL) into the welded per-corner-UV form.
 
+    Vertices at the same position are one vertex. ``weld_distance`` > 0 welds vertices closer
+    than that share of the bounding box's diagonal too (a polygon soup whose copies of a vertex
+    differ by round-off; ``Mesh.notes`` then says how many moved).
     Raises :class:`MeshError` naming the file and the problem.
     """
     import trimesh
@@ -172,7 +196,14 @@ def load_mesh(path) -> Mesh:
         raise MeshError(path, "NaN or infinite vertex coordinates")
     if faces.min() < 0 or faces.max() >= len(positions):
         raise MeshError(path, "faces index vertices that don't exist")
-    V, F = weld(positions, faces)
+    notes = []
+    distance = 0.0
+    if weld_distance > 0:
+        distance = float(weld_distance) * float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0)))
+        n_exact = len(np.unique(positions + 0.0, axis=0))
+    V, F = weld(positions, faces, distance)
+    if distance > 0 and len(V) < n_exact:
+        notes.append(f"welded {n_exact - len(V)} vertices into others closer than {weld_distance:g} of the diagonal")
     uv = np.concatenate(corner_uv) if any_uv else None
     if uv is not None:
         bad = ~np.isfinite(uv).all(axis=(1, 2))
@@ -185,7 +216,7 @@ def load_mesh(path) -> Mesh:
         uv = None if uv is None else uv[keep]
     if len(F) == 0:
         raise MeshError(path, "no faces left after welding (every face is collapsed)")
-    return Mesh(V=V, F=F, uv=uv, source=str(p), dropped_faces=dropped)
+    return Mesh(V=V, F=F, uv=uv, source=str(p), dropped_faces=dropped, notes=notes)
 
 
 def _load_obj_plain(p: Path):

@@ -4,7 +4,17 @@ import numpy as np
 import pytest
 
 from seamcrafter.errors import MeshError, OutputError
-from seamcrafter.mesh import Mesh, _glb_uv_read, _glb_uv_stored, _uv_area_sign, float32_safe_uv, load_mesh, write_mesh
+from seamcrafter.mesh import (
+    Mesh,
+    _glb_uv_read,
+    _glb_uv_stored,
+    _uv_area_sign,
+    close_vertices,
+    float32_safe_uv,
+    load_mesh,
+    weld,
+    write_mesh,
+)
 from seamcrafter.metrics import evaluate
 from seamcrafter.topology import uv_islands, uv_seam_edges
 
@@ -121,6 +131,33 @@ def test_float32_safe_uv_leaves_well_shaped_and_zero_area_triangles_alone(shapes
     W[F[0, 2]] = (W[F[0, 0]] + W[F[0, 1]]) / 2  # face 0 now has zero area: nothing to keep
     assert _uv_area_sign(W, F)[0] == 0
     assert np.array_equal(float32_safe_uv(F, W), W)
+
+
+def test_weld_within_a_distance_joins_round_off_copies_only():
+    # a unit square's two triangles as a soup: the diagonal's ends copied, 1e-9 apart
+    P = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [1e-9, 0, 0], [1, 1 + 1e-9, 0], [0, 1, 0]], float)
+    faces = np.array([[0, 1, 2], [3, 4, 5]])
+    V, F = weld(P, faces)
+    assert len(V) == 6  # by value, nothing is shared
+    V, F = weld(P, faces, distance=1e-6)
+    assert len(V) == 4
+    assert np.array_equal(V, P[[0, 1, 2, 5]])  # each cluster at its first vertex
+    assert np.array_equal(F, [[0, 1, 2], [0, 2, 3]])
+    # clusters join transitively: 0 - 1e-7 - 2e-7 is one vertex at distance 1.5e-7, 1.0 stays
+    assert close_vertices(np.array([[0, 0, 0], [1e-7, 0, 0], [2e-7, 0, 0], [1, 0, 0]], float), 1.5e-7).tolist() == [0, 0, 0, 3]
+    assert close_vertices(P, 0.0).tolist() == list(range(6))
+
+
+def test_load_mesh_welds_a_soup_within_a_share_of_the_diagonal_and_says_so(tmp_path, shapes):
+    V, F = shapes.grid(3)
+    rng = np.random.default_rng(1)
+    soup = V[F].reshape(-1, 3) + rng.normal(scale=1e-9, size=(3 * len(F), 3))
+    p = shapes.write_obj(tmp_path / "soup.obj", soup, np.arange(3 * len(F)).reshape(-1, 3))
+    assert load_mesh(p).n_vertices == 3 * len(F)
+    m = load_mesh(p, weld_distance=1e-6)
+    assert m.n_vertices == len(V) and m.n_faces == len(F)
+    assert m.notes == [f"welded {3 * len(F) - len(V)} vertices into others closer than 1e-06 of the diagonal"]
+    assert np.abs(np.sort(m.V, axis=0) - np.sort(V, axis=0)).max() < 1e-8  # moved by round-off only
 
 
 def test_mesh_without_uv_round_trips_through_obj_without_uv(tmp_path, shapes):

@@ -917,3 +917,33 @@ def test_faces_wound_alike_are_told_from_faces_wound_against_each_other():
         topo = edge_topology(np.array(F))
         two, c1, c2 = topo.manifold_pairs()
         assert _wound_alike(np.array(F), c1, c2).tolist() == [alike]  # the diagonal 0-2
+
+
+def test_weld_option_makes_a_polygon_soup_one_surface_again(cli, shapes, tmp_path):
+    # a 4x4 sheet as a soup (each face its own corners, jittered by 1e-9): by value it is 32
+    # islands, one per face; welded within 1e-6 of the diagonal it is one flat sheet again
+    V, F = shapes.grid(4)
+    rng = np.random.default_rng(2)
+    soup = V[F].reshape(-1, 3) + rng.normal(scale=1e-9, size=(3 * len(F), 3))
+    p = shapes.write_obj(tmp_path / "soup.obj", soup, np.arange(3 * len(F)).reshape(-1, 3))
+    rec = json.loads(cli("predict", p, "-o", tmp_path / "raw", "--json", "--no-preview").output.strip().splitlines()[-1])
+    assert rec["islands"] == len(F)
+    result = cli("predict", p, "-o", tmp_path / "welded", "--json", "--no-preview", "--weld", "1e-6")
+    assert result.exit_code == 0, result.output
+    rec = json.loads(result.output.strip().splitlines()[-1])
+    assert rec["islands"] == 1 and rec["distortion"] < 1e-6
+    assert any(n.startswith(f"welded {3 * len(F) - len(V)} vertices") for n in rec["notes"]), rec["notes"]
+    assert load_mesh(tmp_path / "welded" / "soup.obj").n_vertices == len(V)
+    # scoring the soup's welded output, or the output welded again, agrees
+    out = tmp_path / "welded" / "soup.obj"
+    for args in ([], ["--weld", "1e-6"]):
+        rows = json.loads(cli("score", out, "--json", *args).output)
+        assert rows[0]["islands"] == 1
+    # the seams are of the welded mesh: unwrap cuts the soup along them once it welds it alike
+    seams = tmp_path / "welded" / "soup.seams.json"
+    result = cli("unwrap", p, "--seams", seams, "-o", tmp_path / "u.obj", "--weld", "1e-6", "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.output)["islands"] == 1
+    result = cli("unwrap", p, "--seams", seams, "-o", tmp_path / "u2.obj")
+    assert result.exit_code == 1 and "error:" in result.output and len(result.output.strip().splitlines()) == 1
+    assert cli("predict", p, "-o", tmp_path / "x", "--weld", "0.5").exit_code == 2  # a share above 1%: usage error
