@@ -1,8 +1,10 @@
 """Entry point: ``seamcraft [--version] COMMAND ...``.
 
-Each subcommand lives in its own module and is registered here once it works.
+Each subcommand lives in its own module, imported only when that command runs: ``seamcraft
+--help`` and a command's own ``--help`` don't pay for the libraries the others load.
 """
 
+import importlib
 import os
 import warnings
 
@@ -10,17 +12,38 @@ import click
 
 from seamcrafter import __version__
 
-from .bench import bench_cmd
-from .curate import curate_cmd
-from .predict import predict_cmd
-from .pretrain import pretrain_cmd
-from .sample import sample_cmd
-from .score import score_cmd
-from .tokenize import tokenize_cmd
-from .unwrap import unwrap_cmd
+# name -> (module, click command in it), in the order the help lists them
+COMMANDS = {
+    "predict": ("seamcrafter.cli.predict", "predict_cmd"),
+    "unwrap": ("seamcrafter.cli.unwrap", "unwrap_cmd"),
+    "score": ("seamcrafter.cli.score", "score_cmd"),
+    "bench": ("seamcrafter.cli.bench", "bench_cmd"),
+    "curate": ("seamcrafter.cli.curate", "curate_cmd"),
+    "tokenize": ("seamcrafter.cli.tokenize", "tokenize_cmd"),
+    "pretrain": ("seamcrafter.cli.pretrain", "pretrain_cmd"),
+    "sample": ("seamcrafter.cli.sample", "sample_cmd"),
+}
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _LazyGroup(click.Group):
+    """A group whose commands are imported when asked for by name."""
+
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module, attr = COMMANDS[name]
+        return getattr(importlib.import_module(module), attr)
+
+    def format_commands(self, ctx, formatter):
+        # the group's docstring lists every command with a line each: listing them again from
+        # their own help would import all of them
+        return
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="seamcraft")
 def main():
     """seamcraft: artist-quality UV seams, automatically.
@@ -39,13 +62,3 @@ def main():
     # should see results and one-line errors, not library chatter (SEAMCRAFT_DEBUG shows it)
     if not os.environ.get("SEAMCRAFT_DEBUG"):
         warnings.simplefilter("ignore")
-
-
-main.add_command(unwrap_cmd)
-main.add_command(predict_cmd)
-main.add_command(score_cmd)
-main.add_command(bench_cmd)
-main.add_command(curate_cmd)
-main.add_command(tokenize_cmd)
-main.add_command(pretrain_cmd)
-main.add_command(sample_cmd)

@@ -429,3 +429,28 @@ def test_scoring_a_folder_writes_one_preview_per_mesh(cli, inputs, out_dir, shap
     result = cli("score", inputs, "--json", "--preview", out_dir)
     assert result.exit_code == 0, result.output
     assert len(files_under(out_dir)) == 2
+
+
+def test_every_command_is_listed_and_loads_by_its_name(cli):
+    from seamcrafter.cli.main import COMMANDS, main
+
+    help_text = cli("--help").output
+    for name in COMMANDS:
+        cmd = main.get_command(None, name)
+        assert cmd is not None and cmd.name == name
+        assert f"\n  {name} " in help_text  # the group's help lists it
+    result = cli("no-such-command")
+    assert result.exit_code == 2 and "No such command" in result.output
+
+
+def test_top_level_help_loads_no_command_and_no_numeric_library():
+    # `seamcraft --help` in a fresh interpreter: commands are imported when run, not to list them
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom seamcrafter.cli.main import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numpy', 'scipy', 'torch', 'trimesh', 'igl')"
+            " or m.startswith('seamcrafter.cli.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "['seamcrafter.cli.main']"
