@@ -96,8 +96,9 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
 
 def input_notes(mesh) -> list[str]:
     """What about the input mesh shaped the result, for the user to fix if they want: what
-    loading changed (vertices welded within a distance, faces dropped), and edges between two faces wound against each other (a UV island can't
-    hold both windings without flipping one face, so every unwrap cuts there)."""
+    loading changed (vertices welded within a distance, faces dropped), and edges between two
+    faces wound against each other (a UV island can't hold both windings without flipping one
+    face, so every unwrap cuts there)."""
     from .topology import edge_topology, face_links
 
     notes = list(mesh.notes)
