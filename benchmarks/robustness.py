@@ -1,11 +1,13 @@
 """Hard inputs for `predict`: the cases that crash or stall xatlas, and a 200k-face mesh.
 
-    python benchmarks/robustness.py [--out bench-out/robustness] [--xatlas-limit-s 60]
+    python benchmarks/robustness.py [--out bench-out/robustness] [--xatlas-limit-s 60] [--huge]
 
 Meshes (made here, seeded): a smooth icosphere of 81,920 faces (xatlas SIGSEGVs in its packer),
 the same sphere with 2% radial noise (xatlas took 394 s and made 14,300 charts), and a bumpy
 lat-long sphere of ~200k faces. Each goes through `predict_uv` in a child process with a time
 limit; xatlas runs on the same meshes in a child process for comparison (crash/stall recorded).
+--huge adds icospheres of 327,680 and 1,310,720 faces with radial noise of 0.3 of an edge
+(minutes each: set --limit-s to 900 or more).
 Writes results.json and results.md.
 """
 
@@ -25,6 +27,22 @@ from bench_unwrap_score import bumpy_sphere  # noqa: E402
 from seamcrafter.isolate import run_isolated  # noqa: E402
 from seamcrafter.mesh import Mesh  # noqa: E402
 from seamcrafter.metrics import evaluate  # noqa: E402
+
+
+def noisy_icosphere(subdivisions: int, share_of_edge: float = 0.3, seed: int = 0):
+    """An icosphere whose vertices move radially by N(0, share_of_edge x its mean edge)."""
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
+    V = np.asarray(ico.vertices, dtype=np.float64)
+    F = np.asarray(ico.faces, dtype=np.int64)
+    edge = float(np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean())
+    rng = np.random.default_rng(seed)
+    return V * (1 + share_of_edge * edge * rng.standard_normal((len(V), 1))), F
+
+
+def huge_meshes():
+    return [(f"icosphere {n}, noise 0.3 edge", *noisy_icosphere(s)) for s, n in ((7, "327k"), (8, "1.3M"))]
 
 
 def meshes():
@@ -65,11 +83,12 @@ def main(argv=None):
     ap.add_argument("--out", default="bench-out/robustness")
     ap.add_argument("--limit-s", type=float, default=300.0)
     ap.add_argument("--xatlas-limit-s", type=float, default=60.0)
+    ap.add_argument("--huge", action="store_true", help="also the 327k- and 1.3M-face noisy spheres")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for name, V, F in meshes():
+    for name, V, F in meshes() + (huge_meshes() if args.huge else []):
         p = run_isolated(run_predict, V, F, timeout=args.limit_s)
         x = run_isolated(run_xatlas, V, F, timeout=args.xatlas_limit_s) if args.xatlas_limit_s > 0 else None
         rows.append({"mesh": name, "faces": int(len(F)), "predict": p.value if p.status == "ok" else p.status,

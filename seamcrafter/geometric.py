@@ -92,6 +92,10 @@ class GeometricOptions:
     # islands of at most this many faces still over the target once the proxy's seams are
     # traced back get relief cuts on the mesh itself (0: none)
     proxy_relief_faces: int = 500
+    # islands of more than this many faces once the proxy's seams are traced back are split in
+    # halves (split_giant_islands) until none is: libigl's LSCM grows as ~n^1.65 (164k faces
+    # 8.9 s), and a mesh of 1.3 M faces in four islands did not finish in 15 minutes (0: never)
+    max_island_faces: int = 100_000
     # islands whose conformal map's area scale spans more than this many decades (1st to 99th
     # percentile: a limb on one island with a torso) are split where it crosses mid-range,
     # up to this many rounds; regions under max(min_faces, min_share x island) aren't split off
@@ -222,6 +226,8 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         edges = trace_edges(V, F, topo, keep[edges_p], cost)
         seam = np.zeros(topo.n_edges, dtype=bool)
         seam[edge_lookup(topo.E, len(V))(edges)] = True
+        if opt.max_island_faces:
+            info["giant_splits"] = split_giant_islands(V, F, topo, seam, opt.max_island_faces)
         info["collapse_splits"], flat = split_collapsed(V, F, topo, seam, opt)
         info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
         # small islands the proxy misjudged (a beam decimated to a few faces) are cheap to
@@ -327,6 +333,47 @@ def trace_edges(V: np.ndarray, F: np.ndarray, topo, pairs: np.ndarray, cost: np.
     """Edges (k, 2) of the cheapest edge paths joining each vertex pair (p, 2) on the mesh;
     cost (e,) per edge of ``topo`` (:func:`seamcrafter.topology.shortest_edge_paths`)."""
     return shortest_edge_paths(V, topo.E, cost, pairs)
+
+
+def split_giant_islands(V, F, topo, seam, max_faces: int) -> int:
+    """Split every island of more than ``max_faces`` faces in two halves, again until none is;
+    updates ``seam`` (k,) bool in place and returns the number of splits.
+
+    An island's halves are the faces nearer (graph distance over face centroids) to one or the
+    other of two faces far apart -- one farthest from an arbitrary face, the other farthest from
+    it -- at the median of the difference, so each has half the faces; the edges between them
+    become seams. It is for meshes of hundreds of thousands of faces, whose flattening costs
+    grow faster than their size, not for where seams look best. V (n, 3), F (m, 3)."""
+    m = len(F)
+    if not max_faces or m <= max_faces:
+        return 0
+    links = face_links(V, F, topo)
+    fa, fb = links.a // 3, links.b // 3
+    cen = V[F].mean(axis=1)
+    w = np.linalg.norm(cen[fa] - cen[fb], axis=1)
+    w = w + 1e-12 * (float(w.mean()) if len(w) else 0.0)  # no zero weights, whatever the units
+    splits = 0
+    while True:
+        joined = ~seam
+        n, comp = face_components(m, links, joined)
+        big = np.flatnonzero(np.bincount(comp, minlength=n) > max_faces)
+        if len(big) == 0:
+            return splits
+        inner = joined[links.edge] & (comp[fa] == comp[fb])
+        for c in big.tolist():
+            faces = np.flatnonzero(comp == c)
+            local = np.full(m, -1, dtype=np.int64)
+            local[faces] = np.arange(len(faces))
+            sel = inner & (comp[fa] == c)
+            a, b = local[fa[sel]], local[fb[sel]]
+            G = weighted_graph(len(faces), a, b, w[sel])
+            d0 = dijkstra(G, indices=0)
+            d1 = dijkstra(G, indices=int(np.argmax(d0)))  # (an island is connected: all finite)
+            d2 = dijkstra(G, indices=int(np.argmax(d1)))
+            t = d1 - d2
+            side = t > np.median(t)
+            seam[links.edge[sel][side[a] != side[b]]] = True
+            splits += 1
 
 
 def split_collapsed(V, F, topo, seam, opt: GeometricOptions) -> int:

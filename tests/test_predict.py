@@ -11,12 +11,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from seamcrafter.geometric import GeometricOptions, _straightness, design_creases, geometric_seams, surface_normals
+from seamcrafter.geometric import (
+    GeometricOptions,
+    _straightness,
+    design_creases,
+    geometric_seams,
+    split_giant_islands,
+    surface_normals,
+)
 from seamcrafter.jobs import PREDICT_MANIFEST, predict_file, predict_many
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
 from seamcrafter.predict import PredictOptions, predict_uv
-from seamcrafter.topology import edge_topology, face_links, uv_seam_edges
+from seamcrafter.topology import edge_topology, face_components, face_links, uv_seam_edges
 
 _REAL_PREDICT_FILE = predict_file
 
@@ -947,3 +954,28 @@ def test_weld_option_makes_a_polygon_soup_one_surface_again(cli, shapes, tmp_pat
     result = cli("unwrap", p, "--seams", seams, "-o", tmp_path / "u2.obj")
     assert result.exit_code == 1 and "error:" in result.output and len(result.output.strip().splitlines()) == 1
     assert cli("predict", p, "-o", tmp_path / "x", "--weld", "0.5").exit_code == 2  # a share above 1%: usage error
+
+
+def test_giant_islands_are_halved_until_none_is_over_the_cap(shapes):
+    # a 20 x 20 grid (800 faces), cap 300: halved twice, into four islands of 200 faces
+    V, F = shapes.grid(20)
+    topo = edge_topology(F)
+    seam = np.zeros(topo.n_edges, dtype=bool)
+    assert split_giant_islands(V, F, topo, seam, 300) == 3
+    n, lab = face_components(len(F), face_links(V, F, topo), ~seam)
+    assert n == 4 and np.bincount(lab).tolist() == [200] * 4
+    # under the cap, or with none: nothing is cut
+    seam2 = np.zeros(topo.n_edges, dtype=bool)
+    assert split_giant_islands(V, F, topo, seam2, 800) == 0 and split_giant_islands(V, F, topo, seam2, 0) == 0
+    assert not seam2.any()
+
+
+def test_a_big_mesh_searched_on_a_proxy_has_no_island_over_the_cap(shapes):
+    V, F = shapes.icosphere(4)  # 5,120 faces: the proxy's seams give 2-4 islands
+    # (merges stop at merge_max_faces: with the cap under it, they could glue halves back)
+    g = GeometricOptions(proxy_above=2000, proxy_faces=600, max_island_faces=1000, merge_max_faces=1000)
+    uv, info = predict_uv(Mesh(V, F), PredictOptions(geometric=g))
+    assert info["generator"]["giant_splits"] >= 2
+    ev = evaluate(V, F, uv)
+    assert ev.scores.flipped_fraction == 0 and ev.scores.overlap_fraction == 0
+    assert np.bincount(ev.island_of_face).max() <= 1000 and ev.scores.islands >= 6
