@@ -94,8 +94,10 @@ class GeometricOptions:
     proxy_relief_faces: int = 500
     # islands of more than this many faces once the proxy's seams are traced back are split in
     # halves (split_giant_islands) until none is: libigl's LSCM grows as ~n^1.65 (164k faces
-    # 8.9 s), and a mesh of 1.3 M faces in four islands did not finish in 15 minutes (0: never)
-    max_island_faces: int = 100_000
+    # 8.9 s), and a mesh of 1.3 M faces in four islands did not finish in 15 minutes. At 100k,
+    # a 200k-face bumpy sphere (one island there) went 18 islands at 0.008 -> 10 at 0.036 in
+    # the same time: below this, one more solve costs less than what the split loses (0: never)
+    max_island_faces: int = 250_000
     # islands whose conformal map's area scale spans more than this many decades (1st to 99th
     # percentile: a limb on one island with a torso) are split where it crosses mid-range,
     # up to this many rounds; regions under max(min_faces, min_share x island) aren't split off
