@@ -197,13 +197,12 @@ def load_mesh(path, weld_distance: float = 0.0) -> Mesh:
     if faces.min() < 0 or faces.max() >= len(positions):
         raise MeshError(path, "faces index vertices that don't exist")
     notes = []
-    distance = 0.0
-    if weld_distance > 0:
-        distance = float(weld_distance) * float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0)))
-        n_exact = len(np.unique(positions + 0.0, axis=0))
-    V, F = weld(positions, faces, distance)
-    if distance > 0 and len(V) < n_exact:
-        notes.append(f"welded {n_exact - len(V)} vertices into others closer than {weld_distance:g} of the diagonal")
+    V, F = weld(positions, faces)
+    if weld_distance > 0:  # the welded-by-value mesh, welded again within the distance
+        n_exact = len(V)
+        V, F = weld(V, F, float(weld_distance) * float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))))
+        if len(V) < n_exact:
+            notes.append(f"welded {n_exact - len(V)} vertices into others closer than {weld_distance:g} of the diagonal")
     uv = np.concatenate(corner_uv) if any_uv else None
     if uv is not None:
         bad = ~np.isfinite(uv).all(axis=(1, 2))
