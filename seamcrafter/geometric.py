@@ -895,8 +895,14 @@ def _wound_alike(F, c1, c2) -> np.ndarray:
 def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> int:
     """Greedily glue neighbouring islands back together along the creases between them, longest
     shared crease first, keeping a merge only if the union flattens under the target with no
-    flipped face and no self-overlap. Updates ``seam``; returns the number of merges."""
-    from .unwrap import _overlapping_pieces
+    flipped face and no self-overlap. Updates ``seam``; returns the number of merges.
+
+    Pairs are tried a round at a time: down the ranking, every pair whose two islands no earlier
+    pick of the round touches, all of the round's unions in one flattening (per-call set-up,
+    not faces, is what a small union's flattening costs: on a 322-face hard-surface prop, 70
+    one-union flattenings were 1.2 s of its 1.7 s). A pair is tried once, with its islands as
+    they are when its turn comes -- grown by earlier merges, as one at a time would have it."""
+    from .unwrap import _certainly_injective, _overlapping_pieces
 
     m = len(F)
     st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
@@ -908,12 +914,15 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
     if not cand.any():
         return 0
     e = two[cand]
+    P = len(st.pieces)
     a, b = np.minimum(i1[cand], i2[cand]), np.maximum(i1[cand], i2[cand])
     length = np.linalg.norm(V[topo.E[e, 0]] - V[topo.E[e, 1]], axis=1)
-    pair_key = a * (len(st.pieces) + 1) + b
-    keys, inv = np.unique(pair_key, return_inverse=True)
+    keys, inv = np.unique(a * (P + 1) + b, return_inverse=True)
     shared = np.bincount(inv, weights=length)
-    parent = list(range(len(st.pieces)))
+    # the crease edges each pair shares, grouped by pair
+    by_key = np.argsort(inv, kind="stable")
+    key_start = np.searchsorted(inv[by_key], np.arange(len(keys) + 1))
+    parent = np.arange(P)
 
     def root(x):
         while parent[x] != x:
@@ -922,31 +931,63 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
         return x
 
     faces_of = {i: x[0] for i, x in enumerate(st.pieces)}
+    ranked = np.argsort(-shared, kind="stable")
+    tried = np.zeros(len(keys), dtype=bool)
     merges = 0
-    for k in np.argsort(-shared):
-        if budget.exhausted:
+    while not budget.exhausted:
+        picked, used = [], set()
+        for k in ranked:
+            if tried[k]:
+                continue
+            ia, ib = root(int(keys[k] // (P + 1))), root(int(keys[k] % (P + 1)))
+            if ia == ib:
+                tried[k] = True
+                continue
+            if ia in used or ib in used:  # its turn comes once the round's union is known
+                continue
+            tried[k] = True
+            size = len(faces_of[ia]) + len(faces_of[ib])
+            if size > opt.merge_max_faces:
+                continue
+            picked.append((k, ia, ib))
+            used |= {ia, ib}
+            budget.spend(size)
+            if budget.exhausted:
+                break
+        if not picked:
             break
-        ia, ib = root(int(keys[k] // (len(st.pieces) + 1))), root(int(keys[k] % (len(st.pieces) + 1)))
-        if ia == ib:
-            continue
-        faces = np.concatenate([faces_of[ia], faces_of[ib]])
-        if len(faces) > opt.merge_max_faces:
-            continue
-        glue = e[(inv == k)]
         trial = seam.copy()
-        trial[glue] = False
+        glue = [e[by_key[key_start[k]:key_start[k + 1]]] for k, _, _ in picked]
+        trial[np.concatenate(glue)] = False
+        parts = [np.concatenate([faces_of[ia], faces_of[ib]]) for _, ia, ib in picked]
+        faces = np.concatenate(parts)
+        size_of = np.array([len(p) for p in parts])
+        pair = np.repeat(np.arange(len(picked)), size_of)  # sub face -> pick
         sub = _Sub(V, F, faces, topo, trial, cost)
-        budget.spend(len(faces))
-        dist, _, sst = sub.flatten(uopt)
-        if dist > opt.target_distortion or any(x[4] for x in sst.pieces) or len(sst.pieces) != 1:
+        sst = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt, topo=sub.topo, geo=sub.geo)
+        d, w, _ = _face_distortion(sub.V, sub.F, sst, sub.geo)
+        num = np.bincount(pair, weights=d * w, minlength=len(picked))
+        den = np.bincount(pair, weights=w, minlength=len(picked))
+        dist = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
+        # a union holds if it stays one piece, unflipped, under the target, not overlapping itself
+        whole = {}
+        for x in sst.pieces:
+            j = int(pair[x[0][0]])
+            if len(x[0]) == size_of[j] and x[4] == 0 and dist[j] <= opt.target_distortion:
+                whole[j] = x
+        if not whole:
             continue
+        js = sorted(whole)
+        proven = _certainly_injective([whole[j] for j in js])
         uvc = sst.corner_uv(len(sub.F))
-        if _overlapping_pieces(uvc, [(np.arange(len(sub.F)),)], 1024):
-            continue
-        seam[glue] = False
-        parent[ib] = ia
-        faces_of[ia] = faces
-        merges += 1
+        for j, ok in zip(js, proven):
+            if not ok and _overlapping_pieces(uvc[whole[j][0]], [(np.arange(size_of[j]),)], 1024):
+                continue
+            _, ia, ib = picked[j]
+            seam[glue[j]] = False
+            parent[ib] = ia
+            faces_of[ia] = parts[j]
+            merges += 1
     return merges
 
 

@@ -979,3 +979,34 @@ def test_a_big_mesh_searched_on_a_proxy_has_no_island_over_the_cap(shapes):
     ev = evaluate(V, F, uv)
     assert ev.scores.flipped_fraction == 0 and ev.scores.overlap_fraction == 0
     assert np.bincount(ev.island_of_face).max() <= 1000 and ev.scores.islands >= 6
+
+
+def test_crease_merges_glue_a_cube_cut_along_its_edges_into_one_flat_net(shapes):
+    # a cube cut along its 12 edges is 6 flat squares; every pair of neighbours glues flat, and
+    # greedy gluing (a round of disjoint pairs at a time) ends in a spanning tree of the faces:
+    # one of the cube's nets, which all unfold without overlap -- 5 merges, distortion 0
+    from seamcrafter.geometric import _Budget, _merge_across_creases, edge_costs
+    from seamcrafter.unwrap import UnwrapOptions, flatten_islands
+
+    V, F, _ = shapes.cube()
+    topo = edge_topology(F)
+    opt = GeometricOptions()
+    crease = topo.face_count == 2
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    two, c1, c2 = topo.manifold_pairs()
+    crease[:] = False
+    crease[two] = np.abs((n[c1 // 3] * n[c2 // 3]).sum(axis=1)) < 1e-9  # 90-degree edges only
+    assert crease.sum() == 12
+    seam = crease.copy()
+    uopt = UnwrapOptions(method="arap", fallbacks=False)
+    merges = _merge_across_creases(V, F, topo, seam, crease, edge_costs(V, F, topo, opt), opt, uopt, _Budget(1e9))
+    assert merges == 5 and seam.sum() == 7
+    st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
+    assert len(st.pieces) == 1
+    uv = st.corner_uv(len(F))
+    sc = evaluate(V, F, uv).scores
+    assert sc.distortion < 1e-9 and sc.islands == 1 and sc.overlap_fraction == 0 and sc.flipped_fraction == 0
+    # with no budget left, nothing is tried
+    seam = crease.copy()
+    assert _merge_across_creases(V, F, topo, seam, crease, edge_costs(V, F, topo, opt), opt, uopt, _Budget(0)) == 0
+    assert seam.sum() == 12
