@@ -85,9 +85,11 @@ class GeometricOptions:
     # lumped into chunks of at least parts_faces faces, each chunk searched, unwrapped and
     # merged on its own with its share of the budgets (and of proxy_faces), then all islands
     # packed together. Parts share no island, so little is lost, and the chunks run in parallel
-    # (PredictOptions.workers); the result doesn't depend on how many run at once.
-    parts_above: int = 4000
-    parts_faces: int = 2500
+    # (PredictOptions.workers); the result doesn't depend on how many run at once. Small
+    # meshes too: on 73 corpus meshes of 250-4,000 faces with two CPUs, chunks of 300 faces
+    # took 11% less time than 4,000/2,500 (12 meshes changed, medians the same)
+    parts_above: int = 600
+    parts_faces: int = 300
     parts_budget: float = 2.0  # a chunk's work budgets: this x its share of the mesh's
     # islands of at most this many faces still over the target once the proxy's seams are
     # traced back get relief cuts on the mesh itself (0: none)

@@ -864,8 +864,8 @@ def test_creases_of_a_mesh_in_parts_are_judged_on_the_whole_surface(shapes, nois
 
 
 def test_predict_cli_says_when_a_mesh_went_in_chunks(cli, shapes, tmp_path):
-    # four spheres of 1,280 faces: over parts_above (4,000), two chunks of at least 2,500;
-    # one sphere alone is predicted whole
+    # four spheres of 1,280 faces: over parts_above (600), four chunks of at least 300 (each
+    # sphere one part); one sphere alone is predicted whole
     (tmp_path / "in").mkdir()
     V, F = _parts(shapes, [3, 3, 3, 3])
     balls = shapes.write_obj(tmp_path / "in" / "balls.obj", V, F)
@@ -873,7 +873,7 @@ def test_predict_cli_says_when_a_mesh_went_in_chunks(cli, shapes, tmp_path):
     out = cli("predict", balls, ball, "-o", tmp_path / "out", "--no-preview")
     assert out.exit_code == 0, out.output
     lines = {line.split(":")[0]: line for line in out.output.splitlines() if ": " in line}
-    assert "its parts in 2 chunks" in lines[str(tmp_path / "out" / "balls.obj")]
+    assert "its parts in 4 chunks" in lines[str(tmp_path / "out" / "balls.obj")]
     assert "chunks" not in lines[str(tmp_path / "out" / "ball.obj")]
 
 
