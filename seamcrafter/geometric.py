@@ -677,10 +677,15 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
     cuts = np.zeros(K, dtype=np.int64)
     live = np.ones(K, dtype=bool)
     first = True
+    sub_ids = None
     while True:
         ids = np.flatnonzero(live)
-        sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost)
-        lab = np.repeat(np.arange(len(ids)), sizes[ids])  # sub face -> position in ids
+        if sub_ids is None or not np.array_equal(ids, sub_ids):
+            # the same islands as last round: their sub-mesh (topology, geometry, graphs) stands,
+            # and its seams are already this round's (cuts are made on it)
+            sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost)
+            lab = np.repeat(np.arange(len(ids)), sizes[ids])  # sub face -> position in ids
+            sub_ids = ids
         st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt, topo=sub.topo, geo=sub.geo)
         d, w, _ = _face_distortion(sub.V, sub.F, st, sub.geo)
         num = np.bincount(lab, weights=d * w, minlength=len(ids))
