@@ -911,6 +911,8 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
     they are when its turn comes -- grown by earlier merges, as one at a time would have it."""
     from .unwrap import _certainly_injective, _overlapping_pieces
 
+    if not (crease & seam).any():  # no crease is cut: nothing to glue (and no mesh to flatten)
+        return 0
     m = len(F)
     st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
     island = st.island_of_face(m)
