@@ -647,12 +647,15 @@ class _Sub:
             self._lengths = weighted_graph(len(self.V), E[:, 0], E[:, 1], edge_lengths(self.V, E))
         return self._lengths
 
-    def flatten(self, uopt):
-        """(distortion, per-face distortion, FlatIslands) of the island cut along its seams."""
+    def flatten(self, uopt, group, n):
+        """The sub-mesh cut along its seams and flattened, its faces in ``n`` groups (``group``
+        (f,) in 0..n-1: the islands being cut, or the unions being tried): (distortion (n,) of
+        each group, area-weighted; per-face distortion (f,); FlatIslands)."""
         st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt, topo=self.topo, geo=self.geo)
-        d, w, island = _face_distortion(self.V, self.F, st, self.geo)
-        total = float((d * w).sum() / w.sum()) if w.sum() > 0 else 0.0
-        return total, d, st
+        d, w, _ = _face_distortion(self.V, self.F, st, self.geo)
+        num = np.bincount(group, weights=d * w, minlength=n)
+        den = np.bincount(group, weights=w, minlength=n)
+        return np.where(den > 0, num / np.maximum(den, 1e-300), 0.0), d, st
 
 
 def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budget: _Budget) -> int:
@@ -686,11 +689,7 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
             sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost)
             lab = np.repeat(np.arange(len(ids)), sizes[ids])  # sub face -> position in ids
             sub_ids = ids
-        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt, topo=sub.topo, geo=sub.geo)
-        d, w, _ = _face_distortion(sub.V, sub.F, st, sub.geo)
-        num = np.bincount(lab, weights=d * w, minlength=len(ids))
-        den = np.bincount(lab, weights=w, minlength=len(ids))
-        dist = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
+        dist, d, st = sub.flatten(uopt, lab, len(ids))
         # the best so far moves only on a real gain (small gains add up until they are one)
         improved = dist < best[ids] * (1 - opt.min_gain)
         if not first:
@@ -973,11 +972,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
         size_of = np.array([len(p) for p in parts])
         pair = np.repeat(np.arange(len(picked)), size_of)  # sub face -> pick
         sub = _Sub(V, F, faces, topo, trial, cost)
-        sst = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], uopt, topo=sub.topo, geo=sub.geo)
-        d, w, _ = _face_distortion(sub.V, sub.F, sst, sub.geo)
-        num = np.bincount(pair, weights=d * w, minlength=len(picked))
-        den = np.bincount(pair, weights=w, minlength=len(picked))
-        dist = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
+        dist, _, sst = sub.flatten(uopt, pair, len(picked))
         # a union holds if it stays one piece, unflipped, under the target, not overlapping itself
         whole = {}
         for x in sst.pieces:
