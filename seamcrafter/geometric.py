@@ -45,6 +45,11 @@ class GeometricOptions:
     cut_spacing: float = 0.15  # ... at least this x sqrt(island area) apart
     faces_per_cut: int = 4000  # islands bigger than cuts_per_round x this take more per round
     cuts_per_round_growth: int = 16  # ... and so do islands with k x this cuts made (k per round)
+    # ... and an island far over the target this many more per decade it is over: the first
+    # cuts relieve the most, and fewer flattenings get there (measured on 146 corpus meshes of
+    # 250-4,000 faces, 2 against 0: median time 0.93 -> 0.83 s, distortion 0.0201 -> 0.0194,
+    # islands 21.5 either way; 4 was no faster and moved more meshes)
+    cuts_per_decade: float = 2.0
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
     noise_slit_share: float = 0.75  # creases of which more than this share end in mid-surface
@@ -710,6 +715,9 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         opened = made > 0  # ... and waits for the next flattening
         # an island still over the target after many cuts takes more per flattening
         quota = np.maximum(per_round[ids], cuts[ids] // opt.cuts_per_round_growth) if opt.cuts_per_round_growth else per_round[ids]
+        if opt.cuts_per_decade:  # ... and so does one far over it
+            decades = np.log10(np.maximum(dist, 1e-300) / max(opt.target_distortion, 1e-300))
+            quota = quota + np.floor(opt.cuts_per_decade * np.clip(decades, 0.0, None)).astype(np.int64)
         for k in range(int(quota.max())):
             want = go & ~opened & (made == k) & (k < quota)  # islands whose every cut so far worked
             if not want.any():

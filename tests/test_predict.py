@@ -162,6 +162,27 @@ def test_lower_target_distortion_cuts_more_and_distorts_less(shapes):
     assert d_loose < 1.0
 
 
+def test_an_island_far_over_the_target_takes_more_cuts_per_flattening(shapes, monkeypatch):
+    # an open hemisphere flattened whole is ~20x over the target: with extra cuts per decade
+    # over it, the relief makes about as many cuts in fewer flattenings
+    import seamcrafter.geometric as geometric
+
+    V, F = shapes.icosphere(3)
+    keep = V[F].mean(axis=1)[:, 2] > 0.0
+    used, F = np.unique(F[keep], return_inverse=True)
+    V, F = V[used], F.reshape(-1, 3)
+    calls = []
+    flatten = geometric._Sub.flatten
+    monkeypatch.setattr(geometric._Sub, "flatten", lambda self, *a: calls.append(1) or flatten(self, *a))
+    runs = {}
+    for per_decade in (0.0, 2.0):
+        calls.clear()
+        _, info = geometric_seams(V, F, GeometricOptions(cuts_per_decade=per_decade))
+        runs[per_decade] = (len(calls), info["relief_cuts"])
+    assert runs[2.0][0] < runs[0.0][0]
+    assert runs[2.0][1] >= 0.8 * runs[0.0][1]
+
+
 def test_every_component_gets_at_least_its_own_island(shapes):
     V, F, _ = shapes.cube()
     V2 = np.concatenate([V, V + [3.0, 0, 0]])
