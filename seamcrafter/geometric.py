@@ -751,6 +751,11 @@ def _loop_joining_paths(sub, st, lab, want):
     piece = st.island_of_face(m)
     if len(st.pieces) == 0 or (piece < 0).any():
         return {}
+    P = len(st.pieces)
+    piece_j = np.zeros(P, dtype=np.int64)
+    piece_j[piece] = lab
+    if st.loops is not None and not ((st.loops >= 2) & want[piece_j]).any():
+        return {}  # the flattening counted every piece's loops: no wanted one is a tube
     wt = edge_topology(Fw)
     n_w = int(Fw.max()) + 1
     bE = wt.E[wt.face_count == 1]
@@ -761,13 +766,10 @@ def _loop_joining_paths(sub, st, lab, want):
     on_b[bE.reshape(-1)] = True
     w_piece = np.empty(n_w, dtype=np.int64)
     w_piece[Fw.reshape(-1)] = np.repeat(piece, 3)
-    P = len(st.pieces)
     loops = np.unique(loop[on_b])
     first_w = np.zeros(len(loop), dtype=np.int64)
     first_w[loop[on_b]] = np.flatnonzero(on_b)
     n_loops = np.bincount(w_piece[first_w[loops]], minlength=P)
-    piece_j = np.zeros(P, dtype=np.int64)
-    piece_j[piece] = lab
     cand = (n_loops >= 2) & want[piece_j]
     if not cand.any():
         return {}
@@ -861,7 +863,7 @@ def _relief_paths(sub, d, lab, want, taken):
     ts = src[t]
     o = np.lexsort((t, dist[t], ts))
     firsts = o[np.concatenate([[True], ts[o][1:] != ts[o][:-1]])]
-    find = edge_lookup(topo.E, n)
+    find = sub.find
     out = {}
     for target in t[firsts].tolist():
         path = [target]

@@ -117,6 +117,9 @@ class FlatIslands:
     report: UnwrapReport
     checked: bool = False
     verified: list = field(default_factory=list)
+    # (pieces,) boundary loops of each piece, as the disk check counted them (None: not
+    # counted, or some piece was cut open since)
+    loops: np.ndarray | None = None
 
     def corner_uv(self, m: int) -> np.ndarray:
         """(m, 3, 2) per-corner UVs, each island in its own frame (islands may overlap)."""
@@ -172,7 +175,7 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     rep.seconds["cut"] = time.perf_counter() - t0
 
     t = time.perf_counter()
-    extra, wedges = _make_disks(V, F, topo, links, joined, island, n_isl, rep)
+    extra, wedges, loops = _make_disks(V, F, topo, links, joined, island, n_isl, rep)
     rep.extra_cut_edges = int(len(extra))
     n_wedges, wedge_of_corner = wedges if len(extra) == 0 else cut_wedges(F, links, joined)
     wedge_vertex = np.empty(n_wedges, dtype=np.int64)
@@ -204,7 +207,7 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     rep.seconds["flatten"] = time.perf_counter() - t
     verified = sorted(set(kept) - set(flipped)) if reuse is not None and reuse.checked else []
     return FlatIslands(flat, links, joined, wedge_of_corner, wedge_vertex, geo.degenerate, geo.area, extra, rep,
-                       verified=verified)
+                       verified=verified, loops=loops if len(extra) == 0 else None)
 
 
 def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
@@ -475,8 +478,9 @@ def _t_junction_links(m, ca, cb, degenerate, V, F):
 def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
     """Cut islands that are closed or have handles until each is a disk (holes allowed).
 
-    Updates ``joined`` in place; returns the extra cut edges (c, 2) as vertex pairs, and
-    cut_wedges(F, links, joined) as it was before them (the cut mesh itself when none).
+    Updates ``joined`` in place; returns the extra cut edges (c, 2) as vertex pairs,
+    cut_wedges(F, links, joined) as it was before them (the cut mesh itself when none), and
+    each island's boundary loops (n_isl,) before them.
     """
     wedges = cut_wedges(F, links, joined)
     Fw = wedges[1]
@@ -500,7 +504,7 @@ def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
     genus = (2 - chi - loops) // 2
     need = np.flatnonzero((loops == 0) | (genus > 0))
     if len(need) == 0:
-        return np.zeros((0, 2), dtype=np.int64), wedges
+        return np.zeros((0, 2), dtype=np.int64), wedges, loops
     find = edge_lookup(topo.E, len(V))
     extra = []
     faces_of = np.argsort(island, kind="stable")
@@ -521,10 +525,10 @@ def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
             pairs = vert[cut]
             extra.append(pairs)
     if not extra:
-        return np.zeros((0, 2), dtype=np.int64), wedges
+        return np.zeros((0, 2), dtype=np.int64), wedges, loops
     extra = np.concatenate(extra)
     joined[find(extra)] = False
-    return extra, wedges
+    return extra, wedges, loops
 
 
 def _wedge_vertices(F, Fw, w_local):
