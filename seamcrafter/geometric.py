@@ -48,7 +48,8 @@ class GeometricOptions:
     # ... and an island far over the target this many more per decade it is over: the first
     # cuts relieve the most, and fewer flattenings get there (measured on 146 corpus meshes of
     # 250-4,000 faces, 2 against 0: median time 0.93 -> 0.83 s, distortion 0.0201 -> 0.0194,
-    # islands 21.5 either way; 4 was no faster and moved more meshes)
+    # islands 21.5 either way; 4 gave the same per-mesh time ratio, 0.82, on the 73 tuned on,
+    # and took the test's icosphere from 2 islands to 4)
     cuts_per_decade: float = 2.0
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
