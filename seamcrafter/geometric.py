@@ -51,6 +51,10 @@ class GeometricOptions:
     # islands 21.5 either way; 4 gave the same per-mesh time ratio, 0.82, on the 73 tuned on,
     # and took the test's icosphere from 2 islands to 4)
     cuts_per_decade: float = 2.0
+    # an island whose search layout overlaps itself once it has this many relief cuts is split
+    # in two, not cut further (None: never); islands under split_min_faces are not split
+    split_overlapping_after: int | None = 16
+    split_min_faces: int = 40
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
     noise_slit_share: float = 0.75  # creases of which more than this share end in mid-surface
@@ -227,11 +231,15 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         t0 = time.perf_counter()
         keep, Fp = proxy
         topo = edge_topology(F)
+        # a proxy's layout folds where the decimated shape does, not where the mesh's will:
+        # islands are not split for it (measured: scifihelmet 7.9 -> 10.8 s, the tea set 11.5
+        # -> 13.1 s, more cuts traced back and more for unwrap to repair)
+        popt = replace(opt, split_overlapping_after=None)
         if creases is None:
             on_crease, _ = _crease_vertices(V, F, topo, opt)
-            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=on_crease[keep])
+            edges_p, info, _ = _search(V[keep], Fp, popt, unwrap_options, crease_vertices=on_crease[keep])
         else:
-            edges_p, info, _ = _search(V[keep], Fp, opt, unwrap_options, crease_vertices=creases[keep], judged=True)
+            edges_p, info, _ = _search(V[keep], Fp, popt, unwrap_options, crease_vertices=creases[keep], judged=True)
         cost = edge_costs(V, F, topo, opt)
         edges = trace_edges(V, F, topo, keep[edges_p], cost)
         seam = np.zeros(topo.n_edges, dtype=bool)
@@ -247,7 +255,8 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
             uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
                                                    fallbacks=False)
             budget = _Budget(opt.work_per_face * sum(len(f) for f in small))
-            info["mesh_relief_cuts"] = _relieve(V, F, topo, seam, cost, small, opt, uopt, budget)
+            info["mesh_relief_cuts"], splits = _relieve(V, F, topo, seam, cost, small, opt, uopt, budget)
+            info["mesh_relief_splits"] = splits
             flat = None  # the final unwrap flattens the seams as they now are
         edges = topo.E[seam]
         info["proxy_faces"] = int(len(Fp))
@@ -595,7 +604,8 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
     active = _over_target(V, F, st, opt.target_distortion)
     info["islands_over_target"] = len(active)
     if active:
-        info["relief_cuts"] = _relieve(V, F, topo, seam, cost, [a[0] for a in active], opt, uopt, budget)
+        info["relief_cuts"], info["relief_splits"] = _relieve(V, F, topo, seam, cost, [a[0] for a in active], opt,
+                                                              uopt, budget)
         info["stopped_at_work_budget"] = budget.exhausted
 
     # 3. merge neighbouring islands across creases while the union still flattens well
@@ -664,9 +674,9 @@ class _Sub:
         return np.where(den > 0, num / np.maximum(den, 1e-300), 0.0), d, st
 
 
-def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budget: _Budget) -> int:
+def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budget: _Budget) -> tuple[int, int]:
     """Add relief cuts to the ``islands`` (face index arrays) until each is under the target;
-    updates ``seam`` and returns how many cuts were made.
+    updates ``seam`` and returns how many cuts were made, and how many islands were split.
 
     All islands advance together, round by round: one flattening of every island still being
     cut (per-call overhead, not faces, is what costs on meshes of many small parts), then up to
@@ -674,7 +684,10 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
     (a cut changes the stretch near it: vertices close to one just cut wait for the next round).
     An island stops when under the target, after ``patience`` rounds that didn't lower its
     distortion by ``min_gain``, after ``max_cuts``, or when no path is left; all stop when the
-    work budget is spent."""
+    work budget is spent. An island whose layout overlaps itself once it has
+    ``split_overlapping_after`` cuts is split in two instead (``_split_overlapping``), and each
+    part is cut on its own from there, afresh."""
+    islands = list(islands)
     K = len(islands)
     sizes = np.array([len(f) for f in islands], dtype=np.int64)
     area = face_geometry(V, F).area
@@ -687,6 +700,7 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
     live = np.ones(K, dtype=bool)
     first = True
     sub_ids = None
+    total = splits = 0  # cuts made, islands split
     while True:
         ids = np.flatnonzero(live)
         if sub_ids is None or not np.array_equal(ids, sub_ids):
@@ -704,7 +718,35 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         first = False
         go = (dist > opt.target_distortion) & (misses[ids] < opt.patience) & (cuts[ids] < opt.max_cuts)
         live[ids[~go]] = False
+        if opt.split_overlapping_after is not None and go.any() and not budget.exhausted:
+            # an island whose layout overlaps itself after this many cuts is split in two
+            # instead of cut further: more slits fold it more (a "hedgehog"), and unwrap's
+            # repair would halve it anyway, on the mesh, round after round
+            check = go & (cuts[ids] >= opt.split_overlapping_after) & (sizes[ids] >= opt.split_min_faces)
+            parts = _split_overlapping(sub, st, lab, check, uopt) if check.any() else {}
+        else:
+            parts = {}
+        for j, ps in parts.items():
+            live[ids[j]] = False
+            go[j] = False
+            islands += [sub.faces[p] for p in ps]
+        if parts:
+            new = len(islands) - K
+            sizes = np.concatenate([sizes, [len(f) for f in islands[K:]]])
+            radius = np.concatenate([radius, opt.cut_spacing * np.sqrt([area[f].sum() for f in islands[K:]])])
+            per_round = np.maximum(opt.cuts_per_round, sizes // opt.faces_per_cut)
+            best = np.concatenate([best, np.full(new, np.inf)])
+            misses = np.concatenate([misses, np.zeros(new, dtype=np.int64)])
+            # each part starts afresh: counted against max_cuts with its island's cuts, the
+            # parts were split again at once, and the 73-mesh sweep took 3% longer, not 15% less
+            cuts = np.concatenate([cuts, np.zeros(new, dtype=np.int64)])
+            live = np.concatenate([live, np.ones(new, dtype=bool)])
+            K = len(islands)
+            splits += len(parts)
+            seam[sub.global_edges[sub.seam]] = True
         if not go.any() or budget.exhausted:
+            if parts and not budget.exhausted:
+                continue  # the halves are flattened next round
             break
         made = np.zeros(len(ids), dtype=np.int64)
         taken = np.zeros(len(sub.V), dtype=bool)
@@ -731,11 +773,12 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
                 taken |= np.isfinite(near)
         seam[sub.global_edges[sub.seam]] = True
         cuts[ids] += made
+        total += int(made.sum())
         live[ids[made == 0]] = False  # no path left
         budget.spend(int(sizes[ids[made > 0]].sum()))
         if not live.any():
             break
-    return int(cuts.sum())
+    return total, splits
 
 
 def _loop_joining_paths(sub, st, lab, want):
@@ -810,6 +853,36 @@ def _loop_joining_paths(sub, st, lab, want):
         pairs = np.stack([wv[wedges[:-1]], wv[wedges[1:]]], axis=1)
         ids = sub.find(pairs)
         out[j] = ids[ids >= 0]
+    return out
+
+
+def _split_overlapping(sub, st, lab, check, uopt):
+    """{island j: [its parts' faces, sub-mesh ids]} for each ``check``-ed island j of ``sub``
+    whose flip-free layout in ``st`` overlaps itself, split in two (``unwrap._split_faces``:
+    between the two overlapping faces farthest apart on the surface, as unwrap's repair
+    splits); the cut is made in ``sub.seam``."""
+    from .unwrap import _certainly_injective, _overlap_in_group, _split_faces, _split_seeds
+
+    group, owner = [], []
+    for x in st.pieces:
+        j = int(lab[x[0][0]]) if len(x[0]) else -1
+        if j >= 0 and check[j] and x[4] == 0:
+            group.append(x)
+            owner.append(j)
+    if not group:
+        return {}
+    centroids = sub.V[sub.F].mean(axis=1)
+    proven, shown = _certainly_injective(group, witnesses=True)
+    bad = _split_seeds(shown, centroids)
+    rest = [k for k in range(len(group)) if not proven[k] and k not in bad]
+    if rest:
+        found = _overlap_in_group([group[k] for k in rest], sub.geo.area, uopt, centroids)
+        bad.update({rest[k]: v for k, v in found.items()})
+    out = {}
+    joined = st.joined.copy()
+    for k, (fa, fb, _) in bad.items():
+        out[owner[k]] = _split_faces(sub.V, sub.F, group[k][0], st.links, joined, (fa, fb), balance=fb is None)
+    sub.seam |= st.joined & ~joined & (sub.topo.face_count == 2)
     return out
 
 

@@ -144,13 +144,43 @@ def test_a_dome_with_holes_is_cut_from_hole_to_rim(shapes):
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
 
 
-def test_smooth_closed_sphere_takes_one_or_two_islands_without_flips_or_overlap(shapes):
-    V, F = shapes.icosphere(3)
+def _rotation(angle, axis):
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+@pytest.mark.parametrize("variant", ["level3", "level2", "rotated", "ellipsoid"])
+def test_smooth_closed_sphere_reaches_the_target_in_a_few_islands_without_flips_or_overlap(shapes, variant):
+    # a sphere can't flatten under the target in one piece: opened once, cut, and split where
+    # its layout overlaps, it ends in a handful of islands under the target. (How many is not
+    # stable: 3-5 across these variants. Before islands were split in the search, the cuts ran
+    # to the 96-cut cap, 2-4 islands ended at 0.031-0.055, and this held for one orientation.)
+    V, F = shapes.icosphere(2 if variant == "level2" else 3)
+    if variant == "rotated":
+        V = V @ _rotation(0.7, [1, 2, 3]).T
+    if variant == "ellipsoid":
+        V = V * np.array([1.5, 1.0, 0.7])
     s, info, _ = _scores(V, F)
     assert info["generator"]["opening_cuts"] == 1 and info["generator"]["crease_edges"] == 0
-    assert s.islands <= 2  # one island cut open, or two (a tennis ball's) where that overlaps
+    assert 1 <= s.islands <= 6
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
-    assert s.distortion < 0.5
+    assert s.distortion < GeometricOptions().target_distortion
+
+
+def test_an_island_that_overlaps_itself_after_many_cuts_is_split_not_cut_further(shapes):
+    # a closed sphere cut open: slit after slit, its search layout overlaps itself. Cut on
+    # regardless, it runs to the cut cap and stays over the target; split instead, each part
+    # flattens under it
+    V, F = shapes.icosphere(3)
+    kept, info_kept = geometric_seams(V, F, GeometricOptions(split_overlapping_after=None))
+    s_kept, _, _ = _scores(V, F, options=PredictOptions(geometric=GeometricOptions(split_overlapping_after=None)))
+    s_split, info, _ = _scores(V, F)
+    assert info_kept["relief_cuts"] >= GeometricOptions().max_cuts  # the hedgehog: every cut it may take
+    assert s_kept.distortion > GeometricOptions().target_distortion
+    assert info["generator"]["relief_splits"] >= 1
+    assert s_split.distortion < GeometricOptions().target_distortion
+    assert s_split.islands > s_kept.islands  # what the split costs
 
 
 def test_lower_target_distortion_cuts_more_and_distorts_less(shapes):
