@@ -13,6 +13,13 @@ the child's CPU seconds, is steadier than runtime_s on a machine shared with oth
 --set NAME=VALUE sets a GeometricOptions field (VALUE parsed as JSON, else kept as text).
 With --against, prints the medians of both runs, the per-mesh ratios to the baseline, how many
 meshes changed and which changed most.
+
+With --ab-out BASE.csv, every mesh is also run with the defaults (or --base-set NAME=VALUE),
+right before or after the --set run (the order alternates from mesh to mesh), and those rows
+go to BASE.csv: the two are then timed on the same machine state. Two sweeps run one after the
+other are not: here, the meshes whose results didn't change ran 24% faster in the second.
+    python benchmarks/corpus_sweep.py DIR --set split_overlapping_after=null \
+        --out bench-out/no-split.csv --ab-out bench-out/default.csv
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import resource
 import statistics
 import sys
 import time
@@ -44,9 +52,13 @@ def _one(path, overrides, workers=None):
     mesh = load_mesh(path)
     opt = PredictOptions(workers=workers)  # a mesh's parts: the CPUs the meshes at once leave it
     opt = replace(opt, geometric=replace(opt.geometric, **overrides))
-    t, c = time.perf_counter(), time.process_time()
+    def cpu_now():  # this process and the children it has waited for (a mesh's parts run in some)
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return time.process_time() + r.ru_utime + r.ru_stime
+
+    t, c = time.perf_counter(), cpu_now()
     uv, _info = predict_uv(mesh, opt)
-    seconds, cpu = time.perf_counter() - t, time.process_time() - c
+    seconds, cpu = time.perf_counter() - t, cpu_now() - c
     s = evaluate(mesh.V, mesh.F, uv).scores
     return {"mesh": Path(path).name, "faces": len(mesh.F), "runtime_s": seconds, "cpu_s": cpu, "distortion": s.distortion,
             "islands": s.islands, "flipped": s.flipped_fraction, "overlap": s.overlap_fraction, "error": ""}
@@ -82,6 +94,12 @@ def compare(new_csv, base_csv):
                      f"total islands {sum(int(d[k]['islands']) for k in common)}, "
                      f"total time {sum(float(d[k]['runtime_s']) for k in common):.0f} s"
                      + (f", CPU {sum(float(d[k]['cpu_s']) for k in common):.0f} s" if all(d[k].get("cpu_s") for k in common) else ""))
+    ratio = [float(b[k]["runtime_s"]) / float(a[k]["runtime_s"]) for k in common if float(a[k]["runtime_s"]) > 0]
+    cpu = [float(b[k]["cpu_s"]) / float(a[k]["cpu_s"]) for k in common if a[k].get("cpu_s") and float(a[k]["cpu_s"]) > 0]
+    lines.append(f"per-mesh ratios to the baseline (medians): time {statistics.median(ratio):.3f}"
+                 + (f", CPU {statistics.median(cpu):.3f}" if cpu else "")
+                 + f"; median time {statistics.median(float(a[k]['runtime_s']) for k in common):.3f} -> "
+                 f"{statistics.median(float(b[k]['runtime_s']) for k in common):.3f} s")
     diff = [(float(b[k]["distortion"]) - float(a[k]["distortion"]), k) for k in common
             if abs(float(b[k]["distortion"]) - float(a[k]["distortion"])) > 1e-9 or a[k]["islands"] != b[k]["islands"]]
     lines.append(f"{len(diff)} of {len(common)} meshes changed: {sum(d < 0 for d, _ in diff)} lower distortion, "
@@ -101,32 +119,55 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--limit-s", type=float, default=200.0)
     ap.add_argument("--against", help="a baseline CSV from an earlier sweep")
+    ap.add_argument("--ab-out", help="also run a baseline, interleaved mesh by mesh, into this CSV")
+    ap.add_argument("--base-set", dest="base_sets", action="append", default=[], metavar="NAME=VALUE",
+                    help="the baseline's settings (with --ab-out; default: the defaults)")
     args = ap.parse_args(argv)
     overrides = _parse_sets(args.sets)
+    base_overrides = _parse_sets(args.base_sets)
     paths = find_meshes(args.inputs)
 
     from seamcrafter.isolate import cpu_count
 
     per_mesh = max(1, cpu_count() // max(1, args.workers))
 
-    def job(p):
-        o = run_isolated(_one, str(p), overrides, per_mesh, timeout=args.limit_s)
+    def run(p, sets):
+        o = run_isolated(_one, str(p), sets, per_mesh, timeout=args.limit_s)
         if o.status == "ok":
             return o.value
         return {"mesh": p.name, "error": f"{o.status}: {(o.error or '').splitlines()[0] if o.error else ''}"}
 
+    def job(k):
+        p = paths[k]
+        if not args.ab_out:
+            return run(p, overrides), None
+        if k % 2:
+            base = run(p, base_overrides)
+            return run(p, overrides), base
+        new = run(p, overrides)
+        return new, run(p, base_overrides)
+
     with ThreadPoolExecutor(max(1, args.workers)) as pool:
-        rows = list(pool.map(job, paths))
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w", newline="") as fh:
+        both = list(pool.map(job, range(len(paths))))
+    rows = [r for r, _ in both]
+    _write(args.out, rows)
+    failed = [r for r in rows if r.get("error")]
+    print(f"{len(rows)} meshes, {len(failed)} failed; {args.out}")
+    against = args.against
+    if args.ab_out:
+        _write(args.ab_out, [b for _, b in both])
+        against = args.ab_out
+    if against:
+        print("\n".join(compare(args.out, against)))
+    return 1 if failed else 0
+
+
+def _write(path, rows):
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
-    failed = [r for r in rows if r.get("error")]
-    print(f"{len(rows)} meshes, {len(failed)} failed; {args.out}")
-    if args.against:
-        print("\n".join(compare(args.out, args.against)))
-    return 1 if failed else 0
 
 
 if __name__ == "__main__":
