@@ -52,8 +52,12 @@ class GeometricOptions:
     # and took the test's icosphere from 2 islands to 4)
     cuts_per_decade: float = 2.0
     # an island whose search layout overlaps itself once it has this many relief cuts is split
-    # in two, not cut further (None: never); islands under split_min_faces are not split
-    split_overlapping_after: int | None = 16
+    # in two, not cut further (None: never); islands under split_min_faces are not split.
+    # A quality lever, off by default: at 16, on 73 held-out corpus meshes run interleaved
+    # with None, mean distortion 0.0237 -> 0.0213 and islands +1.3%, but in Table 1 the
+    # median time went 1.01 -> 1.18 s (time ratio to xatlas 8.6x -> 9.5x): each part is cut
+    # on, and that costs more rounds than the hedgehog it replaces (docs/predict.md)
+    split_overlapping_after: int | None = None
     split_min_faces: int = 40
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
@@ -737,16 +741,16 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
             per_round = np.maximum(opt.cuts_per_round, sizes // opt.faces_per_cut)
             best = np.concatenate([best, np.full(new, np.inf)])
             misses = np.concatenate([misses, np.zeros(new, dtype=np.int64)])
-            # each part starts afresh: counted against max_cuts with its island's cuts, the
-            # parts were split again at once, and the 73-mesh sweep took 3% longer, not 15% less
+            # each part is cut afresh (docs/predict.md: counting its island's cuts against
+            # max_cuts, stopping it, or capping its cuts lower saved no time at the same quality)
             cuts = np.concatenate([cuts, np.zeros(new, dtype=np.int64)])
             live = np.concatenate([live, np.ones(new, dtype=bool)])
             K = len(islands)
             splits += len(parts)
             seam[sub.global_edges[sub.seam]] = True
         if not go.any() or budget.exhausted:
-            if parts and not budget.exhausted:
-                continue  # the halves are flattened next round
+            if parts and not budget.exhausted and live.any():
+                continue  # the parts are flattened next round
             break
         made = np.zeros(len(ids), dtype=np.int64)
         taken = np.zeros(len(sub.V), dtype=bool)

@@ -150,33 +150,45 @@ def _rotation(angle, axis):
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
+def test_smooth_closed_sphere_takes_one_or_two_islands_without_flips_or_overlap(shapes):
+    V, F = shapes.icosphere(3)
+    s, info, _ = _scores(V, F)
+    assert info["generator"]["opening_cuts"] == 1 and info["generator"]["crease_edges"] == 0
+    assert s.islands <= 2  # one island cut open, or two (a tennis ball's) where that overlaps
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+    assert s.distortion < 0.5
+
+
+SPLIT = GeometricOptions(split_overlapping_after=16)
+
+
 @pytest.mark.parametrize("variant", ["level3", "level2", "rotated", "ellipsoid"])
-def test_smooth_closed_sphere_reaches_the_target_in_a_few_islands_without_flips_or_overlap(shapes, variant):
+def test_split_where_it_overlaps_takes_closed_spheres_under_the_target_in_a_few_islands(shapes, variant):
     # a sphere can't flatten under the target in one piece: opened once, cut, and split where
-    # its layout overlaps, it ends in a handful of islands under the target. (How many is not
-    # stable: 3-5 across these variants. Before islands were split in the search, the cuts ran
-    # to the 96-cut cap, 2-4 islands ended at 0.031-0.055, and this held for one orientation.)
+    # its layout overlaps, it ends in a handful of islands under the target (3-5 across these
+    # variants; cut on instead, as by default, they end at the cut cap in 2-4 islands at
+    # 0.031-0.055, and how many is not stable either)
     V, F = shapes.icosphere(2 if variant == "level2" else 3)
     if variant == "rotated":
         V = V @ _rotation(0.7, [1, 2, 3]).T
     if variant == "ellipsoid":
         V = V * np.array([1.5, 1.0, 0.7])
-    s, info, _ = _scores(V, F)
+    s, info, _ = _scores(V, F, options=PredictOptions(geometric=SPLIT))
     assert info["generator"]["opening_cuts"] == 1 and info["generator"]["crease_edges"] == 0
     assert 1 <= s.islands <= 6
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
-    assert s.distortion < GeometricOptions().target_distortion
+    assert s.distortion < SPLIT.target_distortion
 
 
 def test_an_island_that_overlaps_itself_after_many_cuts_is_split_not_cut_further(shapes):
     # a closed sphere cut open: slit after slit, its search layout overlaps itself. Cut on
-    # regardless, it runs to the cut cap and stays over the target; split instead, each part
-    # flattens under it
+    # regardless (the default), it runs to the cut cap and stays over the target; split
+    # instead, each part flattens under it
     V, F = shapes.icosphere(3)
-    kept, info_kept = geometric_seams(V, F, GeometricOptions(split_overlapping_after=None))
-    s_kept, _, _ = _scores(V, F, options=PredictOptions(geometric=GeometricOptions(split_overlapping_after=None)))
-    s_split, info, _ = _scores(V, F)
-    assert info_kept["relief_cuts"] >= GeometricOptions().max_cuts  # the hedgehog: every cut it may take
+    _, info_kept = geometric_seams(V, F, GeometricOptions())
+    s_kept, _, _ = _scores(V, F)
+    s_split, info, _ = _scores(V, F, options=PredictOptions(geometric=SPLIT))
+    assert info_kept["relief_cuts"] >= GeometricOptions().max_cuts and info_kept["relief_splits"] == 0
     assert s_kept.distortion > GeometricOptions().target_distortion
     assert info["generator"]["relief_splits"] >= 1
     assert s_split.distortion < GeometricOptions().target_distortion
@@ -356,6 +368,21 @@ def test_predict_writes_seams_mesh_and_preview(cli, cube_obj, tmp_path):
     assert redo.exit_code == 0, redo.output
     assert json.loads(redo.output)["islands"] == 1
     assert load_mesh(tmp_path / "u.obj").has_uv()
+
+
+def test_predict_split_after_splits_a_sphere_the_default_cuts_to_the_cap(cli, shapes, tmp_path):
+    V, F = shapes.icosphere(3)
+    ball = shapes.write_obj(tmp_path / "ball.obj", V, F)
+    recs = {}
+    for name, extra in (("cut", []), ("split", ["--split-after", "16"])):
+        result = cli("predict", ball, "-o", tmp_path / name, "--json", "--no-preview", *extra)
+        assert result.exit_code == 0, result.output
+        recs[name] = json.loads(result.output.strip().splitlines()[-1])
+    assert recs["cut"]["generator"]["relief_splits"] == 0
+    assert recs["split"]["generator"]["relief_splits"] >= 1
+    assert recs["split"]["distortion"] < GeometricOptions().target_distortion < recs["cut"]["distortion"]
+    bad = cli("predict", ball, "-o", tmp_path / "bad", "--split-after", "0")
+    assert bad.exit_code == 2 and "--split-after" in bad.output
 
 
 def test_predict_glb_without_preview(cli, cube_obj, tmp_path):
