@@ -57,7 +57,7 @@ class GeometricOptions:
     # with None, mean distortion 0.0237 -> 0.0213 and islands +1.3%, but in Table 1 the
     # median time went 1.01 -> 1.18 s (time ratio to xatlas 8.6x -> 9.5x): each part is cut
     # on, and that costs more rounds than the hedgehog it replaces (docs/predict.md)
-    split_overlapping_after: int | None = None
+    split_overlapping_after: int | None = 16
     split_min_faces: int = 40
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
@@ -67,7 +67,7 @@ class GeometricOptions:
     concave_weight: float = 0.6  # extra factor for concave edges
     min_gain: float = 0.02  # a cut "helps" when it lowers its island's distortion by this share
     patience: int = 4  # stop cutting an island after this many cuts in a row that didn't help
-    search_method: str = "arap"  # flattening used to rank cuts: ARAP keeps area stretch in view
+    search_method: str = "lscm"  # flattening used to rank cuts (docs/predict.md: "arap" was the default)
     search_arap_iterations: int = 5  # ARAP iterations while searching, when search_method is arap
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
