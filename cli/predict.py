@@ -26,9 +26,12 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--crease-angle", default=_G.crease_angle, show_default=True, type=click.FloatRange(0, 180),
               help="Edges bent more than this many degrees start as seams (then merged back where flat enough).")
 @click.option("--max-cuts", default=_G.max_cuts, show_default=True, type=click.IntRange(0, 10000), help="Relief cuts per island at most.")
-@click.option("--split-after", type=click.IntRange(1, None), default=None,
+@click.option("--split-after", type=click.IntRange(0, None), default=_G.split_overlapping_after, show_default=True,
               help="Split an island whose layout overlaps itself after this many relief cuts, instead of cutting on "
-                   "(lower distortion, a few more islands, ~10% more time; default: never).")
+                   "(0: never).")
+@click.option("--search-flatten", type=click.Choice(["lscm", "arap"]), default=_G.search_method, show_default=True,
+              help="Flattening the search ranks cuts by: lscm (faster), or arap (sees area stretch: lower distortion "
+                   "on some organic meshes, about 15% more time).")
 @click.option("--merge/--no-merge", default=True, show_default=True,
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,
@@ -54,7 +57,8 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--force", is_flag=True, help="Predict again meshes an earlier run into the same folder finished.")
 @weld_option
 @handle_errors
-def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, merge, max_islands, flatten,
+def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten, merge,
+                max_islands, flatten,
                 checkpoint, k, seed,
                 temperature, top_p, refine, restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
@@ -92,7 +96,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         fail(f"two inputs are named '{dup}': their outputs would overwrite each other", 2)
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
                                                       max_cuts=max_cuts, final_merge=merge, max_islands=max_islands,
-                                                      split_overlapping_after=split_after),
+                                                      split_overlapping_after=split_after or None,
+                                                      search_method=search_flatten),
                           unwrap=UnwrapOptions(method=flatten), checkpoint=checkpoint, k=k, seed=seed,
                           temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
     if checkpoint:

@@ -53,10 +53,10 @@ class GeometricOptions:
     cuts_per_decade: float = 2.0
     # an island whose search layout overlaps itself once it has this many relief cuts is split
     # in two, not cut further (None: never); islands under split_min_faces are not split.
-    # A quality lever, off by default: at 16, on 73 held-out corpus meshes run interleaved
-    # with None, mean distortion 0.0237 -> 0.0213 and islands +1.3%, but in Table 1 the
-    # median time went 1.01 -> 1.18 s (time ratio to xatlas 8.6x -> 9.5x): each part is cut
-    # on, and that costs more rounds than the hedgehog it replaces (docs/predict.md)
+    # With the ARAP search, on 73 held-out corpus meshes run interleaved with None: mean
+    # distortion 0.0237 -> 0.0213, islands +1.3%, but Table 1's median time 1.01 -> 1.18 s;
+    # with the LSCM search it wins back part of what LSCM loses (mean 0.0320 -> 0.0282 on the
+    # same 73) at no cost in time (docs/predict.md)
     split_overlapping_after: int | None = 16
     split_min_faces: int = 40
     noise_islands: int = 200  # creases making more islands than components + max(this,
@@ -67,7 +67,10 @@ class GeometricOptions:
     concave_weight: float = 0.6  # extra factor for concave edges
     min_gain: float = 0.02  # a cut "helps" when it lowers its island's distortion by this share
     patience: int = 4  # stop cutting an island after this many cuts in a row that didn't help
-    search_method: str = "lscm"  # flattening used to rank cuts (docs/predict.md: "arap" was the default)
+    # flattening used to rank cuts: "lscm", or "arap" (LSCM, then search_arap_iterations of
+    # ARAP: sees area stretch). Table 1, lscm (with the splits below) against arap (without):
+    # time ratio to xatlas 8.6x -> 7.1x, distortion ratio 0.386 -> 0.457 (docs/predict.md)
+    search_method: str = "lscm"
     search_arap_iterations: int = 5  # ARAP iterations while searching, when search_method is arap
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this

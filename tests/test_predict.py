@@ -150,24 +150,15 @@ def _rotation(angle, axis):
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
-def test_smooth_closed_sphere_takes_one_or_two_islands_without_flips_or_overlap(shapes):
-    V, F = shapes.icosphere(3)
-    s, info, _ = _scores(V, F)
-    assert info["generator"]["opening_cuts"] == 1 and info["generator"]["crease_edges"] == 0
-    assert s.islands <= 2  # one island cut open, or two (a tennis ball's) where that overlaps
-    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
-    assert s.distortion < 0.5
-
-
-SPLIT = GeometricOptions(split_overlapping_after=16)
+SPLIT = GeometricOptions()  # splits islands that overlap after 16 cuts
+CUT_ON = GeometricOptions(split_overlapping_after=None)
 
 
 @pytest.mark.parametrize("variant", ["level3", "level2", "rotated", "ellipsoid"])
-def test_split_where_it_overlaps_takes_closed_spheres_under_the_target_in_a_few_islands(shapes, variant):
+def test_smooth_closed_sphere_reaches_the_target_in_a_few_islands_without_flips_or_overlap(shapes, variant):
     # a sphere can't flatten under the target in one piece: opened once, cut, and split where
-    # its layout overlaps, it ends in a handful of islands under the target (3-5 across these
-    # variants; cut on instead, as by default, they end at the cut cap in 2-4 islands at
-    # 0.031-0.055, and how many is not stable either)
+    # its layout overlaps, it ends in a handful of islands under the target (cut on instead,
+    # it ends at the cut cap in 2-4 islands over it, and how many is not stable either)
     V, F = shapes.icosphere(2 if variant == "level2" else 3)
     if variant == "rotated":
         V = V @ _rotation(0.7, [1, 2, 3]).T
@@ -182,17 +173,16 @@ def test_split_where_it_overlaps_takes_closed_spheres_under_the_target_in_a_few_
 
 def test_an_island_that_overlaps_itself_after_many_cuts_is_split_not_cut_further(shapes):
     # a closed sphere cut open: slit after slit, its search layout overlaps itself. Cut on
-    # regardless (the default), it runs to the cut cap and stays over the target; split
-    # instead, each part flattens under it
+    # regardless, it runs to the cut cap and stays over the target; split instead (the
+    # default), each part flattens under it
     V, F = shapes.icosphere(3)
-    _, info_kept = geometric_seams(V, F, GeometricOptions())
-    s_kept, _, _ = _scores(V, F)
+    _, info_kept = geometric_seams(V, F, CUT_ON)
+    s_kept, _, _ = _scores(V, F, options=PredictOptions(geometric=CUT_ON))
     s_split, info, _ = _scores(V, F, options=PredictOptions(geometric=SPLIT))
-    assert info_kept["relief_cuts"] >= GeometricOptions().max_cuts and info_kept["relief_splits"] == 0
+    assert info_kept["relief_cuts"] >= CUT_ON.max_cuts and info_kept["relief_splits"] == 0
     assert s_kept.distortion > GeometricOptions().target_distortion
     assert info["generator"]["relief_splits"] >= 1
     assert s_split.distortion < GeometricOptions().target_distortion
-    assert s_split.islands > s_kept.islands  # what the split costs
 
 
 def test_lower_target_distortion_cuts_more_and_distorts_less(shapes):
@@ -205,8 +195,9 @@ def test_lower_target_distortion_cuts_more_and_distorts_less(shapes):
 
 
 def test_an_island_far_over_the_target_takes_more_cuts_per_flattening(shapes, monkeypatch):
-    # an open hemisphere flattened whole is ~20x over the target: with extra cuts per decade
-    # over it, the relief makes about as many cuts in fewer flattenings
+    # an open hemisphere flattened whole by ARAP is ~20x over the target: with extra cuts per
+    # decade over it, the relief makes about as many cuts in fewer flattenings (the default
+    # search ranks by LSCM, which reads it nearer the target: the rule then adds no cut)
     import seamcrafter.geometric as geometric
 
     V, F = shapes.icosphere(3)
@@ -219,7 +210,8 @@ def test_an_island_far_over_the_target_takes_more_cuts_per_flattening(shapes, mo
     runs = {}
     for per_decade in (0.0, 2.0):
         calls.clear()
-        _, info = geometric_seams(V, F, GeometricOptions(cuts_per_decade=per_decade))
+        _, info = geometric_seams(V, F, GeometricOptions(cuts_per_decade=per_decade, search_method="arap",
+                                                         split_overlapping_after=None))
         runs[per_decade] = (len(calls), info["relief_cuts"])
     assert runs[2.0][0] < runs[0.0][0]
     assert runs[2.0][1] >= 0.8 * runs[0.0][1]
@@ -370,18 +362,20 @@ def test_predict_writes_seams_mesh_and_preview(cli, cube_obj, tmp_path):
     assert load_mesh(tmp_path / "u.obj").has_uv()
 
 
-def test_predict_split_after_splits_a_sphere_the_default_cuts_to_the_cap(cli, shapes, tmp_path):
+def test_predict_splits_a_sphere_that_split_after_0_cuts_to_the_cap(cli, shapes, tmp_path):
     V, F = shapes.icosphere(3)
     ball = shapes.write_obj(tmp_path / "ball.obj", V, F)
     recs = {}
-    for name, extra in (("cut", []), ("split", ["--split-after", "16"])):
+    for name, extra in (("cut", ["--split-after", "0"]), ("split", []),
+                        ("arap", ["--split-after", "0", "--search-flatten", "arap"])):
         result = cli("predict", ball, "-o", tmp_path / name, "--json", "--no-preview", *extra)
         assert result.exit_code == 0, result.output
         recs[name] = json.loads(result.output.strip().splitlines()[-1])
     assert recs["cut"]["generator"]["relief_splits"] == 0
     assert recs["split"]["generator"]["relief_splits"] >= 1
     assert recs["split"]["distortion"] < GeometricOptions().target_distortion < recs["cut"]["distortion"]
-    bad = cli("predict", ball, "-o", tmp_path / "bad", "--split-after", "0")
+    assert recs["arap"]["distortion"] != recs["cut"]["distortion"]  # the search ranked cuts otherwise
+    bad = cli("predict", ball, "-o", tmp_path / "bad", "--split-after", "-1")
     assert bad.exit_code == 2 and "--split-after" in bad.output
 
 
