@@ -56,8 +56,9 @@ class GeometricOptions:
     # With the ARAP search, on 73 held-out corpus meshes run interleaved with None: mean
     # distortion 0.0237 -> 0.0213, islands +1.3%, but Table 1's median time 1.01 -> 1.18 s;
     # with the LSCM search it wins back part of what LSCM loses (mean 0.0320 -> 0.0282 on the
-    # same 73) at no cost in time (docs/predict.md)
-    split_overlapping_after: int | None = 16
+    # same 73 at 16, 0.0250 at 8) at no cost in time; 8 against 16 on both sets of 73: mean
+    # 0.0282 -> 0.0250 and 0.0263 -> 0.0240, islands +1% (4: median worse, 0.0193 -> 0.0209)
+    split_overlapping_after: int | None = 8
     split_min_faces: int = 40
     noise_islands: int = 200  # creases making more islands than components + max(this,
     noise_island_share: float = 0.02  # this x faces) are noise, not design: ignored; so are
