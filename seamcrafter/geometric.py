@@ -70,7 +70,7 @@ class GeometricOptions:
     patience: int = 4  # stop cutting an island after this many cuts in a row that didn't help
     # flattening used to rank cuts: "lscm", or "arap" (LSCM, then search_arap_iterations of
     # ARAP: sees area stretch). Table 1, lscm (with the splits below) against arap (without):
-    # time ratio to xatlas 8.6x -> 7.1x, distortion ratio 0.386 -> 0.457 (docs/predict.md)
+    # time ratio to xatlas 8.6x -> 7.1x, distortion ratio 0.386 -> 0.423 (docs/predict.md)
     search_method: str = "lscm"
     search_arap_iterations: int = 5  # ARAP iterations while searching, when search_method is arap
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
