@@ -58,9 +58,8 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten, merge,
-                max_islands, flatten,
-                checkpoint, k, seed,
-                temperature, top_p, refine, restarts, no_preview, as_json, workers, limit_s, force, weld):
+                max_islands, flatten, checkpoint, k, seed, temperature, top_p, refine, restarts, no_preview, as_json,
+                workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 

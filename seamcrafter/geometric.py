@@ -869,7 +869,7 @@ def _split_overlapping(sub, st, lab, check, uopt):
     whose flip-free layout in ``st`` overlaps itself, split in two (``unwrap._split_faces``:
     between the two overlapping faces farthest apart on the surface, as unwrap's repair
     splits); the cut is made in ``sub.seam``."""
-    from .unwrap import _certainly_injective, _overlap_in_group, _split_faces, _split_seeds
+    from .unwrap import _bad_pieces, _split_faces
 
     group, owner = [], []
     for x in st.pieces:
@@ -879,13 +879,8 @@ def _split_overlapping(sub, st, lab, check, uopt):
             owner.append(j)
     if not group:
         return {}
-    centroids = sub.V[sub.F].mean(axis=1)
-    proven, shown = _certainly_injective(group, witnesses=True)
-    bad = _split_seeds(shown, centroids)
-    rest = [k for k in range(len(group)) if not proven[k] and k not in bad]
-    if rest:
-        found = _overlap_in_group([group[k] for k in rest], sub.geo.area, uopt, centroids)
-        bad.update({rest[k]: v for k, v in found.items()})
+    # flip-free pieces only: what unwrap's repair would find overlapping in them (proof, then raster)
+    bad = _bad_pieces(group, sub.geo.area, len(sub.F), uopt, sub.V[sub.F].mean(axis=1))
     out = {}
     joined = st.joined.copy()
     for k, (fa, fb, _) in bad.items():
