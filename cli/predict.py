@@ -32,6 +32,8 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--search-flatten", type=click.Choice(["lscm", "arap"]), default=_G.search_method, show_default=True,
               help="Flattening the search ranks cuts by: lscm (faster), or arap (sees area stretch: lower distortion "
                    "on some organic meshes, about 15% more time).")
+@click.option("--search-arap-below", type=click.IntRange(0, None), default=_G.search_arap_below, show_default=True,
+              help="Meshes of at most this many faces are searched with arap whatever --search-flatten says (0: never).")
 @click.option("--merge/--no-merge", default=True, show_default=True,
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,
@@ -57,9 +59,9 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--force", is_flag=True, help="Predict again meshes an earlier run into the same folder finished.")
 @weld_option
 @handle_errors
-def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten, merge,
-                max_islands, flatten, checkpoint, k, seed, temperature, top_p, refine, restarts, no_preview, as_json,
-                workers, limit_s, force, weld):
+def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten,
+                search_arap_below, merge, max_islands, flatten, checkpoint, k, seed, temperature, top_p, refine,
+                restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
 
@@ -96,7 +98,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
                                                       max_cuts=max_cuts, final_merge=merge, max_islands=max_islands,
                                                       split_overlapping_after=split_after or None,
-                                                      search_method=search_flatten),
+                                                      search_method=search_flatten,
+                                                      search_arap_below=search_arap_below),
                           unwrap=UnwrapOptions(method=flatten), checkpoint=checkpoint, k=k, seed=seed,
                           temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
     if checkpoint:

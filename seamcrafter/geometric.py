@@ -73,6 +73,10 @@ class GeometricOptions:
     # time ratio to xatlas 8.6x -> 7.1x, distortion ratio 0.386 -> 0.423 (docs/predict.md)
     search_method: str = "lscm"
     search_arap_iterations: int = 5  # ARAP iterations while searching, when search_method is arap
+    # ... but meshes of at most this many faces are searched with arap whatever search_method
+    # says: ARAP's extra cost is per face, a fraction of a second on them, and where LSCM's
+    # ranking lost most (thin props: a sword 0.011 -> 0.061) they are small (0: never)
+    search_arap_below: int = 1000
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
     # after unwrap: glue neighbouring islands back where the union lies flat (merge_islands),
@@ -242,7 +246,8 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         # a proxy's layout folds where the decimated shape does, not where the mesh's will:
         # islands are not split for it (measured: scifihelmet 7.9 -> 10.8 s, the tea set 11.5
         # -> 13.1 s, more cuts traced back and more for unwrap to repair)
-        popt = replace(opt, split_overlapping_after=None)
+        popt = replace(opt, split_overlapping_after=None, search_method=search_flattening(opt, len(F)),
+                       search_arap_below=0)  # the whole mesh's size decides
         if creases is None:
             on_crease, _ = _crease_vertices(V, F, topo, opt)
             edges_p, info, _ = _search(V[keep], Fp, popt, unwrap_options, crease_vertices=on_crease[keep])
@@ -558,8 +563,8 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
     creases as the starting cut and as the places merges may glue back. ``crease_vertices``
     (n,) bool: when searching a proxy, the vertices on a design crease of the original mesh."""
     # the search only needs to rank layouts: a few ARAP iterations are enough for that
-    uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
-                                           fallbacks=False)
+    uopt = unwrap_options or UnwrapOptions(method=search_flattening(opt, len(F)),
+                                           arap_iterations=opt.search_arap_iterations, fallbacks=False)
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     t0 = time.perf_counter()
@@ -625,6 +630,12 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
     info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
     info["seconds"] = time.perf_counter() - t0
     return topo.E[seam], info, flat
+
+
+def search_flattening(opt: GeometricOptions, faces: int) -> str:
+    """The flattening the search ranks cuts by on a mesh of ``faces`` faces: "arap" at most
+    ``search_arap_below`` faces, else ``search_method``."""
+    return "arap" if faces <= opt.search_arap_below else opt.search_method
 
 
 class _Budget:
@@ -883,7 +894,7 @@ def _split_overlapping(sub, st, lab, check, uopt):
     bad = _bad_pieces(group, sub.geo.area, len(sub.F), uopt, sub.V[sub.F].mean(axis=1))
     out = {}
     joined = st.joined.copy()
-    for k, (fa, fb, _) in bad.items():
+    for k, (fa, fb, *_) in bad.items():
         out[owner[k]] = _split_faces(sub.V, sub.F, group[k][0], st.links, joined, (fa, fb), balance=fb is None)
     sub.seam |= st.joined & ~joined & (sub.topo.face_count == 2)
     return out
@@ -1271,6 +1282,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     ranked = np.lexsort((-shared, sizes[keys // (P + 1)] + sizes[keys % (P + 1)]))
     # a pair is tried again once either side has grown by another merge
     tried = {}  # key -> the (root, root) union last tried for it
+    unions_tried = set()  # (root, root, faces, faces): islands only grow, so sizes tell them apart
     parent = np.arange(P)
 
     def root(x):
@@ -1299,6 +1311,12 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
             size = len(piece_of[ra][0]) + len(piece_of[rb][0])
             if size > opt.merge_max_faces:
                 continue
+            # another seam between the same two islands, as they were when tried: the same
+            # union (glued along their longest shared run whichever pair of pieces led to it)
+            union = (ra, rb, len(piece_of[ra][0]), len(piece_of[rb][0]))
+            if union in unions_tried:
+                continue
+            unions_tried.add(union)
             picked.append((ra, rb))
             used |= {ra, rb}
             left -= size

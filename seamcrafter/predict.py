@@ -14,7 +14,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .geometric import GeometricOptions, geometric_seams, merge_islands, random_seams, search_creases, search_proxy
+from .geometric import (
+    GeometricOptions,
+    geometric_seams,
+    merge_islands,
+    random_seams,
+    search_creases,
+    search_flattening,
+    search_proxy,
+)
 from .metrics import Scores, dominates, evaluate, face_geometry
 from .pack import pack_islands
 from .unwrap import UnwrapOptions, UnwrapReport, snap_degenerate_islands, unwrap
@@ -221,13 +229,18 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions) -> list[np.ndarray] | None
     return np.split(order, np.cumsum(np.bincount(c, minlength=len(groups)))[:-1])
 
 
-def chunk_options(g: GeometricOptions, share: float) -> GeometricOptions:
+def chunk_options(g: GeometricOptions, share: float, whole_faces: int | None = None) -> GeometricOptions:
     """The generator's options for a chunk holding ``share`` of a mesh's faces: its budgets
     (work_faces, which also bounds the final merge) ``parts_budget`` x its share of the whole
     mesh's, at most the whole (a whole mesh's budget is spent where it's needed: parts that get
-    under the target early leave theirs to the rest); not split into chunks again. (Its
-    creases come judged on the whole mesh: ``geometric_seams(creases=)``.)"""
-    return replace(g, parts_above=0, work_faces=int(round(g.work_faces * min(1.0, g.parts_budget * share))))
+    under the target early leave theirs to the rest); not split into chunks again; searched
+    with the flattening the whole mesh of ``whole_faces`` would be (``search_arap_below``
+    weighs the cost of the whole). (Its creases come judged on the whole mesh:
+    ``geometric_seams(creases=)``.)"""
+    c = replace(g, parts_above=0, work_faces=int(round(g.work_faces * min(1.0, g.parts_budget * share))))
+    if whole_faces is not None:
+        c = replace(c, search_method=search_flattening(g, whole_faces), search_arap_below=0)
+    return c
 
 
 def _chunk_proxy(proxy, verts):
@@ -268,7 +281,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         faces = chunks[k]
         verts, Fl = np.unique(F[faces], return_inverse=True)
         sub = Mesh(V=V[verts], F=Fl.reshape(-1, 3))
-        sopt = replace(opt, geometric=chunk_options(opt.geometric, len(faces) / m))
+        sopt = replace(opt, geometric=chunk_options(opt.geometric, len(faces) / m, m))
         t = time.perf_counter()
         edges, gen, flat = geometric_seams(sub.V, sub.F, sopt.geometric, return_flat=True,
                                            proxy=_chunk_proxy(proxy, verts), creases=creases[verts])

@@ -6,6 +6,7 @@ closed sphere is opened and relieved but stays one island.
 """
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -901,6 +902,27 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
         assert {tuple(e) for e in np.sort(verts[edges], axis=1).tolist()} == mine
         total += len(islands.pieces)
     assert total == info["unwrap"]["islands"]
+
+
+def test_small_meshes_are_searched_with_arap_whatever_the_search_method(shapes):
+    from seamcrafter.geometric import search_flattening
+    from seamcrafter.predict import chunk_options
+
+    g = GeometricOptions(search_method="lscm", search_arap_below=1000)
+    assert [search_flattening(g, n) for n in (1, 1000, 1001)] == ["arap", "arap", "lscm"]
+    assert search_flattening(replace(g, search_arap_below=0), 1) == "lscm"
+    # a chunk is searched as its whole mesh would be, however small the chunk
+    assert chunk_options(g, 0.1, whole_faces=5000).search_method == "lscm"
+    assert chunk_options(g, 0.1, whole_faces=5000).search_arap_below == 0
+    assert chunk_options(g, 0.5, whole_faces=800).search_method == "arap"
+    # ... and the seams follow: a 320-face sphere gets the ARAP search's seams by default,
+    # the LSCM search's with the threshold off
+    V, F = shapes.icosphere(2)
+    seams = {name: np.sort(geometric_seams(V, F, o)[0], axis=1).tolist() for name, o in (
+        ("default", GeometricOptions()), ("arap", GeometricOptions(search_method="arap")),
+        ("off", GeometricOptions(search_arap_below=0)), ("lscm", GeometricOptions(search_arap_below=0, search_method="lscm")))}
+    assert sorted(seams["default"]) == sorted(seams["arap"])
+    assert sorted(seams["off"]) == sorted(seams["lscm"]) != sorted(seams["arap"])
 
 
 def test_chunk_options_share_the_budget_but_not_the_noise_rule():
