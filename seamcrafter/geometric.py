@@ -200,16 +200,27 @@ def search_proxy(V: np.ndarray, F: np.ndarray, opt: GeometricOptions):
     """The decimated proxy a big mesh is searched on (more than ``proxy_above`` faces): (keep
     (p,) indices into V, Fp (q, 3) faces over them) as :func:`decimate_in_place` gives it, or
     None for a mesh searched as it is (small enough, or the decimation failed)."""
-    if not (opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F)):
+    if not wants_proxy(F, opt):
         return None
-    proxy = decimate_in_place(V, F, opt.proxy_faces)
-    if proxy is not None and len(proxy[1]) > 1.5 * opt.proxy_faces and len(proxy[1]) + opt.proxy_faces < len(F):
+    return decimate_to(V, F, opt.proxy_faces)
+
+
+def wants_proxy(F: np.ndarray, opt: GeometricOptions) -> bool:
+    """Whether a mesh of faces F is searched on a proxy (more than ``proxy_above`` faces)."""
+    return bool(opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F))
+
+
+def decimate_to(V: np.ndarray, F: np.ndarray, faces: int):
+    """:func:`decimate_in_place` to ``faces`` faces, again with more when that was out of reach
+    (below): (keep, Fp) or None."""
+    proxy = decimate_in_place(V, F, faces)
+    if proxy is not None and len(proxy[1]) > 1.5 * faces and len(proxy[1]) + faces < len(F):
         # the target was out of reach: many small parts that can't lose a face (the topology
         # is kept) hold most of the budget, and the collapse took it all from the smooth
         # large parts -- a dome of 500 faces left as 20 nearly flat ones, which the search
         # never cuts (scene_179f5b: four such islands at 0.37-0.96). Again, with the
-        # budget those parts would have had: proxy_faces beyond what couldn't go
-        proxy = decimate_in_place(V, F, len(proxy[1]) + opt.proxy_faces) or proxy
+        # budget those parts would have had: faces beyond what couldn't go
+        proxy = decimate_in_place(V, F, len(proxy[1]) + faces) or proxy
     return proxy
 
 

@@ -16,12 +16,14 @@ import numpy as np
 
 from .geometric import (
     GeometricOptions,
+    decimate_to,
     geometric_seams,
     merge_islands,
     random_seams,
     search_creases,
     search_flattening,
     search_proxy,
+    wants_proxy,
 )
 from .metrics import Scores, dominates, evaluate, face_geometry
 from .pack import pack_islands
@@ -259,6 +261,38 @@ def _chunk_proxy(proxy, verts):
     return used, Fc.reshape(-1, 3)
 
 
+def parts_proxy(V, F, chunks, opt: GeometricOptions, workers: int = 1):
+    """:func:`search_proxy` of a mesh predicted in ``chunks``, decimated in two halves at once
+    (``workers`` >= 2): each half a run of whole chunks holding about half the faces,
+    decimated to its share of ``proxy_faces``. Decimation is serial, and on the big scenes and
+    props it was a sixth of predict's time with one CPU idle. Always the same two halves, so
+    the proxy doesn't depend on ``workers``; the whole mesh's proxy when a half fails.
+    Returns (keep (p,) indices into V, Fp (q, 3)) or None."""
+    from .isolate import fork_map
+
+    F = np.asarray(F, dtype=np.int64)
+    if not wants_proxy(F, opt):
+        return None
+    m = len(F)
+    cum = np.cumsum([len(c) for c in chunks])
+    cut = int(np.searchsorted(cum, m / 2)) + 1  # the first half ends with the chunk that reaches m/2
+    halves = [np.concatenate(chunks[:cut]), np.concatenate(chunks[cut:])] if cut < len(chunks) else []
+    if not halves:
+        return search_proxy(V, F, opt)
+
+    def job(h):
+        verts, Fl = np.unique(F[halves[h]], return_inverse=True)
+        target = max(1, int(round(opt.proxy_faces * len(halves[h]) / m)))
+        p = decimate_to(V[verts], Fl.reshape(-1, 3), target)
+        return None if p is None else (verts[p[0]], p[1])
+
+    got = fork_map(job, 2, workers, cost=[len(h) for h in halves])
+    if any(p is None for p in got):
+        return search_proxy(V, F, opt)
+    (k0, F0), (k1, F1) = got
+    return np.concatenate([k0, k1]), np.concatenate([F0, F1 + len(k0)])
+
+
 def _predict_parts(mesh, chunks, opt: PredictOptions):
     """predict_uv's geometric candidate, chunk by chunk (``part_chunks``), the chunks spread over
     ``opt.workers`` processes, their islands packed together: (uv, info) as predict_uv's."""
@@ -268,12 +302,13 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     V, F = mesh.V, mesh.F
     m = len(F)
 
-    # a big mesh is decimated whole, once, as it would be searched whole: the collapse spends
-    # its faces where the surface needs them, not in proportion to the parts' sizes
-    # ... and its creases judged whole (the noise rule was tuned on whole surfaces: judged chunk
+    # a big mesh is decimated in two halves at once, not chunk by chunk: within each half the
+    # collapse spends its faces where the surface needs them, not in proportion to the parts'
+    # sizes (parts_proxy) ... and its creases are judged whole (the noise rule was tuned on whole surfaces: judged chunk
     # by chunk, scifihelmet lost 90 of its 139 creases and went 0.104 -> 0.121)
     t = time.perf_counter()
-    proxy = search_proxy(V, F, opt.geometric)
+    workers = opt.workers if opt.workers is not None else cpu_count()
+    proxy = parts_proxy(V, F, chunks, opt.geometric, workers)
     creases, noise = search_creases(V, F, opt.geometric, proxy)
     t_proxy = time.perf_counter() - t
 
@@ -293,7 +328,6 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         return {"edges": verts[edges], "pieces": pieces, "generator": gen, "unwrap": rep, "seams": t_gen}
 
     t = time.perf_counter()
-    workers = opt.workers if opt.workers is not None else cpu_count()
     results = fork_map(job, len(chunks), workers, cost=[len(c) for c in chunks])
     t_parts = time.perf_counter() - t
     t = time.perf_counter()

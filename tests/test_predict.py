@@ -866,8 +866,8 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
 
 
 def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(shapes):
-    from seamcrafter.geometric import search_creases, search_proxy
-    from seamcrafter.predict import _chunk_proxy, chunk_options, part_chunks
+    from seamcrafter.geometric import search_creases
+    from seamcrafter.predict import _chunk_proxy, chunk_options, part_chunks, parts_proxy
     from seamcrafter.topology import edge_lookup
 
     V, F = _parts(shapes, [3, 2, 3, 2, 3])
@@ -887,14 +887,14 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
     from seamcrafter.predict import _unwrap_merged
 
     chunks = part_chunks(F, g)
-    proxy = search_proxy(V, F, g)
+    proxy = parts_proxy(V, F, chunks, g)
     creases, _ = search_creases(V, F, g, proxy)
     seams = {tuple(e) for e in np.sort(info["seam_edges"], axis=1).tolist()}
     total = 0
     for faces in chunks:
         verts, Fl = np.unique(F[faces], return_inverse=True)
         sub = Mesh(V[verts], Fl.reshape(-1, 3))
-        opt = PredictOptions(geometric=chunk_options(g, len(faces) / len(F)))
+        opt = PredictOptions(geometric=chunk_options(g, len(faces) / len(F), len(F)))
         edges, _, flat = geometric_seams(sub.V, sub.F, opt.geometric, return_flat=True, proxy=_chunk_proxy(proxy, verts),
                                          creases=creases[verts])
         _, _, edges, _, islands = _unwrap_merged(sub, edges, flat, opt)
@@ -923,6 +923,33 @@ def test_small_meshes_are_searched_with_arap_whatever_the_search_method(shapes):
         ("off", GeometricOptions(search_arap_below=0)), ("lscm", GeometricOptions(search_arap_below=0, search_method="lscm")))}
     assert sorted(seams["default"]) == sorted(seams["arap"])
     assert sorted(seams["off"]) == sorted(seams["lscm"]) != sorted(seams["arap"])
+
+
+def test_a_mesh_in_parts_is_decimated_in_two_halves_each_to_its_share(shapes):
+    from seamcrafter.geometric import decimate_to, search_proxy
+    from seamcrafter.predict import part_chunks, parts_proxy
+
+    # parts of 1280, 320, 1280, 320, 1280 faces in chunks [1280], [1600], [1600]: the first half
+    # ends with the chunk that reaches half the faces (2,240): chunks 0-1 (2,880), then chunk 2
+    V, F = _parts(shapes, [3, 2, 3, 2, 3])
+    g = GeometricOptions(parts_above=2000, parts_faces=1000, proxy_above=3000, proxy_faces=1500)
+    chunks = part_chunks(F, g)
+    keep, Fp = parts_proxy(V, F, chunks, g, workers=1)
+    keep2, Fp2 = parts_proxy(V, F, chunks, g, workers=2)
+    assert np.array_equal(keep, keep2) and np.array_equal(Fp, Fp2)  # the same whatever the workers
+    assert len(np.unique(keep)) == len(keep) and Fp.max() < len(keep)  # a subset of the vertices
+    # each half decimated on its own, to its share of proxy_faces
+    first = np.unique(F[np.concatenate(chunks[:2])])
+    in_first = np.isin(keep[Fp], first)
+    assert (in_first.all(axis=1) | ~in_first.any(axis=1)).all()  # no face spans the halves
+    k0, F0 = decimate_to(V[first], np.searchsorted(first, F[np.concatenate(chunks[:2])]), round(1500 * 2880 / 4480))
+    assert np.array_equal(np.sort(first[k0]), np.sort(keep[np.unique(Fp[in_first.all(axis=1)])]))
+    assert len(F0) == in_first.all(axis=1).sum()
+    # one chunk: no halves, the whole mesh's proxy; small: none
+    whole = search_proxy(V, F, g)
+    one = parts_proxy(V, F, [np.arange(len(F))], g)
+    assert np.array_equal(one[0], whole[0]) and np.array_equal(one[1], whole[1])
+    assert parts_proxy(V, F, chunks, replace(g, proxy_above=len(F))) is None
 
 
 def test_chunk_options_share_the_budget_but_not_the_noise_rule():
