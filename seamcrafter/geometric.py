@@ -276,7 +276,7 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         # relieve on the mesh itself: one batched flattening per round for all of them
         small = [f for f, _d in _over_target(V, F, flat, opt.target_distortion) if len(f) <= opt.proxy_relief_faces]
         if small and opt.proxy_relief_faces:
-            uopt = unwrap_options or UnwrapOptions(method=opt.search_method, arap_iterations=opt.search_arap_iterations,
+            uopt = unwrap_options or UnwrapOptions(method=popt.search_method, arap_iterations=opt.search_arap_iterations,
                                                    fallbacks=False)
             budget = _Budget(opt.work_per_face * sum(len(f) for f in small))
             info["mesh_relief_cuts"], splits = _relieve(V, F, topo, seam, cost, small, opt, uopt, budget)
@@ -905,7 +905,7 @@ def _split_overlapping(sub, st, lab, check, uopt):
     bad = _bad_pieces(group, sub.geo.area, len(sub.F), uopt, sub.V[sub.F].mean(axis=1))
     out = {}
     joined = st.joined.copy()
-    for k, (fa, fb, *_) in bad.items():
+    for k, (fa, fb, _) in bad.items():
         out[owner[k]] = _split_faces(sub.V, sub.F, group[k][0], st.links, joined, (fa, fb), balance=fb is None)
     sub.seam |= st.joined & ~joined & (sub.topo.face_count == 2)
     return out

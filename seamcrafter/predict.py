@@ -304,8 +304,9 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
 
     # a big mesh is decimated in two halves at once, not chunk by chunk: within each half the
     # collapse spends its faces where the surface needs them, not in proportion to the parts'
-    # sizes (parts_proxy) ... and its creases are judged whole (the noise rule was tuned on whole surfaces: judged chunk
-    # by chunk, scifihelmet lost 90 of its 139 creases and went 0.104 -> 0.121)
+    # sizes (parts_proxy) ... and its creases are judged whole (the noise rule was tuned on
+    # whole surfaces: judged chunk by chunk, scifihelmet lost 90 of its 139 creases and went
+    # 0.104 -> 0.121)
     t = time.perf_counter()
     workers = opt.workers if opt.workers is not None else cpu_count()
     proxy = parts_proxy(V, F, chunks, opt.geometric, workers)
