@@ -62,7 +62,11 @@ PARTIAL = "partial.jsonl"
 SCORE_FIELDS = ("distortion", "islands", "flipped_fraction", "overlap_fraction", "symmetric_dirichlet",
                 "uv_coverage", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
                 "zero_area_uv_faces")
-CSV_COLUMNS = ("mesh", "method", "status", "error", "faces", "vertices", "runtime_s", "score_s") + SCORE_FIELDS
+# peak resident memory (MB) of the method's process, and of the largest process it started
+# (predict's workers, Blender's interpreter): peaks, not a sum -- workers run side by side
+MEMORY_FIELDS = ("peak_rss_mb", "worker_peak_rss_mb")
+CSV_COLUMNS = (("mesh", "method", "status", "error", "faces", "vertices", "runtime_s", "score_s") + SCORE_FIELDS
+               + MEMORY_FIELDS)
 
 
 class BenchUsageError(ValueError):
@@ -409,6 +413,20 @@ def _seed(seed: int) -> None:
 # ----------------------------------------------------------------------------------------------
 
 
+def peak_rss_mb() -> tuple[float | None, float | None]:
+    """(this process's peak resident memory, the largest peak of its finished children) in MB;
+    None where the platform doesn't say (no ``resource`` module) or no child has ended. A forked
+    process's peak starts at what it inherited: the interpreter and its libraries count."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return None, None
+    unit = 1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0  # ru_maxrss: bytes on macOS, KiB elsewhere
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / unit
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / unit
+    return own, (kids or None)
+
+
 def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resolution: int) -> dict:
     """Run one method on one mesh and score it; runs in the child process."""
     if spec.method.prepare is not None:
@@ -418,6 +436,7 @@ def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resoluti
     t = time.perf_counter()
     uv, info = spec.method.fn(mesh, ctx)
     runtime = time.perf_counter() - t
+    rss, worker_rss = peak_rss_mb()  # before scoring, which is not the method's
     info = dict(info or {})
     own = info.pop("_runtime_s", None)  # a method that times its own core (blender: smart_project)
     if own is not None:
@@ -429,6 +448,8 @@ def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resoluti
     sc = evaluate(mesh.V, mesh.F, uv, overlap_resolution=overlap_resolution).scores
     score_s = time.perf_counter() - t
     return {"runtime_s": runtime if spec.method.timed else None, "score_s": score_s,
+            "peak_rss_mb": rss if spec.method.timed else None,
+            "worker_peak_rss_mb": worker_rss if spec.method.timed else None,
             "scores": {k: getattr(sc, k) for k in SCORE_FIELDS}, "info": _jsonable(info)}
 
 
@@ -448,7 +469,7 @@ def _row(entry: MeshEntry, spec_name: str, o: Outcome, mesh: Mesh | None) -> dic
     row = {"mesh": entry.name, "path": entry.key, "method": spec_name, "status": o.status,
            "error": None if o.status == "ok" else _first_line(o.error) or o.status,
            "faces": None if mesh is None else mesh.n_faces, "vertices": None if mesh is None else mesh.n_vertices,
-           "runtime_s": None, "score_s": None, **{k: None for k in SCORE_FIELDS}, "info": {},
+           "runtime_s": None, "score_s": None, **{k: None for k in SCORE_FIELDS + MEMORY_FIELDS}, "info": {},
            "recorded_at": _now()}
     if o.status == "crashed" and o.exitcode is not None and o.exitcode < 0:
         try:
@@ -458,7 +479,8 @@ def _row(entry: MeshEntry, spec_name: str, o: Outcome, mesh: Mesh | None) -> dic
             pass
     if o.status == "ok":
         v = o.value
-        row.update(runtime_s=v["runtime_s"], score_s=v["score_s"], info=v["info"])
+        row.update(runtime_s=v["runtime_s"], score_s=v["score_s"], info=v["info"],
+                   **{k: v.get(k) for k in MEMORY_FIELDS})
         row.update(_jsonable(v["scores"]))
     elif o.status == "error" and o.error and not o.error.startswith("MethodFailure: "):
         row["error_detail"] = o.error
@@ -731,6 +753,10 @@ def _stats(rows: list[dict]) -> dict:
         "median_islands": _med(r["islands"] for r in ok), "mean_islands": _mean(r["islands"] for r in ok),
         "median_runtime_s": _med(r["runtime_s"] for r in ok), "mean_runtime_s": _mean(r["runtime_s"] for r in ok),
         "median_symmetric_dirichlet": _med(r["symmetric_dirichlet"] for r in ok),
+        # rows from before memory was recorded have none
+        "median_peak_rss_mb": _med(r.get("peak_rss_mb") for r in ok),
+        "max_peak_rss_mb": max(_finite([r.get("peak_rss_mb") for r in ok]), default=None),
+        "max_worker_peak_rss_mb": max(_finite([r.get("worker_peak_rss_mb") for r in ok]), default=None),
         "mean_flipped_fraction": _mean(r["flipped_fraction"] for r in ok),
         "mean_overlap_fraction": _mean(r["overlap_fraction"] for r in ok),
         "meshes_with_overlap": sum(1 for r in ok if (r["overlap_fraction"] or 0) > 0),
@@ -841,6 +867,17 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
                  f"{s['meshes_with_flips']} | {_f(s['mean_overlap_fraction'], '.3%')} | "
                  f"{s['meshes_with_overlap']} | {s['meshes_without_distortion']} |")
     L.append("")
+    timed = [m for m in methods if summary["methods"][m]["median_peak_rss_mb"] is not None]
+    if timed:
+        L += ["## Memory", "",
+              "| method | median peak MB | largest peak MB | largest worker peak MB |", "|---|---:|---:|---:|"]
+        for m in timed:
+            s = summary["methods"][m]
+            L.append(f"| {m} | {_f(s['median_peak_rss_mb'], '.0f')} | {_f(s['max_peak_rss_mb'], '.0f')} | "
+                     f"{_f(s['max_worker_peak_rss_mb'], '.0f')} |")
+        L += ["", "Peak resident memory of the process that ran the method (forked from the bench: the interpreter "
+              "and its libraries count), and of the largest process it started, if any (predict's workers run "
+              "side by side: peaks, not a sum).", ""]
     fails = [r for r in rows if r["status"] != "ok"]
     if fails:
         L += ["## Failures", "", "| method | error | crashed | timeout |", "|---|---:|---:|---:|"]

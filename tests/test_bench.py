@@ -177,6 +177,52 @@ def test_crashes_stalls_and_errors_are_recorded_and_the_bench_goes_on(cli, meshe
     assert "| t-segv | 0 | 1 | 0 |" in report and "| t-stall | 0 | 0 | 1 |" in report  # failures by kind
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="no resource module")
+def test_peak_memory_is_the_methods_own_and_its_largest_workers(cli, meshes, tmp_path):
+    # three methods with the same layout: one that holds 300 MB while it works, one whose
+    # worker process holds 300 MB, one that holds nothing extra
+    mb = 300
+
+    def hold():
+        block = np.ones(mb * 2**20 // 8)  # written, so resident
+        return float(block[::4096].sum())
+
+    def plain(mesh, ctx):
+        return mesh.V[:, :2][mesh.F], {}
+
+    def big(mesh, ctx):
+        hold()
+        return plain(mesh, ctx)
+
+    def big_worker(mesh, ctx):
+        pid = os.fork()  # as predict's workers are started (the bench's child may not use multiprocessing)
+        if pid == 0:
+            hold()
+            os._exit(0)
+        assert os.waitpid(pid, 0)[1] == 0
+        return plain(mesh, ctx)
+
+    added = {"t-plain": plain, "t-big": big, "t-bigworker": big_worker}
+    for name, fn in added.items():
+        bench.register_method(name, fn)
+    try:
+        out = tmp_path / "report"
+        result = cli("bench", meshes / "grid.obj", "--methods", "artist," + ",".join(added), "-o", out)
+        assert result.exit_code == 0, result.output
+    finally:
+        for name in added:
+            bench.unregister_method(name)
+    got = {r["method"]: r for r in read_csv(out / "results.csv")}
+    base = float(got["t-plain"]["peak_rss_mb"])
+    assert base > 0 and got["t-plain"]["worker_peak_rss_mb"] == ""
+    assert float(got["t-big"]["peak_rss_mb"]) - base > 0.8 * mb
+    assert float(got["t-bigworker"]["peak_rss_mb"]) - base < 0.2 * mb  # the worker held it, not the method
+    assert float(got["t-bigworker"]["worker_peak_rss_mb"]) > 0.8 * mb
+    assert got["artist"]["peak_rss_mb"] == ""  # computes nothing, measures nothing
+    report = (out / "report.md").read_text()
+    assert "## Memory" in report and "| t-big |" in report.split("## Memory")[1]
+
+
 def test_usage_errors_are_one_line_and_exit_2(cli, meshes, tmp_path):
     out = tmp_path / "report"
     cases = [
