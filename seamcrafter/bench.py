@@ -867,11 +867,11 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
                  f"{s['meshes_with_flips']} | {_f(s['mean_overlap_fraction'], '.3%')} | "
                  f"{s['meshes_with_overlap']} | {s['meshes_without_distortion']} |")
     L.append("")
-    timed = [m for m in methods if summary["methods"][m]["median_peak_rss_mb"] is not None]
-    if timed:
+    measured = [m for m in methods if summary["methods"][m]["median_peak_rss_mb"] is not None]
+    if measured:
         L += ["## Memory", "",
               "| method | median peak MB | largest peak MB | largest worker peak MB |", "|---|---:|---:|---:|"]
-        for m in timed:
+        for m in measured:
             s = summary["methods"][m]
             L.append(f"| {m} | {_f(s['median_peak_rss_mb'], '.0f')} | {_f(s['max_peak_rss_mb'], '.0f')} | "
                      f"{_f(s['max_worker_peak_rss_mb'], '.0f')} |")
