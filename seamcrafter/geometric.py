@@ -77,6 +77,13 @@ class GeometricOptions:
     # says: ARAP's extra cost is per face, a fraction of a second on them, and where LSCM's
     # ranking lost most (thin props: a sword 0.011 -> 0.061) they are small (0: never)
     search_arap_below: int = 1000
+    # ... of which those of more than this many faces are first relieved by the LSCM ranking,
+    # the cheaper, then by ARAP's, for the islands it still finds over the target (0: ARAP
+    # from the start). Measured on the 46 corpus meshes of 501-1,000 faces, interleaved with
+    # ARAP from the start: time -7% (sum), distortion median 0.0190 -> 0.0183, mean 0.0195 ->
+    # 0.0181, islands 28 -> 26.5; on the 62 of at most 500 it saved no time and moved the
+    # distortion both ways (a sword 0.013 -> 0.060), so they are searched with ARAP throughout
+    search_lscm_first_above: int = 500
     merge: bool = True  # glue neighbouring islands back along creases where that stays flat
     merge_max_faces: int = 20000  # don't try merges making islands bigger than this
     # after unwrap: glue neighbouring islands back where the union lies flat (merge_islands),
@@ -624,13 +631,20 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
             info["opening_cuts"] += 1
 
     # 2. cut where it stretches, every island over the target at once, until each is under it
-    st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
-    active = _over_target(V, F, st, opt.target_distortion)
-    info["islands_over_target"] = len(active)
-    if active:
-        info["relief_cuts"], info["relief_splits"] = _relieve(V, F, topo, seam, cost, [a[0] for a in active], opt,
-                                                              uopt, budget)
-        info["stopped_at_work_budget"] = budget.exhausted
+    # (an ARAP search of a mid-sized mesh ranks by LSCM first: search_lscm_first_above)
+    passes = [uopt]
+    if unwrap_options is None and lscm_first(opt, m):
+        passes = [replace(uopt, method="lscm"), uopt]
+    for k, u in enumerate(passes):
+        st = flatten_islands(V, F, topo.E[seam], u, topo=topo)
+        active = _over_target(V, F, st, opt.target_distortion)
+        if k == 0:
+            info["islands_over_target"] = len(active)
+        if active:
+            cuts, splits = _relieve(V, F, topo, seam, cost, [a[0] for a in active], opt, u, budget)
+            info["relief_cuts"] += cuts
+            info["relief_splits"] = info.get("relief_splits", 0) + splits
+            info["stopped_at_work_budget"] = budget.exhausted
 
     # 3. merge neighbouring islands across creases while the union still flattens well
     if opt.merge:
@@ -647,6 +661,12 @@ def search_flattening(opt: GeometricOptions, faces: int) -> str:
     """The flattening the search ranks cuts by on a mesh of ``faces`` faces: "arap" at most
     ``search_arap_below`` faces, else ``search_method``."""
     return "arap" if faces <= opt.search_arap_below else opt.search_method
+
+
+def lscm_first(opt: GeometricOptions, faces: int) -> bool:
+    """Whether the search of a mesh of ``faces`` faces relieves by the LSCM ranking first, then
+    by ARAP's (``search_lscm_first_above``)."""
+    return search_flattening(opt, faces) == "arap" and 0 < opt.search_lscm_first_above < faces
 
 
 class _Budget:

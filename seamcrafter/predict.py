@@ -18,6 +18,7 @@ from .geometric import (
     GeometricOptions,
     decimate_to,
     geometric_seams,
+    lscm_first,
     merge_islands,
     random_seams,
     search_creases,
@@ -236,12 +237,14 @@ def chunk_options(g: GeometricOptions, share: float, whole_faces: int | None = N
     (work_faces, which also bounds the final merge) ``parts_budget`` x its share of the whole
     mesh's, at most the whole (a whole mesh's budget is spent where it's needed: parts that get
     under the target early leave theirs to the rest); not split into chunks again; searched
-    with the flattening the whole mesh of ``whole_faces`` would be (``search_arap_below``
-    weighs the cost of the whole). (Its creases come judged on the whole mesh:
-    ``geometric_seams(creases=)``.)"""
+    with the flattening the whole mesh of ``whole_faces`` would be (``search_arap_below`` and
+    ``search_lscm_first_above`` weigh the cost of the whole). (Its creases come judged on the
+    whole mesh: ``geometric_seams(creases=)``.)"""
     c = replace(g, parts_above=0, work_faces=int(round(g.work_faces * min(1.0, g.parts_budget * share))))
     if whole_faces is not None:
-        c = replace(c, search_method=search_flattening(g, whole_faces), search_arap_below=0)
+        # (search_lscm_first_above 1: every chunk of more than one face, 0: none)
+        c = replace(c, search_method=search_flattening(g, whole_faces), search_arap_below=0,
+                    search_lscm_first_above=int(lscm_first(g, whole_faces)))
     return c
 
 

@@ -213,7 +213,7 @@ def test_an_island_far_over_the_target_takes_more_cuts_per_flattening(shapes, mo
     for per_decade in (0.0, 2.0):
         calls.clear()
         _, info = geometric_seams(V, F, GeometricOptions(cuts_per_decade=per_decade, search_method="arap",
-                                                         split_overlapping_after=None))
+                                                         split_overlapping_after=None, search_lscm_first_above=0))
         runs[per_decade] = (len(calls), info["relief_cuts"])
     assert runs[2.0][0] < runs[0.0][0]
     assert runs[2.0][1] >= 0.8 * runs[0.0][1]
@@ -923,6 +923,40 @@ def test_small_meshes_are_searched_with_arap_whatever_the_search_method(shapes):
         ("off", GeometricOptions(search_arap_below=0)), ("lscm", GeometricOptions(search_arap_below=0, search_method="lscm")))}
     assert sorted(seams["default"]) == sorted(seams["arap"])
     assert sorted(seams["off"]) == sorted(seams["lscm"]) != sorted(seams["arap"])
+
+
+def test_mid_sized_meshes_are_relieved_by_the_lscm_ranking_first_then_by_arap(shapes, monkeypatch):
+    import seamcrafter.geometric as geometric
+    from seamcrafter.geometric import lscm_first
+    from seamcrafter.predict import chunk_options
+
+    g = GeometricOptions()  # ARAP at most 1,000 faces; LSCM first above 500
+    assert [lscm_first(g, n) for n in (1, 500, 501, 1000, 1001)] == [False, False, True, True, False]
+    assert not lscm_first(replace(g, search_lscm_first_above=0), 800)
+    # a chunk follows its whole mesh, however small the chunk
+    assert chunk_options(g, 0.4, whole_faces=800).search_lscm_first_above == 1
+    assert chunk_options(g, 0.4, whole_faces=400).search_lscm_first_above == 0
+    assert chunk_options(g, 0.4, whole_faces=5000).search_lscm_first_above == 0
+    # an open hemisphere of 640 faces, far over the target: cut by the LSCM ranking first,
+    # then ARAP's relieves what it still finds over the target; ARAP throughout when off
+    V, F = shapes.icosphere(3)
+    keep = V[F].mean(axis=1)[:, 2] > 0.0
+    used, F = np.unique(F[keep], return_inverse=True)
+    V, F = V[used], F.reshape(-1, 3)
+    assert 500 < len(F) <= 1000
+    methods = []
+    relieve = geometric._relieve
+    monkeypatch.setattr(geometric, "_relieve", lambda *a: methods.append(a[7].method) or relieve(*a))
+    runs = {}
+    for first in (500, 0):
+        methods.clear()
+        edges, info = geometric_seams(V, F, replace(g, search_lscm_first_above=first))
+        runs[first] = (list(methods), info)
+    assert runs[500][0] == ["lscm", "arap"] and runs[0][0] == ["arap"]
+    assert runs[500][1]["relief_cuts"] > 0
+    for first in (500, 0):
+        s, _, _ = _scores(V, F, options=PredictOptions(geometric=replace(g, search_lscm_first_above=first)))
+        assert s.flipped_fraction == 0 and s.overlap_fraction == 0 and s.distortion < g.target_distortion
 
 
 def test_a_mesh_in_parts_is_decimated_in_two_halves_each_to_its_share(shapes):
