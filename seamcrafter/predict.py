@@ -129,7 +129,7 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     return uv, info
 
 
-def _merge_final(mesh, uv, rep, islands, opt: PredictOptions):
+def _merge_final(mesh, uv, rep, islands, opt: PredictOptions, rotations: dict | None = None):
     """unwrap's islands glued back where the union lies flat (:func:`merge_islands`), and the
     layout packed again: (uv, report, seam edges, merges, the final FlatIslands). With ``max_islands``, merging goes
     on with ever more slack until there are no more islands than that, or nothing more glues."""
@@ -147,7 +147,8 @@ def _merge_final(mesh, uv, rep, islands, opt: PredictOptions):
         if merges == 0:
             continue
         total += merges
-        uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=reuse, return_islands=True)
+        uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=reuse, return_islands=True,
+                                         rotations=rotations)
         repack += rep.seconds.get("total", 0.0)
         edges = np.concatenate([edges, extra]) if len(extra) else edges
     seconds = time.perf_counter() - t
@@ -176,15 +177,17 @@ def candidate_layout(mesh, edges, opt: PredictOptions, refine: bool = True):
     return uv, edges, rep
 
 
-def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True):
+def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True, rotations: dict | None = None):
     """Seams unwrapped (reusing the generator's flattening ``flat`` where it fits), then, with
     ``merge`` and ``final_merge``, the islands glued back: (uv, report, seam edges, merges, the
-    final FlatIslands, unpacked)."""
+    final FlatIslands, unpacked). ``rotations``: see :func:`unwrap` (the islands a merge leaves
+    as they were keep their rotation when packed again, whether or not one is given)."""
+    rotations = {} if rotations is None else rotations
     uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
-                                     return_islands=True)
+                                     return_islands=True, rotations=rotations)
     edges = np.concatenate([edges, extra]) if len(extra) else edges
     if merge and opt.geometric.final_merge:
-        return _merge_final(mesh, uv, rep, islands, opt)
+        return _merge_final(mesh, uv, rep, islands, opt, rotations)
     return uv, rep, edges, 0, islands
 
 
@@ -325,10 +328,15 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         edges, gen, flat = geometric_seams(sub.V, sub.F, sopt.geometric, return_flat=True,
                                            proxy=_chunk_proxy(proxy, verts), creases=creases[verts])
         t_gen = time.perf_counter() - t
-        _, rep, edges, merges, islands = _unwrap_merged(sub, edges, flat, sopt)
+        rotations = {}
+        _, rep, edges, merges, islands = _unwrap_merged(sub, edges, flat, sopt, rotations=rotations)
         if sopt.geometric.final_merge:
             gen["final_merges"] = merges
-        pieces = [(faces[x[0]], x[1], x[2]) for x in islands.pieces]
+        # each island with the rotation its chunk's packing gave it: packed again with all the
+        # chunks' islands, it turns the same way (pack_islands' rotation depends on the island
+        # alone), and the minimum-area rectangle of every island isn't searched for twice
+        turned = {id(uv): R for uv, R in rotations.values()}
+        pieces = [(faces[x[0]], x[1], x[2], turned.get(id(x[2]))) for x in islands.pieces]
         return {"edges": verts[edges], "pieces": pieces, "generator": gen, "unwrap": rep, "seams": t_gen}
 
     t = time.perf_counter()
@@ -337,9 +345,11 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     t = time.perf_counter()
     area = face_geometry(V, F).area
     pieces = [p for r in results for p in r["pieces"]]
-    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l in pieces], gap=opt.unwrap.gap)
+    rotations = {id(uv_l): (uv_l, R) for _, _, uv_l, R in pieces if R is not None}
+    placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _ in pieces], gap=opt.unwrap.gap,
+                          rotations=rotations)
     uv = np.full((m, 3, 2), np.nan)
-    for (faces, Fl, _), uv_p in zip(pieces, placed):
+    for (faces, Fl, _, _), uv_p in zip(pieces, placed):
         uv[faces] = uv_p[Fl]
     snapped = snap_degenerate_islands(V, F, uv)
     t_pack = time.perf_counter() - t

@@ -211,10 +211,12 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
 
 
 def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
-           reuse: FlatIslands | None = None, return_islands: bool = False):
+           reuse: FlatIslands | None = None, return_islands: bool = False, rotations: dict | None = None):
     """Cut a mesh along seams and compute a packed, flip-free UV map.
 
     reuse: see :func:`flatten_islands` (islands an earlier flattening already laid out).
+    rotations: ``pack_islands``' memory of island rotations, to share with other packings of
+    the same islands (an unwrap after a merge, the packing of a mesh's chunks together).
 
     V (n, 3) float64, F (m, 3) int64, seam_edges (s, 2) vertex pairs that are edges of F.
     Returns (uv (m, 3, 2) per-corner UVs in [0, 1]^2, UnwrapReport, extra_cuts (c, 2)), and
@@ -239,7 +241,8 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     centroids = V[F].mean(axis=1)
     t_pack = 0.0
     final_attempts = 6
-    rotations = {}  # islands kept from one packing attempt to the next keep their rotation
+    # islands kept from one packing attempt to the next keep their rotation
+    rotations = {} if rotations is None else rotations
     for attempt in range(final_attempts):
         for _round in range(opt.max_split_rounds + 1):
             if not unchecked:

@@ -904,6 +904,34 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
     assert total == info["unwrap"]["islands"]
 
 
+def test_the_chunks_islands_are_packed_together_turned_as_their_chunks_turned_them(shapes, monkeypatch):
+    import seamcrafter.pack as pack
+    import seamcrafter.predict as predict
+
+    V, F = _parts(shapes, [2, 2, 2, 2])
+    opt = PredictOptions(geometric=GeometricOptions(parts_above=500, parts_faces=300), workers=1)
+    searched, in_parent = [], []
+    real_rotation, real_pack = pack.min_area_rotation, pack.pack_islands
+    monkeypatch.setattr(pack, "min_area_rotation", lambda p: searched.append(bool(in_parent)) or real_rotation(p))
+
+    def parent_pack(islands, **kw):
+        in_parent.append(1)
+        try:
+            return real_pack(islands, **kw)
+        finally:
+            in_parent.pop()
+
+    monkeypatch.setattr(predict, "pack_islands", parent_pack)
+    uv, info = predict_uv(Mesh(V, F), opt)
+    assert info["generator"]["parts_chunks"] == 4
+    # every island's rotation was found once, in its chunk; none again when all are packed
+    assert searched and not any(searched)
+    # ... and the layout is the one a fresh search of every rotation gives
+    monkeypatch.setattr(predict, "pack_islands", lambda islands, rotations=None, **kw: real_pack(islands, **kw))
+    uv_fresh, _ = predict_uv(Mesh(V, F), opt)
+    assert np.array_equal(uv, uv_fresh)
+
+
 def test_small_meshes_are_searched_with_arap_whatever_the_search_method(shapes):
     from seamcrafter.geometric import search_flattening
     from seamcrafter.predict import chunk_options
