@@ -1111,10 +1111,11 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
         if not whole:
             continue
         js = sorted(whole)
-        proven = _certainly_injective([whole[j] for j in js])
+        # proved not to overlap, or shown to (a vertex wound twice: no raster needed), or rastered
+        proven, folded = _certainly_injective([whole[j] for j in js], folded=True)
         uvc = sst.corner_uv(len(sub.F))
-        for j, ok in zip(js, proven):
-            if not ok and _overlapping_pieces(uvc[whole[j][0]], [(np.arange(size_of[j]),)], 1024):
+        for j, ok, fold in zip(js, proven, folded):
+            if fold or (not ok and _overlapping_pieces(uvc[whole[j][0]], [(np.arange(size_of[j]),)], 1024)):
                 continue
             _, ia, ib = picked[j]
             seam[glue[j]] = False

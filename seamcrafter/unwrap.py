@@ -939,14 +939,17 @@ def _overlap_in_group(group, area, opt, centroids):
     return bad
 
 
-def _certainly_injective(pieces, witnesses: bool = False):
+def _certainly_injective(pieces, witnesses: bool = False, folded: bool = False):
     """(p,) True for each piece whose layout provably doesn't overlap itself (False: not known).
     With ``witnesses``, also the proof that some overlap: (ok, witnesses (c, 3) rows of (piece,
     face, face): two faces (global ids, ``piece[0]``) that overlap -- the first and last faces
     around a boundary vertex whose (all positive) faces wind more than once around it; they
     cover the same sector next to it. (Boundary edges that cross are an overlap too, but often
     one far below a pixel of the checks: those islands are left to the raster, which judges
-    what shows.)
+    what shows.) With ``folded`` instead, also (p,) True for each piece shown to overlap itself
+    at a vertex: every face positive, and an interior vertex's angles summing to 4 pi or more
+    (its fan wound twice), or a boundary vertex's past 2 pi -- an overlap whatever a raster of it
+    would show.
 
     A piecewise-linear map with every triangle positively oriented is locally injective where
     each interior vertex's angles sum to 2 pi and each boundary vertex's to at most 2 pi. It is
@@ -960,7 +963,7 @@ def _certainly_injective(pieces, witnesses: bool = False):
     ok = np.ones(P, dtype=bool)
     none = np.zeros((0, 3), dtype=np.int64)
     if P == 0:
-        return (ok, none) if witnesses else ok
+        return (ok, none) if witnesses else (ok, ok.copy()) if folded else ok
     nw = np.array([len(x[2]) for x in pieces], dtype=np.int64)
     woff = np.concatenate([[0], np.cumsum(nw)])
     Fl = np.concatenate([x[1] + woff[i] for i, x in enumerate(pieces)])
@@ -988,8 +991,13 @@ def _certainly_injective(pieces, witnesses: bool = False):
     inner_bad = used & ~on_b & (np.abs(total - 2 * np.pi) > 1e-6)
     bnd_bad = on_b & (total > 2 * np.pi * (1 + 1e-9))
     ok[wp[inner_bad | bnd_bad]] = False
+    fold = positive & (np.bincount(wp[inner_bad | bnd_bad], minlength=P) > 0)
+
+    def done(ok, fans):
+        return (ok, fans) if witnesses else (ok, fold) if folded else ok
+
     if len(bnd) == 0:
-        return (ok, none) if witnesses else ok
+        return done(ok, none)
     deg = np.bincount(t.E[bnd].reshape(-1), minlength=len(uv))
     ok[wp[on_b & (deg != 2)]] = False
     # boundary half-edges as the faces run them, and each loop's signed area
@@ -1029,7 +1037,7 @@ def _certainly_injective(pieces, witnesses: bool = False):
     ok[seg_p[many]] = False
     live = np.flatnonzero(ok[seg_p] & ~many)
     if len(live) == 0:
-        return (ok, fans) if witnesses else ok
+        return done(ok, fans)
     cnt = (nx * ny)[live]
     seg = np.repeat(live, cnt)
     r = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
@@ -1047,7 +1055,7 @@ def _certainly_injective(pieces, witnesses: bool = False):
     after = np.repeat(size, size) - pos_in - 1
     if int(after.sum()) > 5_000_000:
         ok[:] = False
-        return (ok, fans) if witnesses else ok
+        return done(ok, fans)
     i = np.repeat(np.arange(len(key)), after)
     j = i + 1 + (np.arange(len(i)) - np.repeat(np.cumsum(after) - after, after))
     A, B = seg[i], seg[j]
@@ -1066,7 +1074,7 @@ def _certainly_injective(pieces, witnesses: bool = False):
     overlap = (np.maximum(lo_p, lo_q) <= np.minimum(hi_p, hi_q)).all(axis=1)
     cross &= ~((o1 == 0) & (o2 == 0)) | overlap
     ok[seg_p[A[cross]]] = False
-    return (ok, fans) if witnesses else ok
+    return done(ok, fans)
 
 
 def _overlapping_pieces(corner_uv, flat, resolution, frame=None):

@@ -332,6 +332,31 @@ def test_injectivity_proof_names_overlapping_faces(shapes):
     assert ok.tolist() == [False, True] and len(wit) == 0
 
 
+def test_injectivity_proof_tells_a_vertex_wound_twice_apart_from_what_only_a_raster_could_show(shapes):
+    from seamcrafter.unwrap import _certainly_injective
+
+    # an interior vertex whose 8 positive faces turn 90 degrees each: 720 degrees around it
+    k = np.arange(8)
+    ring = (1.0 + 0.1 * k)[:, None] * np.stack([np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)], axis=1)
+    twice = (np.arange(8), np.array([[0, 1 + i, 1 + (i + 1) % 8] for i in range(8)]),
+             np.concatenate([[[0.0, 0.0]], ring]), False, 0, 0)
+    # a boundary vertex's fan through 400 degrees; a flat grid; a strip spiralling through 450
+    # degrees, its boundary crossing itself but no vertex wound
+    th = np.radians(50.0 * np.arange(1, 10))
+    fan = (np.arange(8), np.array([[0, i, i + 1] for i in range(1, 9)]),
+           np.concatenate([[[0.0, 0.0]], np.stack([np.cos(th), np.sin(th)], axis=1)]), False, 0, 0)
+    V, F = shapes.grid(40, 2)
+    t = V[:, 0] / 40 * np.radians(450)
+    r = 2.0 - 0.25 * V[:, 1] - 0.3 * t / (2 * np.pi)
+    spiral = (np.arange(len(F)), F, np.stack([r * np.cos(t), r * np.sin(t)], axis=1), False, 0, 0)
+    flat = (np.arange(len(F)), F, V[:, :2].copy(), False, 0, 0)
+    ok, folded = _certainly_injective([twice, fan, spiral, flat], folded=True)
+    assert ok.tolist() == [False, False, False, True]
+    assert folded.tolist() == [True, True, False, False]
+    ok0, folded0 = _certainly_injective([], folded=True)
+    assert len(ok0) == len(folded0) == 0
+
+
 # ---------------------------------------------------------------------------------------------
 # untangling a local fold
 # ---------------------------------------------------------------------------------------------
