@@ -116,8 +116,11 @@ class GeometricOptions:
     # packed together. Parts share no island, so little is lost, and the chunks run in parallel
     # (PredictOptions.workers); the result doesn't depend on how many run at once. Small
     # meshes too: on 73 corpus meshes of 250-4,000 faces with two CPUs, chunks of 300 faces
-    # took 11% less time than 4,000/2,500 (12 meshes changed, medians the same)
-    parts_above: int = 600
+    # took 11% less time than 4,000/2,500 (12 meshes changed, medians the same). A mesh too
+    # small for two chunks of parts_faces (at most twice that) is cut in chunks of half as many:
+    # on the 24 corpus meshes of 301-600 faces that then went in chunks, time -7%, every
+    # layout's scores the same (at 150 for every mesh, those over 1,000 faces took 9-15% longer)
+    parts_above: int = 300
     parts_faces: int = 300
     parts_budget: float = 2.0  # a chunk's work budgets: this x its share of the mesh's
     # islands of at most this many faces still over the target once the proxy's seams are
@@ -706,6 +709,13 @@ class _Sub:
             self._geo = face_geometry(self.V, self.F)
         return self._geo
 
+    @property
+    def links(self):
+        """face_links of the sub-mesh (computed once, as geo)."""
+        if getattr(self, "_links", None) is None:
+            self._links = face_links(self.V, self.F, self.topo)
+        return self._links
+
     def length_graph(self):
         """The sub-mesh's edges as a graph weighted by length (built once)."""
         if getattr(self, "_lengths", None) is None:
@@ -717,7 +727,8 @@ class _Sub:
         """The sub-mesh cut along its seams and flattened, its faces in ``n`` groups (``group``
         (f,) in 0..n-1: the islands being cut, or the unions being tried): (distortion (n,) of
         each group, area-weighted; per-face distortion (f,); FlatIslands)."""
-        st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt, topo=self.topo, geo=self.geo)
+        st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt, topo=self.topo, geo=self.geo,
+                             links=self.links)
         d, w, _ = _face_distortion(self.V, self.F, st, self.geo)
         num = np.bincount(group, weights=d * w, minlength=n)
         den = np.bincount(group, weights=w, minlength=n)
@@ -811,11 +822,12 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         if opt.cuts_per_decade:  # ... and so does one far over it
             decades = np.log10(np.maximum(dist, 1e-300) / max(opt.target_distortion, 1e-300))
             quota = quota + np.floor(opt.cuts_per_decade * np.clip(decades, 0.0, None)).astype(np.int64)
+        stretch = _stretch_at_vertices(sub, d, lab)
         for k in range(int(quota.max())):
             want = go & ~opened & (made == k) & (k < quota)  # islands whose every cut so far worked
             if not want.any():
                 break
-            for j, (path, worst) in _relief_paths(sub, d, lab, want, taken).items():
+            for j, (path, worst) in _relief_paths(sub, d, lab, want, taken, stretch).items():
                 sub.seam[path] = True
                 made[j] += 1
                 # keep this island's next cut of this round away from this one
@@ -931,31 +943,41 @@ def _split_overlapping(sub, st, lab, check, uopt):
     return out
 
 
-def _relief_paths(sub, d, lab, want, taken):
-    """{island j: (edge ids, start vertex)} of a relief cut for each wanted island j of ``sub``
-    (``lab`` (f,) its faces' islands): the cheapest path from the island's worst-stretched
-    interior vertex (not ``taken``) to its boundary, all islands in one Dijkstra."""
-    V, F, topo, seam, cost = sub.V, sub.F, sub.topo, sub.seam, sub.cost
-    n = len(V)
-    area = sub.geo.area
-    score = np.bincount(F.reshape(-1), weights=np.repeat(d * area, 3), minlength=n)
-    inner = ~seam & (topo.face_count == 2)
-    on_boundary = np.zeros(n, dtype=bool)
-    on_boundary[topo.E[~inner].reshape(-1)] = True
+def _stretch_at_vertices(sub, d, lab):
+    """What ``_relief_paths`` reads of a flattening, the same for every cut of a round: per
+    vertex of ``sub``, its faces' distortion x area summed and at most, and its island (-1: no
+    face); per island, its faces' distortion at most."""
+    F = sub.F
+    n = len(sub.V)
+    score = np.bincount(F.reshape(-1), weights=np.repeat(d * sub.geo.area, 3), minlength=n)
     # an interior vertex's faces all lie in one island
     v_isl = np.full(n, -1, dtype=np.int64)
     v_isl[F.reshape(-1)] = np.repeat(lab, 3)
-    J = int(lab.max()) + 1
+    dmax = np.zeros(int(lab.max()) + 1)
+    np.maximum.at(dmax, lab, d)
+    vmax = np.zeros(n)
+    np.maximum.at(vmax, F.reshape(-1), np.repeat(d, 3))
+    return score, v_isl, dmax, vmax
+
+
+def _relief_paths(sub, d, lab, want, taken, stretch=None):
+    """{island j: (edge ids, start vertex)} of a relief cut for each wanted island j of ``sub``
+    (``lab`` (f,) its faces' islands): the cheapest path from the island's worst-stretched
+    interior vertex (not ``taken``) to its boundary, all islands in one Dijkstra. ``stretch``:
+    ``_stretch_at_vertices(sub, d, lab)``, if the caller has it."""
+    V, topo, seam, cost = sub.V, sub.topo, sub.seam, sub.cost
+    n = len(V)
+    score, v_isl, dmax, vmax = _stretch_at_vertices(sub, d, lab) if stretch is None else stretch
+    J = len(dmax)
+    inner = ~seam & (topo.face_count == 2)
+    on_boundary = np.zeros(n, dtype=bool)
+    on_boundary[topo.E[~inner].reshape(-1)] = True
     cand = ~on_boundary & ~taken & (v_isl >= 0)
     cand &= want[np.maximum(v_isl, 0)]
     if not cand.any():
         return {}
     # islands with folded or collapsed faces: start from the vertex touching the most collapsed
     # one (the tip of a protrusion), not from where the most area is
-    dmax = np.zeros(J)
-    np.maximum.at(dmax, lab, d)
-    vmax = np.zeros(n)
-    np.maximum.at(vmax, F.reshape(-1), np.repeat(d, 3))
     smax = np.zeros(J)
     np.maximum.at(smax, v_isl[cand], score[cand])
     folded = dmax[np.maximum(v_isl, 0)] >= FLIP_DISTORTION

@@ -194,9 +194,10 @@ def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True, r
 def part_chunks(F: np.ndarray, opt: GeometricOptions) -> list[np.ndarray] | None:
     """The chunks a mesh is predicted in (``GeometricOptions.parts_above``): face index arrays,
     each a run of whole parts (faces joined through shared vertices), parts in the order of
-    their first face, a chunk closed once it has ``parts_faces`` faces (a last, smaller run
-    joins the chunk before it). None when the mesh is predicted whole: at most
-    ``parts_above`` faces, one chunk, or ``max_islands`` set (a limit on the whole mesh)."""
+    their first face, a chunk closed once it has ``parts_faces`` faces -- half as many on a mesh
+    of at most twice that, which would otherwise make one chunk -- (a last, smaller run joins
+    the chunk before it). None when the mesh is predicted whole: at most ``parts_above`` faces,
+    one chunk, or ``max_islands`` set (a limit on the whole mesh)."""
     from .topology import _components
 
     F = np.asarray(F, dtype=np.int64)
@@ -211,13 +212,14 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions) -> list[np.ndarray] | None
     first = np.full(k, m, dtype=np.int64)
     np.minimum.at(first, part, np.arange(m))
     size = np.bincount(part, minlength=k)
+    chunk_faces = opt.parts_faces if m > 2 * opt.parts_faces else max(1, opt.parts_faces // 2)
     groups, current, faces = [], [], 0
     for c in np.argsort(first, kind="stable"):
         if not size[c]:
             continue  # a vertex no face uses
         current.append(int(c))
         faces += int(size[c])
-        if faces >= opt.parts_faces:
+        if faces >= chunk_faces:
             groups.append(current)
             current, faces = [], 0
     if current:

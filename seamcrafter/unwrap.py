@@ -136,14 +136,14 @@ class FlatIslands:
 
 
 def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
-                    reuse: FlatIslands | None = None, topo=None, geo=None) -> FlatIslands:
+                    reuse: FlatIslands | None = None, topo=None, geo=None, links=None) -> FlatIslands:
     """Steps 1-3 of unwrap: cut along the seams, make disks, flatten each island on its own.
 
     reuse: an earlier result on the same mesh, by a flattening that gives what ``options``
     would (the same method; fallbacks aside): its islands that are still there, cut the same
     way and flip-free, keep their layouts instead of being flattened again.
-    topo, geo: ``edge_topology(F)`` and ``face_geometry(V, F)`` when the caller has them (the
-    search flattens the same mesh hundreds of times).
+    topo, geo, links: ``edge_topology(F)``, ``face_geometry(V, F)`` and ``face_links(V, F, topo)``
+    when the caller has them (the search flattens the same mesh hundreds of times).
     Raises ValueError if a seam edge is not an edge of the mesh.
     """
     opt = options or UnwrapOptions()
@@ -163,7 +163,7 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
     rep.seam_edges = int(len(np.unique(ids)))
     # which corners stay glued: opposite-direction face pairs (non-manifold edges paired into
     # sheets); an edge whose two faces disagree about orientation is cut
-    links = face_links(V, F, topo)
+    links = face_links(V, F, topo) if links is None else links
     rep.nonmanifold_edges = int((topo.face_count > 2).sum())
     linked = np.zeros(topo.n_edges, dtype=bool)
     linked[links.edge] = True

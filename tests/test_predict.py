@@ -858,6 +858,12 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
     assert part_chunks(shapes.icosphere(4)[1], replace(g, parts_above=100)) is None
     assert part_chunks(F, replace(g, parts_faces=10_000)) is None
     assert part_chunks(F, replace(g, max_islands=12)) is None
+    # a mesh of at most twice parts_faces would be one chunk: it is cut in chunks of half as many
+    # (six parts of 80 faces: three chunks of 160; eight: two of 320, at parts_faces itself)
+    small = GeometricOptions(parts_above=300, parts_faces=300)
+    assert [len(c) for c in part_chunks(_parts(shapes, [1] * 6)[1], small)] == [160, 160, 160]
+    assert [len(c) for c in part_chunks(_parts(shapes, [1] * 8)[1], small)] == [320, 320]
+    assert part_chunks(_parts(shapes, [1] * 3)[1], small) is None  # 240 faces: not over parts_above
     # parts are vertex-connected: two spheres sharing one vertex are one part
     V2, F2 = _parts(shapes, [3, 3], spacing=0.0)
     F2 = F2.copy()
