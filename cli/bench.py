@@ -23,12 +23,17 @@ from .common import EXIT_USAGE, ProgressBar, fail, handle_errors
 @click.option("--workers", default=1, show_default=True, type=click.IntRange(1, 256),
               help="(mesh, method) pairs run at once, each in its own process. Keep 1 for runtimes you will report.")
 @click.option("--max-faces", default=None, type=click.IntRange(min=1), help="Leave out meshes with more faces than this.")
+@click.option("--min-faces", default=None, type=click.IntRange(min=1), help="Leave out meshes with fewer faces than this.")
+@click.option("--repeat", default=1, show_default=True, type=click.IntRange(1, 100),
+              help="Time each method this many times per mesh (each run a fresh process, the methods in turn): "
+                   "runtime_s is the median, the scores the first run's.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seeds random, numpy and torch in each method's process.")
 @click.option("--blender-python", type=click.Path(dir_okay=False), default=None,
               help="A Python with bpy (or a blender binary): enables the blender method (Smart UV Project).")
 @click.option("--retry-failed", is_flag=True, help="On resume, run again the pairs that failed before (e.g. with a longer --limit-s).")
 @handle_errors
-def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max_faces, seed, blender_python, retry_failed):
+def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max_faces, min_faces, repeat, seed,
+              blender_python, retry_failed):
     """Benchmark seam methods over meshes: distortion, fragments (UV islands), runtime.
 
     Every method runs on every mesh in its own process with a time limit: a crash, a stall or
@@ -52,6 +57,7 @@ def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max
     Examples:
       seamcraft bench ../shared/corpus --methods geometric,xatlas,artist -o bench-out/table1
       seamcraft bench meshes/ --methods xatlas,artist -o out/ --limit-s 60 --max-faces 50000
+      seamcraft bench ../shared/corpus --methods geometric,xatlas --min-faces 20001 --repeat 3 -o out/big
       seamcraft bench a.obj b.glb --methods artist,blender --blender-python ~/bpy/bin/python -o out/
     """
     try:
@@ -59,11 +65,13 @@ def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max
         ref = resolve_reference(methods, reference)
     except BenchUsageError as err:
         fail(str(err), EXIT_USAGE)
+    if min_faces is not None and max_faces is not None and min_faces > max_faces:
+        fail(f"--min-faces {min_faces} is more than --max-faces {max_faces}: no mesh would be benched", EXIT_USAGE)
     config = BenchConfig(methods=methods, reference=ref, limit_s=limit_s, workers=workers, max_faces=max_faces,
-                         seed=seed, blender_python=blender_python, retry_failed=retry_failed,
+                         min_faces=min_faces, repeat=repeat, seed=seed, blender_python=blender_python, retry_failed=retry_failed,
                          arguments={"inputs": list(inputs), "methods": methods_spec, "output": report_dir,
                                     "limit_s": limit_s, "reference": reference, "workers": workers,
-                                    "max_faces": max_faces, "seed": seed, "blender_python": blender_python,
+                                    "max_faces": max_faces, "min_faces": min_faces, "repeat": repeat, "seed": seed, "blender_python": blender_python,
                                     "retry_failed": retry_failed, "argv": sys.argv[1:]})
     with _ProgressReporter() as rep:
         result = run_bench(inputs, report_dir, config, rep)

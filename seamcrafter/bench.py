@@ -65,7 +65,7 @@ SCORE_FIELDS = ("distortion", "islands", "flipped_fraction", "overlap_fraction",
 # peak resident memory (MB) of the method's process, and of the largest process it started
 # (predict's workers, Blender's interpreter): peaks, not a sum -- workers run side by side
 MEMORY_FIELDS = ("peak_rss_mb", "worker_peak_rss_mb")
-CSV_COLUMNS = (("mesh", "method", "status", "error", "faces", "vertices", "runtime_s", "score_s") + SCORE_FIELDS
+CSV_COLUMNS = (("mesh", "method", "status", "error", "faces", "vertices", "runtime_s", "runtime_runs", "score_s") + SCORE_FIELDS
                + MEMORY_FIELDS)
 
 
@@ -453,6 +453,36 @@ def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resoluti
             "scores": {k: getattr(sc, k) for k in SCORE_FIELDS}, "info": _jsonable(info)}
 
 
+def _time_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext) -> float:
+    """Run one method on one mesh again, for its runtime alone; runs in the child process."""
+    if spec.method.prepare is not None:
+        spec.method.prepare()
+    _seed(ctx.seed)
+    ctx = MethodContext(ctx.seed, ctx.limit_s, spec.checkpoint, ctx.blender_python, ctx.options)
+    t = time.perf_counter()
+    _, info = spec.method.fn(mesh, ctx)
+    runtime = time.perf_counter() - t
+    own = (info or {}).get("_runtime_s")
+    return float(own) if own is not None else runtime
+
+
+def _repeat_runtime(row: dict, mesh: Mesh, spec: MethodSpec, ctx: MethodContext, run: int, of: int) -> None:
+    """Time ``row``'s method on ``mesh`` once more (run ``run`` of ``of``), in place: the runtimes
+    so far in ``runtimes_s``, their median in ``runtime_s``; a run that fails makes the row
+    that failure (a method that crashes one time in three is not reliable)."""
+    if row["status"] != "ok" or row.get("runtime_s") is None:
+        return
+    o = run_isolated(_time_pair, mesh, spec, ctx, timeout=ctx.limit_s)
+    if o.status != "ok":
+        failed = _row(MeshEntry(row["mesh"], row["path"], Path(row["path"])), row["method"], o, mesh)
+        row.update(status=failed["status"], error=f"run {run} of {of}: {failed['error']}",
+                   runtime_s=None, runtime_runs=None, runtimes_s=None)
+        return
+    row["runtimes_s"] = list(row.get("runtimes_s") or [row["runtime_s"]]) + [float(o.value)]
+    row["runtime_runs"] = len(row["runtimes_s"])
+    row["runtime_s"] = statistics.median(row["runtimes_s"])
+
+
 def _load(path: str) -> Mesh:
     try:
         return load_mesh(path)
@@ -479,8 +509,8 @@ def _row(entry: MeshEntry, spec_name: str, o: Outcome, mesh: Mesh | None) -> dic
             pass
     if o.status == "ok":
         v = o.value
-        row.update(runtime_s=v["runtime_s"], score_s=v["score_s"], info=v["info"],
-                   **{k: v.get(k) for k in MEMORY_FIELDS})
+        row.update(runtime_s=v["runtime_s"], runtime_runs=None if v["runtime_s"] is None else 1,
+                   score_s=v["score_s"], info=v["info"], **{k: v.get(k) for k in MEMORY_FIELDS})
         row.update(_jsonable(v["scores"]))
     elif o.status == "error" and o.error and not o.error.startswith("MethodFailure: "):
         row["error_detail"] = o.error
@@ -533,6 +563,10 @@ class BenchConfig:
     limit_s: float = 120.0
     workers: int = 1
     max_faces: int | None = None
+    min_faces: int | None = None
+    # each timed method run this many times per mesh (each run a fresh process, the methods
+    # taken in turn): runtime_s is the median, the scores are the first run's
+    repeat: int = 1
     seed: int = 0
     blender_python: str | None = None
     overlap_resolution: int = 1024
@@ -556,7 +590,7 @@ class BenchResult:
     files: list[Path]
     ran: int  # pairs computed in this run
     resumed: int  # pairs taken from partial.jsonl
-    skipped_meshes: list[str]  # over --max-faces
+    skipped_meshes: list[str]  # over --max-faces or under --min-faces
     report_md: str
 
 
@@ -620,7 +654,8 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
         from .predict import PredictOptions
 
         ctx.options["geometric"] = PredictOptions(workers=max(1, cpu_count() // config.workers))
-    skipped: list[str] = []
+    skipped: list[str] = []  # over --max-faces
+    under: list[str] = []  # under --min-faces
     total = len(entries) * len(names)
     already = sum((e.key, n) in done for e in entries for n in names)
     _warm_imports(config.methods)
@@ -653,8 +688,8 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
                     continue
                 o = run_isolated(_load, str(e.path), timeout=config.limit_s)
                 mesh = o.value if o.status == "ok" else None
-                if mesh is not None and config.max_faces and mesh.n_faces > config.max_faces:
-                    skipped.append(e.name)
+                if mesh is not None and _outside(mesh.n_faces, config):
+                    (skipped if config.max_faces and mesh.n_faces > config.max_faces else under).append(e.name)
                     reporter.advance(None, len(todo))
                     continue
                 if mesh is None:  # unreadable, or the loader crashed or stalled: every method fails
@@ -662,38 +697,53 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
                     for m in todo:
                         record(_row(e, m.name, lo, None))
                     continue
-                for m in todo:
-                    yield e, m, mesh
+                yield e, todo, mesh
 
-        def one(e, m, mesh):
+        def one(e, m, mesh, repeat=1):
             o = run_isolated(_run_pair, mesh, m, ctx, config.overlap_resolution, timeout=config.limit_s)
-            return _row(e, m.name, o, mesh)
+            row = _row(e, m.name, o, mesh)
+            for run in range(2, repeat + 1):
+                _repeat_runtime(row, mesh, m, ctx, run, repeat)
+            return row
 
         if config.workers <= 1:
-            for e, m, mesh in tasks():
-                record(one(e, m, mesh))
+            for e, todo, mesh in tasks():
+                if config.repeat <= 1:
+                    for m in todo:
+                        record(one(e, m, mesh))
+                    continue
+                # the methods taken in turn, run after run: a machine that slows down for a
+                # while slows every method alike, and the ratios between them hold
+                mine = [one(e, m, mesh) for m in todo]
+                for run in range(2, config.repeat + 1):
+                    for m, row in zip(todo, mine):
+                        _repeat_runtime(row, mesh, m, ctx, run, config.repeat)
+                for row in mine:
+                    record(row)
         else:
             with ThreadPoolExecutor(max_workers=config.workers) as pool:
                 pending = set()
-                for e, m, mesh in tasks():
+                for e, m, mesh in ((e, m, mesh) for e, todo, mesh in tasks() for m in todo):
                     while len(pending) >= config.workers:
                         finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                         for f in finished:
                             record(f.result())
-                    pending.add(pool.submit(one, e, m, mesh))
+                    pending.add(pool.submit(one, e, m, mesh, config.repeat))
                 for f in pending:
                     record(f.result())
 
-    # meshes already complete in partial.jsonl are filtered by --max-faces from their rows
+    # meshes already complete in partial.jsonl are filtered by --max-faces / --min-faces from
+    # their rows (a row that failed to load has no faces: it is kept)
     rows = []
     for e in entries:
         mrows = [done[(e.key, n)] for n in names if (e.key, n) in done]
         faces = max((r.get("faces") or 0 for r in mrows), default=0)
-        if config.max_faces and faces > config.max_faces:
-            if e.name not in skipped:
-                skipped.append(e.name)
+        if faces and _outside(faces, config):
+            bucket = skipped if config.max_faces and faces > config.max_faces else under
+            if e.name not in bucket:
+                bucket.append(e.name)
             continue
-        if e.name in skipped:
+        if e.name in skipped or e.name in under:
             continue
         rows.extend(mrows)
     metadata = run_metadata(config, started)
@@ -702,10 +752,11 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
                                  "this_run": sum(1 for r in rows if (r["path"], r["method"]) in computed)}
     summary = summarize(rows, names, config.reference)
     summary["skipped_over_max_faces"] = len(skipped)
+    summary["skipped_under_min_faces"] = len(under)
     png, plot_note = scatter_png(rows, names)
     times_png, times_note = runtime_png(rows, names)
     md = report_markdown(summary, metadata, rows, names, config, plot_note + ("\n- " + times_note if times_png else ""),
-                         skipped)
+                         skipped, under)
     files = [(report_dir / "results.csv", results_csv(rows).encode("utf-8")),
              (report_dir / "results.json", (json.dumps({"metadata": metadata, "summary": summary, "rows": rows},
                                                        indent=1, allow_nan=False) + "\n").encode("utf-8")),
@@ -721,7 +772,12 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
                 pass
     return BenchResult(rows=rows, summary=summary, metadata=metadata, files=[p for p, _ in files], ran=ran,
                        resumed=sum(1 for r in rows if (r["path"], r["method"]) not in computed),
-                       skipped_meshes=skipped, report_md=md)
+                       skipped_meshes=skipped + under, report_md=md)
+
+
+def _outside(faces: int, config: BenchConfig) -> bool:
+    """Whether a mesh of ``faces`` faces is left out by --max-faces / --min-faces."""
+    return bool((config.max_faces and faces > config.max_faces) or (config.min_faces and faces < config.min_faces))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -818,7 +874,7 @@ def _f(x, spec=".4g"):
     return "n/a" if x is None else format(x, spec)
 
 
-def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_note, skipped) -> str:
+def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_note, skipped, under=()) -> str:
     ref = summary["reference"]
     L = [f"# seamcraft bench: {summary['meshes']} meshes x {len(methods)} methods", ""]
     L += [f"seamcraft {metadata['seamcraft']} ({metadata.get('seamcraft_commit') or 'no git'}), "
@@ -831,6 +887,12 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
               f"(results recorded {rec['first']} to {rec['last']}; each row's `recorded_at` says when).", ""]
     if skipped:
         L += [f"{len(skipped)} meshes over --max-faces {config.max_faces} left out.", ""]
+    if under:
+        L += [f"{len(under)} meshes under --min-faces {config.min_faces} left out.", ""]
+    runs = sorted({r["runtime_runs"] for r in rows if r.get("runtime_runs")})
+    if runs and runs != [1]:
+        L += [f"Runtimes are medians of {'/'.join(map(str, runs))} runs per mesh and method (--repeat), each run a "
+              "fresh process, the methods taken in turn; the scores are the first run's.", ""]
 
     def table1(stats: dict, title: str):
         L.extend([title, "",
@@ -1002,7 +1064,7 @@ def run_metadata(config: BenchConfig, started: str) -> dict:
         "date": started, "finished": _now(), "seed": config.seed,
         "methods": [m.name for m in config.methods], "reference": config.reference,
         "limit_s": config.limit_s, "workers": config.workers, "max_faces": config.max_faces,
-        "blender_python": config.blender_python, "arguments": config.arguments,
+        "min_faces": config.min_faces, "repeat": config.repeat, "blender_python": config.blender_python, "arguments": config.arguments,
     }
 
 

@@ -230,6 +230,7 @@ def test_usage_errors_are_one_line_and_exit_2(cli, meshes, tmp_path):
         (["--methods", "blender"], "--blender-python"),
         (["--methods", "artist", "--reference", "xatlas"], "--reference xatlas is not among"),
         (["--methods", ","], "no methods given"),
+        (["--methods", "artist", "--min-faces", "20", "--max-faces", "10"], "--min-faces 20 is more than --max-faces 10"),
     ]
     for args, message in cases:
         r = cli("bench", meshes, "-o", out, *args)
@@ -268,6 +269,78 @@ def test_max_faces_leaves_big_meshes_out(cli, meshes, tmp_path):
     assert r.exit_code == 0, r.output
     assert {row["mesh"] for row in read_csv(out / "results.csv")} == {"cube.obj", "sub/bare.obj"}
     assert "1 meshes over --max-faces 12 left out" in (out / "report.md").read_text()
+
+
+def test_min_faces_leaves_small_meshes_out_also_from_a_resumed_folder(cli, meshes, tmp_path):
+    out = tmp_path / "report"
+    assert cli("bench", meshes, "--methods", "artist", "-o", out).exit_code == 0  # cube 12, grid(3) 18, grid(2) 8
+    r = cli("bench", meshes, "--methods", "artist", "-o", out, "--min-faces", "12")
+    assert r.exit_code == 0, r.output
+    assert {row["mesh"] for row in read_csv(out / "results.csv")} == {"cube.obj", "grid.obj"}
+    assert "1 meshes under --min-faces 12 left out" in (out / "report.md").read_text()
+    assert "0 run now, 2 resumed" in r.output
+
+
+@pytest.fixture
+def timed_methods(tmp_path):
+    """Two methods that log each call to a file, and one whose second run fails; the first
+    sleeps longer on each run (0.05 s, 0.25 s, 0.15 s, ...), so its runs' times are known apart."""
+    log = tmp_path / "calls.log"
+    pauses = [0.05, 0.25, 0.15]
+
+    def called(name):
+        with open(log, "a") as fh:
+            fh.write(name + "\n")
+        return sum(1 for line in log.read_text().splitlines() if line == name)
+
+    def slow(mesh, ctx):
+        time.sleep(pauses[(called("t-slow") - 1) % len(pauses)])
+        return mesh.V[:, :2][mesh.F], {}
+
+    def quick(mesh, ctx):
+        called("t-quick")
+        return mesh.V[:, :2][mesh.F], {}
+
+    def flaky(mesh, ctx):
+        if called("t-flaky") == 2:
+            raise RuntimeError("second time unlucky")
+        return mesh.V[:, :2][mesh.F], {}
+
+    added = {"t-slow": slow, "t-quick": quick, "t-flaky": flaky}
+    for name, fn in added.items():
+        bench.register_method(name, fn)
+    yield log
+    for name in added:
+        bench.unregister_method(name)
+
+
+def test_repeat_times_each_method_again_in_turn_and_keeps_the_median(cli, meshes, tmp_path, timed_methods):
+    out = tmp_path / "report"
+    r = cli("bench", meshes / "grid.obj", "--methods", "t-slow,t-quick,artist", "-o", out, "--repeat", "3")
+    assert r.exit_code == 0, r.output
+    # run after run, the methods in turn (the artist's UVs compute nothing: not timed again)
+    assert timed_methods.read_text().split() == ["t-slow", "t-quick"] * 3
+    rows = {row["method"]: row for row in json.loads((out / "results.json").read_text())["rows"]}
+    slow = rows["t-slow"]
+    assert slow["runtime_runs"] == 3 and len(slow["runtimes_s"]) == 3
+    assert slow["runtime_s"] == sorted(slow["runtimes_s"])[1]
+    assert 0.15 <= slow["runtime_s"] < 0.25  # the 0.15 s run: not the first (0.05 s), not the mean
+    assert slow["runtimes_s"][1] >= 0.25
+    assert rows["artist"]["runtime_s"] is None and rows["artist"].get("runtime_runs") is None
+    csv_rows = {row["method"]: row for row in read_csv(out / "results.csv")}
+    assert csv_rows["t-quick"]["runtime_runs"] == "3"
+    assert "medians of 3 runs per mesh and method" in (out / "report.md").read_text()
+
+
+def test_a_repeat_that_fails_makes_the_row_that_failure(cli, meshes, tmp_path, timed_methods):
+    out = tmp_path / "report"
+    r = cli("bench", meshes / "grid.obj", "--methods", "t-flaky,t-quick", "-o", out, "--repeat", "3")
+    assert r.exit_code == 0, r.output
+    got = {row["method"]: row for row in read_csv(out / "results.csv")}
+    assert got["t-flaky"]["status"] == "error"
+    assert got["t-flaky"]["error"] == "run 2 of 3: RuntimeError: second time unlucky"
+    assert got["t-flaky"]["runtime_s"] == ""
+    assert got["t-quick"]["status"] == "ok" and got["t-quick"]["runtime_runs"] == "3"
 
 
 def test_workers_give_the_same_results(cli, meshes, tmp_path):
