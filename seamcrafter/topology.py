@@ -102,10 +102,12 @@ def weighted_graph(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> sp.cs
 
 
 # graphs of at most this many nodes are labelled by pointer jumping in numpy (_jump_components):
-# below it, scipy's sparse-matrix set-up costs more than the whole numpy labelling (measured on
-# the graphs predict builds for cesiumman: 0.2-0.4 against 0.8-1.1 ms under 300 nodes, 0.3-0.6
-# against 0.4-0.8 ms up to 1,000; about even up to 20k, but jumping's rounds grow with length)
-SMALL_GRAPH_NODES = 1000
+# below it, scipy's sparse-matrix set-up costs more than the whole numpy labelling. Measured
+# (medians of 7) on the helmet's first faces with 5% of edges cut: the corner graph cut_wedges
+# labels, 2,100 / 6,000 / 15,000 nodes: 0.37 / 0.86 / 1.44 ms against scipy's 0.90 / 1.42 / 1.88;
+# the face graph, 700 / 2,000 / 3,000 faces: 0.31 / 0.71 / 0.98 against 0.70 / 1.03 / 0.81
+# (jumping's rounds grow with the graph's length; at 23k faces 13.5 against 9.8 ms)
+SMALL_GRAPH_NODES = 2000
 
 
 def _components(n: int, i: np.ndarray, j: np.ndarray):
@@ -136,11 +138,14 @@ def _jump_components(n: int, i: np.ndarray, j: np.ndarray):
         np.minimum.at(parent, np.maximum(ri, rj), np.minimum(ri, rj))
         while True:
             up = parent[parent]
-            if np.array_equal(up, parent):
+            if (up == parent).all():  # (np.array_equal's checks cost more than this, ~10x a call)
                 break
             parent = up
-    roots, labels = np.unique(parent, return_inverse=True)
-    return len(roots), labels.astype(np.int32)
+    # a component's root is its lowest node (parent <= node): numbered in order, roots are
+    # ranked by a running count (np.unique's sort cost a fifth of the call)
+    root = parent == np.arange(n)
+    rank = np.cumsum(root) - 1
+    return int(rank[-1] + 1) if n else 0, rank[parent].astype(np.int32)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -1,0 +1,218 @@
+"""A design measured, not built: big meshes laid out with each island's boundary pinned to the proxy's.
+
+    python benchmarks/proxy_pinned.py MESH [--chunks 0,3,5] [--out bench-out/proxy-pinned]
+
+Over 20k faces, most of predict's time goes into the full-resolution repair and final merge
+(docs/predict.md, "Why big meshes are still 3.5-5x xatlas's time"): the islands traced back from
+the proxy are flattened by LSCM with a free boundary, which folds over at a few boundary
+vertices, and every fold costs a split and whole-island flattenings, then merges that try to
+glue the halves back. This script measures the alternative, chunk by chunk (as
+``predict`` cuts the mesh, each chunk alone, one process):
+
+- **current**: ``geometric_seams`` on the chunk's proxy, traced back, then ``unwrap`` with its
+  repair and the final merge (what ``predict`` does to a chunk);
+- **pinned**: the proxy's seams unwrapped, repaired and merged *on the proxy* (a few thousand
+  faces), traced back; each full-resolution island matched to its proxy island (the proxy
+  vertices inside it vote), then flattened by one LSCM solve with its boundary pinned: the
+  proxy's vertices on it where the proxy's checked layout put them (``--anchors-only``), or
+  also every boundary vertex between them, placed by the shape of the island's own free LSCM
+  boundary there, turned and scaled onto the two anchors (the default). No repair, no merge at
+  full resolution: islands left overlapping are counted, with their offending faces.
+
+Per chunk: seconds, islands, distortion, overlap (the scorer's), and for the pinned layout how
+many islands were matched, pinned, left free (no proxy vertex inside), and overlapping (with
+how many faces, and how many of those touch the island's boundary). Writes results.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from seamcrafter import predict as P
+from seamcrafter.geometric import GeometricOptions, decimate_to, edge_costs, geometric_seams, trace_edges
+from seamcrafter.mesh import Mesh, load_mesh
+from seamcrafter.metrics import evaluate, face_geometry
+from seamcrafter.pack import pack_islands
+from seamcrafter.topology import edge_topology
+from seamcrafter.unwrap import UnwrapOptions, _bad_pieces, _signed_areas, _untangle, flatten_islands
+
+
+def chunk_meshes(mesh, which):
+    """(index, chunk Mesh, share of the mesh's faces) for the chunks ``predict`` would make."""
+    chunks = P.part_chunks(mesh.F, GeometricOptions()) or [np.arange(len(mesh.F))]
+    for k in which if which else range(len(chunks)):
+        faces = chunks[k]
+        verts, Fl = np.unique(mesh.F[faces], return_inverse=True)
+        yield k, Mesh(V=mesh.V[verts], F=Fl.reshape(-1, 3)), len(faces) / len(mesh.F)
+
+
+def current(mc, g, proxy, opt):
+    t = time.perf_counter()
+    edges, _, flat = geometric_seams(mc.V, mc.F, g, return_flat=True, proxy=proxy)
+    uv, *_ = P._unwrap_merged(mc, edges, flat, replace(opt, geometric=g))
+    return time.perf_counter() - t, evaluate(mc.V, mc.F, uv).scores
+
+
+def _proxy_wedges(Fp, pieces):
+    """{proxy vertex: {piece: its UV there, or None when the piece has two wedges there}}."""
+    out: dict = {}
+    for j, (fj, Flj, uvj, *_) in enumerate(pieces):
+        vv, ww = Fp[fj].reshape(-1), Flj.reshape(-1)
+        o = np.lexsort((ww, vv))
+        vv, ww = vv[o], ww[o]
+        start = np.flatnonzero(np.concatenate([[True], vv[1:] != vv[:-1]]))
+        for s, e in zip(start, np.append(start[1:], len(vv))):
+            out.setdefault(int(vv[s]), {})[j] = uvj[ww[s]] if ww[s] == ww[e - 1] else None
+    return out
+
+
+def _pinned_piece(V, F, x, inv, at_proxy, anchors_only):
+    """One full-resolution island ``x`` laid out pinned to its proxy island: (piece, kind)."""
+    import igl
+
+    faces, Fl, uv_free = x[0], x[1], x[2]
+    n = len(uv_free)
+    Vw = np.empty((n, 3))
+    Vw[Fl.reshape(-1)] = V[F[faces].reshape(-1)]
+    vert = np.empty(n, dtype=np.int64)
+    vert[Fl.reshape(-1)] = F[faces].reshape(-1)
+    t = edge_topology(Fl)
+    on_b = np.zeros(n, dtype=bool)
+    on_b[t.E[t.face_count == 1].reshape(-1)] = True
+    votes: dict = {}
+    for w in np.flatnonzero(~on_b):
+        p = inv[vert[w]]
+        if p >= 0 and len(at_proxy.get(int(p), {})) == 1:
+            j = next(iter(at_proxy[int(p)]))
+            votes[j] = votes.get(j, 0) + 1
+    if not votes:
+        return x, "free"
+    J = max(votes, key=votes.get)
+    he = np.concatenate([Fl[:, [0, 1]], Fl[:, [1, 2]], Fl[:, [2, 0]]])
+    bh = he[~np.isin(he[:, 0] * n + he[:, 1], he[:, 1] * n + he[:, 0])]
+    nxt = dict(zip(bh[:, 0].tolist(), bh[:, 1].tolist()))
+    if len(nxt) != len(bh):
+        return x, "free"
+    anchor = {w: at_proxy[int(inv[vert[w]])][J] for w in nxt
+              if inv[vert[w]] >= 0 and at_proxy.get(int(inv[vert[w]]), {}).get(J) is not None}
+    b, bc, seen = [], [], set()
+    for s0 in nxt:
+        if s0 in seen:
+            continue
+        loop, w = [s0], nxt[s0]
+        seen.add(s0)
+        while w != s0 and w not in seen:
+            loop.append(w)
+            seen.add(w)
+            w = nxt.get(w, s0)
+        an = [i for i, w in enumerate(loop) if w in anchor]
+        if len(an) < 2:
+            return x, "free"
+        L = len(loop)
+        for k, a in enumerate(an):
+            e = an[(k + 1) % len(an)]
+            za, ze = complex(*uv_free[loop[a]]), complex(*uv_free[loop[e]])
+            qa, qe = complex(*anchor[loop[a]]), complex(*anchor[loop[e]])
+            for i in [(a + s) % L for s in range((e - a) % L or L)]:
+                if anchors_only and loop[i] not in anchor:
+                    continue
+                if loop[i] in anchor or abs(ze - za) < 1e-12:
+                    q = complex(*anchor[loop[i]]) if loop[i] in anchor else qa
+                else:  # the free boundary's shape between the anchors, turned and scaled onto them
+                    q = qa + (complex(*uv_free[loop[i]]) - za) * (qe - qa) / (ze - za)
+                b.append(loop[i])
+                bc.append((q.real, q.imag))
+    try:
+        uv, _ = igl.lscm(Vw, Fl, np.asarray(b, dtype=np.int64), np.asarray(bc, dtype=np.float64))
+        uv = np.asarray(uv, dtype=np.float64)
+    except Exception:
+        return x, "free"
+    if uv.shape != (n, 2) or not np.isfinite(uv).all():
+        return x, "free"
+    s = _signed_areas(uv, Fl)
+    if s.sum() < 0:
+        uv[:, 0] *= -1
+        s = -s
+    if not (s > 0).all():
+        again = _untangle(uv, Vw, Fl, 0.05)
+        if again is None:
+            return x, "flipped"
+        uv = again
+    return (faces, Fl, uv, *x[3:]), "pinned"
+
+
+def pinned(mc, g, proxy, opt, anchors_only=False):
+    V, F = mc.V, mc.F
+    t0 = time.perf_counter()
+    keep, Fp = proxy
+    gp = replace(g, proxy_above=0, split_overlapping_after=None)
+    edges_p, _, flat_p = geometric_seams(V[keep], Fp, gp, return_flat=True, proxy=None)
+    _, _, all_p, _, isl_p = P._unwrap_merged(Mesh(V=V[keep], F=Fp), edges_p, flat_p, replace(opt, geometric=gp))
+    topo = edge_topology(F)
+    edges = trace_edges(V, F, topo, keep[all_p], edge_costs(V, F, topo, g)) if len(all_p) else np.zeros((0, 2), np.int64)
+    uo = UnwrapOptions(method="lscm", fallbacks=False)
+    st = flatten_islands(V, F, edges, uo)
+    inv = np.full(len(V), -1, dtype=np.int64)
+    inv[keep] = np.arange(len(keep))
+    at_proxy = _proxy_wedges(Fp, isl_p.pieces)
+    pieces, kinds = [], []
+    for x in st.pieces:
+        piece, kind = _pinned_piece(V, F, x, inv, at_proxy, anchors_only)
+        pieces.append(piece)
+        kinds.append(kind)
+    bad = _bad_pieces(pieces, st.area, len(F), uo, V[F].mean(axis=1))
+    area = face_geometry(V, F).area
+    placed = pack_islands([(u, f, area[fc]) for fc, f, u, *_ in pieces], gap=opt.unwrap.gap)
+    uv = np.full((len(F), 3, 2), np.nan)
+    for (fc, f, *_), u in zip(pieces, placed):
+        uv[fc] = u[f]
+    seconds = time.perf_counter() - t0  # with the overlap check and the packing, as current's
+    overlapping = []
+    for i, (_, _, offenders) in bad.items():
+        fc, fl, u = pieces[i][0], pieces[i][1], pieces[i][2]
+        tt = edge_topology(fl)
+        ob = np.zeros(len(u), dtype=bool)
+        ob[tt.E[tt.face_count == 1].reshape(-1)] = True
+        off = np.isin(fc, offenders)
+        overlapping.append({"faces": int(len(fc)), "kind": kinds[i], "offending_faces": int(off.sum()),
+                            "offending_on_boundary": int(ob[fl[off]].any(axis=1).sum())})
+    return seconds, evaluate(V, F, uv).scores, {k: kinds.count(k) for k in sorted(set(kinds))}, overlapping
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("mesh")
+    ap.add_argument("--chunks", default="", help="comma-separated chunk indices (default: all)")
+    ap.add_argument("--anchors-only", action="store_true", help="pin only the proxy's vertices on each boundary")
+    ap.add_argument("--out", default="bench-out/proxy-pinned")
+    a = ap.parse_args(argv)
+    mesh = load_mesh(a.mesh)
+    opt = P.PredictOptions()
+    which = [int(c) for c in a.chunks.split(",") if c]
+    rows = []
+    for k, mc, share in chunk_meshes(mesh, which):
+        g = P.chunk_options(opt.geometric, share, len(mesh.F)) if share < 1 else opt.geometric
+        proxy = decimate_to(mc.V, mc.F, max(1, int(round(opt.geometric.proxy_faces * share))))
+        if proxy is None:
+            continue
+        tc, sc = current(mc, g, proxy, opt)
+        tp, sp, kinds, over = pinned(mc, g, proxy, opt, a.anchors_only)
+        row = {"chunk": k, "faces": len(mc.F),
+               "current": {"seconds": tc, "islands": sc.islands, "distortion": sc.distortion, "overlap": sc.overlap_fraction},
+               "pinned": {"seconds": tp, "islands": sp.islands, "distortion": sp.distortion, "overlap": sp.overlap_fraction,
+                          "islands_by_kind": kinds, "overlapping_islands": over}}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps({"mesh": a.mesh, "anchors_only": a.anchors_only, "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
