@@ -427,8 +427,8 @@ def peak_rss_mb() -> tuple[float | None, float | None]:
     return own, (kids or None)
 
 
-def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resolution: int) -> dict:
-    """Run one method on one mesh and score it; runs in the child process."""
+def _timed_call(mesh: Mesh, spec: MethodSpec, ctx: MethodContext):
+    """The method on the mesh, seeded, its imports done first: (uv, info, runtime seconds)."""
     if spec.method.prepare is not None:
         spec.method.prepare()  # normally inherited from the parent; never inside the clock
     _seed(ctx.seed)
@@ -436,11 +436,15 @@ def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resoluti
     t = time.perf_counter()
     uv, info = spec.method.fn(mesh, ctx)
     runtime = time.perf_counter() - t
-    rss, worker_rss = peak_rss_mb()  # before scoring, which is not the method's
     info = dict(info or {})
     own = info.pop("_runtime_s", None)  # a method that times its own core (blender: smart_project)
-    if own is not None:
-        runtime = float(own)
+    return uv, info, runtime if own is None else float(own)
+
+
+def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resolution: int) -> dict:
+    """Run one method on one mesh and score it; runs in the child process."""
+    uv, info, runtime = _timed_call(mesh, spec, ctx)
+    rss, worker_rss = peak_rss_mb()  # before scoring, which is not the method's
     uv = np.asarray(uv, dtype=np.float64)
     if uv.shape != (mesh.n_faces, 3, 2):
         raise MethodFailure(f"returned UVs of shape {uv.shape}, expected ({mesh.n_faces}, 3, 2)")
@@ -455,15 +459,7 @@ def _run_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext, overlap_resoluti
 
 def _time_pair(mesh: Mesh, spec: MethodSpec, ctx: MethodContext) -> float:
     """Run one method on one mesh again, for its runtime alone; runs in the child process."""
-    if spec.method.prepare is not None:
-        spec.method.prepare()
-    _seed(ctx.seed)
-    ctx = MethodContext(ctx.seed, ctx.limit_s, spec.checkpoint, ctx.blender_python, ctx.options)
-    t = time.perf_counter()
-    _, info = spec.method.fn(mesh, ctx)
-    runtime = time.perf_counter() - t
-    own = (info or {}).get("_runtime_s")
-    return float(own) if own is not None else runtime
+    return _timed_call(mesh, spec, ctx)[2]
 
 
 def _repeat_runtime(row: dict, mesh: Mesh, spec: MethodSpec, ctx: MethodContext, run: int, of: int) -> None:
