@@ -101,7 +101,7 @@ def _pinned_piece(V, F, x, inv, at_proxy, anchors_only):
         return x, "free"
     anchor = {w: at_proxy[int(inv[vert[w]])][J] for w in nxt
               if inv[vert[w]] >= 0 and at_proxy.get(int(inv[vert[w]]), {}).get(J) is not None}
-    b, bc, seen = [], [], set()
+    b, bc, seen, straight = [], [], set(), {}
     for s0 in nxt:
         if s0 in seen:
             continue
@@ -119,7 +119,14 @@ def _pinned_piece(V, F, x, inv, at_proxy, anchors_only):
             e = an[(k + 1) % len(an)]
             za, ze = complex(*uv_free[loop[a]]), complex(*uv_free[loop[e]])
             qa, qe = complex(*anchor[loop[a]]), complex(*anchor[loop[e]])
-            for i in [(a + s) % L for s in range((e - a) % L or L)]:
+            run = [(a + s) % L for s in range((e - a) % L or L)]
+            seg = np.linalg.norm(Vw[[loop[i] for i in run]] - Vw[[loop[(i + 1) % L] for i in run]], axis=1)
+            along = np.concatenate([[0.0], np.cumsum(seg)])
+            for k2, i in enumerate(run):  # where the vertex lies on the straight line between the anchors
+                f = along[k2] / along[-1] if along[-1] > 0 else 0.0
+                q = qa + (qe - qa) * f
+                straight[loop[i]] = (q.real, q.imag)
+            for i in run:
                 if anchors_only and loop[i] not in anchor:
                     continue
                 if loop[i] in anchor or abs(ze - za) < 1e-12:
@@ -135,19 +142,51 @@ def _pinned_piece(V, F, x, inv, at_proxy, anchors_only):
         return x, "free"
     if uv.shape != (n, 2) or not np.isfinite(uv).all():
         return x, "free"
+    state = {"Vw": Vw, "Fl": Fl, "pins": dict(zip(b, bc)), "straight": straight, "on_b": on_b}
+    uv = _oriented(uv, Vw, Fl)
+    if uv is None:
+        return x, "flipped"
+    return (faces, Fl, uv, *x[3:], state), "pinned"
+
+
+def _oriented(uv, Vw, Fl):
+    """The layout turned counter-clockwise, a few flipped faces untangled; None if flipped."""
     s = _signed_areas(uv, Fl)
     if s.sum() < 0:
         uv[:, 0] *= -1
         s = -s
     if not (s > 0).all():
-        again = _untangle(uv, Vw, Fl, 0.05)
-        if again is None:
-            return x, "flipped"
-        uv = again
-    return (faces, Fl, uv, *x[3:]), "pinned"
+        return _untangle(uv, Vw, Fl, 0.05)
+    return uv
 
 
-def pinned(mc, g, proxy, opt, anchors_only=False):
+def _unfold(piece, offenders):
+    """A pinned island solved again with the boundary vertices of its ``offenders`` (global face
+    ids) pinned on the straight line between their anchors: the fold's vertices between its
+    neighbours. The piece, or None."""
+    import igl
+
+    faces, Fl, st = piece[0], piece[1], piece[-1]
+    off = np.isin(faces, offenders)
+    pins = dict(st["pins"])
+    for w in np.unique(Fl[off]):
+        if st["on_b"][w] and w in st["straight"]:
+            pins[int(w)] = st["straight"][int(w)]
+    b = np.fromiter(pins, dtype=np.int64)
+    try:
+        uv, _ = igl.lscm(st["Vw"], Fl, b, np.asarray([pins[w] for w in b.tolist()], dtype=np.float64))
+        uv = np.asarray(uv, dtype=np.float64)
+    except Exception:
+        return None
+    if uv.shape != (len(st["Vw"]), 2) or not np.isfinite(uv).all():
+        return None
+    uv = _oriented(uv, st["Vw"], Fl)
+    if uv is None:
+        return None
+    return (faces, Fl, uv, *piece[3:-1], {**st, "pins": pins})
+
+
+def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0):
     V, F = mc.V, mc.F
     t0 = time.perf_counter()
     keep, Fp = proxy
@@ -166,7 +205,24 @@ def pinned(mc, g, proxy, opt, anchors_only=False):
         piece, kind = _pinned_piece(V, F, x, inv, at_proxy, anchors_only)
         pieces.append(piece)
         kinds.append(kind)
-    bad = _bad_pieces(pieces, st.area, len(F), uo, V[F].mean(axis=1))
+    centroids = V[F].mean(axis=1)
+    bad = _bad_pieces([x[:6] for x in pieces], st.area, len(F), uo, centroids)
+    unfolded = 0
+    for _ in range(unfold_rounds):
+        fixed = {}
+        for i, (_, _, offenders) in bad.items():
+            if kinds[i] == "pinned":
+                again = _unfold(pieces[i], offenders)
+                if again is not None:
+                    fixed[i] = again
+        if not fixed:
+            break
+        for i, piece in fixed.items():
+            pieces[i] = piece
+        idx = sorted(fixed)
+        still = _bad_pieces([pieces[i][:6] for i in idx], st.area, len(F), uo, centroids)
+        unfolded += len(fixed) - len(still)
+        bad = {**{i: v for i, v in bad.items() if i not in fixed}, **{idx[k]: v for k, v in still.items()}}
     area = face_geometry(V, F).area
     placed = pack_islands([(u, f, area[fc]) for fc, f, u, *_ in pieces], gap=opt.unwrap.gap)
     uv = np.full((len(F), 3, 2), np.nan)
@@ -182,7 +238,9 @@ def pinned(mc, g, proxy, opt, anchors_only=False):
         off = np.isin(fc, offenders)
         overlapping.append({"faces": int(len(fc)), "kind": kinds[i], "offending_faces": int(off.sum()),
                             "offending_on_boundary": int(ob[fl[off]].any(axis=1).sum())})
-    return seconds, evaluate(V, F, uv).scores, {k: kinds.count(k) for k in sorted(set(kinds))}, overlapping
+    kinds_count = {k: kinds.count(k) for k in sorted(set(kinds))}
+    kinds_count["unfolded"] = unfolded
+    return seconds, evaluate(V, F, uv).scores, kinds_count, overlapping
 
 
 def main(argv=None):
@@ -190,6 +248,8 @@ def main(argv=None):
     ap.add_argument("mesh")
     ap.add_argument("--chunks", default="", help="comma-separated chunk indices (default: all)")
     ap.add_argument("--anchors-only", action="store_true", help="pin only the proxy's vertices on each boundary")
+    ap.add_argument("--unfold-rounds", type=int, default=0,
+                    help="rounds of pinning an overlapping island's fold vertices on the line between their anchors")
     ap.add_argument("--out", default="bench-out/proxy-pinned")
     a = ap.parse_args(argv)
     mesh = load_mesh(a.mesh)
@@ -202,7 +262,7 @@ def main(argv=None):
         if proxy is None:
             continue
         tc, sc = current(mc, g, proxy, opt)
-        tp, sp, kinds, over = pinned(mc, g, proxy, opt, a.anchors_only)
+        tp, sp, kinds, over = pinned(mc, g, proxy, opt, a.anchors_only, a.unfold_rounds)
         row = {"chunk": k, "faces": len(mc.F),
                "current": {"seconds": tc, "islands": sc.islands, "distortion": sc.distortion, "overlap": sc.overlap_fraction},
                "pinned": {"seconds": tp, "islands": sp.islands, "distortion": sp.distortion, "overlap": sp.overlap_fraction,
