@@ -1,6 +1,6 @@
 """A design measured, not built: big meshes laid out with each island's boundary pinned to the proxy's.
 
-    python benchmarks/proxy_pinned.py MESH [--chunks 0,3,5] [--out bench-out/proxy-pinned]
+    python benchmarks/proxy_pinned.py MESH [--chunks 0,3,5] [--anchors-only] [--unfold-rounds 3] [--out DIR]
 
 Over 20k faces, most of predict's time goes into the full-resolution repair and final merge
 (docs/predict.md, "Why big meshes are still 3.5-5x xatlas's time"): the islands traced back from
@@ -17,7 +17,9 @@ glue the halves back. This script measures the alternative, chunk by chunk (as
   proxy's vertices on it where the proxy's checked layout put them (``--anchors-only``), or
   also every boundary vertex between them, placed by the shape of the island's own free LSCM
   boundary there, turned and scaled onto the two anchors (the default). No repair, no merge at
-  full resolution: islands left overlapping are counted, with their offending faces.
+  full resolution: islands left overlapping are counted, with their offending faces. With
+  ``--unfold-rounds N``, an overlapping pinned island is solved again (up to N rounds) with the
+  boundary vertices of its overlapping faces pinned on the straight line between their anchors.
 
 Per chunk: seconds, islands, distortion, overlap (the scorer's), and for the pinned layout how
 many islands were matched, pinned, left free (no proxy vertex inside), and overlapping (with
