@@ -324,8 +324,9 @@ def test_repeat_times_each_method_again_in_turn_and_keeps_the_median(cli, meshes
     slow = rows["t-slow"]
     assert slow["runtime_runs"] == 3 and len(slow["runtimes_s"]) == 3
     assert slow["runtime_s"] == sorted(slow["runtimes_s"])[1]
-    assert 0.15 <= slow["runtime_s"] < 0.25  # the 0.15 s run: not the first (0.05 s), not the mean
-    assert slow["runtimes_s"][1] >= 0.25
+    # the third run (0.15 s) is the median: not the first (0.05 s), not the mean
+    assert slow["runtime_s"] == slow["runtimes_s"][2] >= 0.15
+    assert slow["runtimes_s"][1] >= 0.25 and slow["runtimes_s"][0] >= 0.05
     assert rows["artist"]["runtime_s"] is None and rows["artist"].get("runtime_runs") is None
     csv_rows = {row["method"]: row for row in read_csv(out / "results.csv")}
     assert csv_rows["t-quick"]["runtime_runs"] == "3"
