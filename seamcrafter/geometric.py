@@ -827,7 +827,7 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
             want = go & ~opened & (made == k) & (k < quota)  # islands whose every cut so far worked
             if not want.any():
                 break
-            for j, (path, worst) in _relief_paths(sub, d, lab, want, taken, stretch).items():
+            for j, (path, worst) in _relief_paths(sub, want, taken, stretch).items():
                 sub.seam[path] = True
                 made[j] += 1
                 # keep this island's next cut of this round away from this one
@@ -960,14 +960,14 @@ def _stretch_at_vertices(sub, d, lab):
     return score, v_isl, dmax, vmax
 
 
-def _relief_paths(sub, d, lab, want, taken, stretch=None):
-    """{island j: (edge ids, start vertex)} of a relief cut for each wanted island j of ``sub``
-    (``lab`` (f,) its faces' islands): the cheapest path from the island's worst-stretched
-    interior vertex (not ``taken``) to its boundary, all islands in one Dijkstra. ``stretch``:
-    ``_stretch_at_vertices(sub, d, lab)``, if the caller has it."""
+def _relief_paths(sub, want, taken, stretch):
+    """{island j: (edge ids, start vertex)} of a relief cut for each wanted island j of ``sub``:
+    the cheapest path from the island's worst-stretched interior vertex (not ``taken``) to its
+    boundary, all islands in one Dijkstra. ``stretch``: ``_stretch_at_vertices(sub, d, lab)`` of
+    the round's flattening (``d`` per-face distortion, ``lab`` (f,) the faces' islands)."""
     V, topo, seam, cost = sub.V, sub.topo, sub.seam, sub.cost
     n = len(V)
-    score, v_isl, dmax, vmax = _stretch_at_vertices(sub, d, lab) if stretch is None else stretch
+    score, v_isl, dmax, vmax = stretch
     J = len(dmax)
     inner = ~seam & (topo.face_count == 2)
     on_boundary = np.zeros(n, dtype=bool)
