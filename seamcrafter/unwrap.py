@@ -57,6 +57,10 @@ class UnwrapOptions:
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
     slit_rounds: int = 2  # ... but in the first rounds an island folding at boundary vertices is slit there first
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for (4x score's default)
+    # ... in a frame holding the islands checked together, where each spans only part of it;
+    # an island the proof can't clear is also rastered alone, filling a grid of this many
+    # pixels (score's default): what no packing at that resolution could show (0: not)
+    alone_resolution: int = 1024
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
     fallback_max_distortion: float = 0.5
@@ -281,6 +285,13 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
                 for k, (pairs, allf) in _overlapping_pieces(corner_uv[sub_faces], sub, res, frame).items():
                     found.setdefault(int(unsure[k]), [[(sub_faces[a], sub_faces[b]) for a, b in pairs],
                                                       {int(sub_faces[f]) for f in allf}])
+            # ... and each alone, filling the grid: in a layout of many islands each spans a
+            # few hundred pixels, and a crossing of its boundary that no pixel centre of the
+            # whole layout caught here can show in another packing (_overlaps_alone)
+            rest = [i for i in unsure.tolist() if i not in found]
+            for i, hit in zip(rest, _overlaps_alone([flat[i] for i in rest], opt.alone_resolution)):
+                if hit is not None:
+                    found[i] = [hit[0], set(hit[1].tolist())]
         bad = {}
         for i, (pairs, allf) in found.items():
             if len(flat[i][0]) > 1:
@@ -889,6 +900,11 @@ def _bad_pieces(group, area, m, opt, centroids):
         bad = {clean[k]: v for k, v in _split_seeds(shown, centroids).items()}
         clean = [i for i, ok in zip(clean, proven) if not ok and i not in bad]
     found = _overlap_in_group([group[i] for i in clean], area, opt, centroids) if clean else {}
+    # rastered together, each piece spans only part of the grid: each also alone (see unwrap)
+    rest = [k for k in range(len(clean)) if k not in found]
+    for k, hit in zip(rest, _overlaps_alone([group[clean[k]] for k in rest], opt.alone_resolution)):
+        if hit is not None:
+            found[k] = _split_seed(hit, centroids)
     bad.update({clean[i]: v for i, v in found.items()})
     for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
         if n_flipped and i not in bad:
@@ -926,17 +942,24 @@ def _overlap_in_group(group, area, opt, centroids):
     found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution // 2)
     bad = {}
     for i, (pairs, allf) in found.items():
-        fa = fb = None
-        if pairs:
-            # of the faces lying on top of each other, split between the pair farthest apart on
-            # the surface: they belong to the two layers that fold over one another
-            p = faces_all[np.asarray(pairs)]
-            k = int(np.argmax(np.linalg.norm(centroids[p[:, 0]] - centroids[p[:, 1]], axis=1)))
-            fa, fb = int(p[k, 0]), int(p[k, 1])
-        else:
-            fa = int(faces_all[min(allf)])
-        bad[i] = (fa, fb, faces_all[sorted(allf)])
+        bad[i] = _split_seed([[(faces_all[a], faces_all[b]) for a, b in pairs], faces_all[sorted(allf)]], centroids)
     return bad
+
+
+def _split_seed(hit, centroids):
+    """(face, other face or None, offending faces (k,)) from a raster's [overlapping face pairs,
+    all overlapping faces in their piece's order] (global ids)."""
+    pairs, allf = hit
+    fb = None
+    if pairs:
+        # of the faces lying on top of each other, split between the pair farthest apart on
+        # the surface: they belong to the two layers that fold over one another
+        p = np.asarray(pairs, dtype=np.int64)
+        k = int(np.argmax(np.linalg.norm(centroids[p[:, 0]] - centroids[p[:, 1]], axis=1)))
+        fa, fb = int(p[k, 0]), int(p[k, 1])
+    else:
+        fa = int(allf[0])
+    return fa, fb, np.asarray(allf, dtype=np.int64)
 
 
 def _certainly_injective(pieces, witnesses: bool = False, folded: bool = False):
@@ -1119,6 +1142,22 @@ def _overlapping_pieces(corner_uv, flat, resolution, frame=None):
         else:  # (packing keeps islands apart, so this is only a safety net)
             out.setdefault(pa, [[], set()])[1].add(fa)
             out.setdefault(pb, [[], set()])[1].add(fb)
+    return out
+
+
+def _overlaps_alone(pieces, resolution):
+    """Per piece, None or [overlapping face pairs, all its overlapping faces] (global face ids,
+    ``piece[0]``) when the piece, rastered alone with its bounding square filling a grid of
+    ``resolution`` pixels, has a pixel centre covered twice (the faces in the piece's order):
+    the finest any packing at that resolution shows it (a crossing of two boundary edges far
+    below a pixel there is left, as by every raster). All None for a resolution of 0."""
+    out = []
+    if not resolution:
+        return [None] * len(pieces)
+    for faces, Fl, uv_l, *_ in pieces:
+        hit = _overlapping_pieces(uv_l[Fl], [(np.arange(len(faces)),)], resolution).get(0)
+        out.append(None if hit is None else [[(int(faces[a]), int(faces[b])) for a, b in hit[0]],
+                                             faces[sorted(hit[1])]])
     return out
 
 

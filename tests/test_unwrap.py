@@ -357,6 +357,39 @@ def test_injectivity_proof_tells_a_vertex_wound_twice_apart_from_what_only_a_ras
     assert len(ok0) == len(folded0) == 0
 
 
+def test_an_island_overlapping_below_a_pixel_of_the_shared_check_is_caught_alone(shapes):
+    from dataclasses import replace
+
+    from seamcrafter.unwrap import _bad_pieces, _certainly_injective
+
+    # the spiral above, its turns lying over one another on a band 0.004 wide (a thousandth of
+    # its width), rastered with 30 big bow ties (two triangles meeting at a vertex: no overlap,
+    # but nothing the proof can clear either): packed by 3D area, it spans a pixel or two of the
+    # shared grid, and only the raster of it alone, filling a grid of its own, shows the band
+    V, F = shapes.grid(40, 2)
+    t = V[:, 0] / 40 * np.radians(450)
+    r = 2.0 - 0.25 * V[:, 1] - 0.496 * t / (2 * np.pi)
+    spiral = (np.arange(len(F)), F, np.stack([r * np.cos(t), r * np.sin(t)], axis=1), False, 0, 0)
+    tie_uv = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [-1.0, 0.0], [-1.0, -1.0]])
+    tie_F = np.array([[0, 1, 2], [0, 3, 4]])
+    ties = [(len(F) + 2 * k + np.arange(2), tie_F, tie_uv, False, 0, 0) for k in range(30)]
+    m = len(F) + 60
+    area = np.ones(m)
+    area[: len(F)] = 1e-5
+    centroids = np.zeros((m, 3))
+    centroids[: len(F), 0] = np.arange(len(F))
+    group = [*ties, spiral]
+    assert not _certainly_injective(group).any()
+    assert _bad_pieces(group, area, m, replace(UnwrapOptions(), alone_resolution=0), centroids) == {}
+    bad = _bad_pieces(group, area, m, UnwrapOptions(), centroids)
+    assert list(bad) == [30]
+    fa, fb, offenders = bad[30]
+    cell = offenders // 2 % 40  # the strip's cell, 11.25 degrees each
+    assert ((cell <= 8) | (cell >= 32)).all() and (cell <= 8).any() and (cell >= 32).any()
+    assert fb is not None and {fa // 2 % 40 <= 8, fb // 2 % 40 <= 8} == {True, False}
+    assert _bad_pieces([spiral], area, m, replace(UnwrapOptions(), alone_resolution=0), centroids).keys() == {0}
+
+
 # ---------------------------------------------------------------------------------------------
 # untangling a local fold
 # ---------------------------------------------------------------------------------------------
