@@ -1,6 +1,7 @@
 """A design measured, not built: big meshes laid out with each island's boundary pinned to the proxy's.
 
-    python benchmarks/proxy_pinned.py MESH [--chunks 0,3,5] [--anchors-only] [--unfold-rounds 3] [--out DIR]
+    python benchmarks/proxy_pinned.py MESH [--chunks 0,3,5] [--anchors-only] [--unfold-rounds 3] [--cut-loose]
+        [--proxy-faces 3000] [--out DIR]
 
 Over 20k faces, most of predict's time goes into the full-resolution repair and final merge
 (docs/predict.md, "Why big meshes are still 3.5-5x xatlas's time"): the islands traced back from
@@ -20,6 +21,10 @@ glue the halves back. This script measures the alternative, chunk by chunk (as
   full resolution: islands left overlapping are counted, with their offending faces. With
   ``--unfold-rounds N``, an overlapping pinned island is solved again (up to N rounds) with the
   boundary vertices of its overlapping faces pinned on the straight line between their anchors.
+  With ``--cut-loose``, each island still overlapping is then cut apart at its offending faces,
+  every part (the offenders' clusters and the rest's connected parts) keeping its layout, and
+  the parts are checked again. ``--proxy-faces``: the whole mesh's proxy size (a chunk gets its
+  share), 6,000 as in predict by default.
 
 Per chunk: seconds, islands, distortion, overlap (the scorer's), and for the pinned layout how
 many islands were matched, pinned, left free (no proxy vertex inside), and overlapping (with
@@ -188,7 +193,27 @@ def _unfold(piece, offenders):
     return (faces, Fl, uv, *piece[3:-1], {**st, "pins": pins})
 
 
-def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0):
+def _cut_apart(piece, offenders):
+    """A piece split at its ``offenders`` (global face ids) into connected parts -- the
+    offenders' clusters and the rest's -- each keeping its layout: [(piece, made of offenders)]."""
+    from seamcrafter.topology import _components
+
+    faces, Fl, uv = piece[0], piece[1], piece[2]
+    off = np.isin(faces, offenders)
+    t = edge_topology(Fl)
+    inner = t.face_count == 2
+    c = t.order[t.start[:-1][inner]] // 3, t.order[t.start[:-1][inner] + 1] // 3
+    same = off[c[0]] == off[c[1]]
+    _, lab = _components(len(faces), c[0][same], c[1][same])
+    out = []
+    for k in np.unique(lab):
+        sel = lab == k
+        w, Fk = np.unique(Fl[sel], return_inverse=True)
+        out.append(((faces[sel], Fk.reshape(-1, 3), uv[w].copy(), False, 0, 0), bool(off[sel][0])))
+    return out
+
+
+def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0, cut_loose=False):
     V, F = mc.V, mc.F
     t0 = time.perf_counter()
     keep, Fp = proxy
@@ -225,6 +250,25 @@ def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0):
         still = _bad_pieces([pieces[i][:6] for i in idx], st.area, len(F), uo, centroids)
         unfolded += len(fixed) - len(still)
         bad = {**{i: v for i, v in bad.items() if i not in fixed}, **{idx[k]: v for k, v in still.items()}}
+    loose = {"islands_cut": 0, "pieces_made": 0, "offender_pieces": 0, "still_overlapping": 0}
+    if cut_loose and bad:
+        # each overlapping island cut apart at its offending faces, every part keeping its
+        # layout: the offenders' clusters and the rest's connected parts become islands
+        idx = sorted(bad)
+        made, owner = [], []
+        for i in idx:
+            parts = _cut_apart(pieces[i], bad[i][2])
+            loose["islands_cut"] += 1
+            loose["pieces_made"] += len(parts)
+            loose["offender_pieces"] += sum(1 for _, off in parts if off)
+            made += [q for q, _ in parts]
+            owner += [i] * len(parts)
+        still = _bad_pieces([q[:6] for q in made], st.area, len(F), uo, centroids)
+        loose["still_overlapping"] = len(still)
+        keep_i = [k for k in range(len(pieces)) if k not in bad]
+        pieces = [pieces[k] for k in keep_i] + made
+        kinds = [kinds[k] for k in keep_i] + ["cut loose"] * len(made)
+        bad = {len(keep_i) + k: v for k, v in still.items()}
     area = face_geometry(V, F).area
     placed = pack_islands([(u, f, area[fc]) for fc, f, u, *_ in pieces], gap=opt.unwrap.gap)
     uv = np.full((len(F), 3, 2), np.nan)
@@ -242,6 +286,8 @@ def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0):
                             "offending_on_boundary": int(ob[fl[off]].any(axis=1).sum())})
     kinds_count = {k: kinds.count(k) for k in sorted(set(kinds))}
     kinds_count["unfolded"] = unfolded
+    if cut_loose:
+        kinds_count["cut_loose"] = loose
     return seconds, evaluate(V, F, uv).scores, kinds_count, overlapping
 
 
@@ -252,10 +298,14 @@ def main(argv=None):
     ap.add_argument("--anchors-only", action="store_true", help="pin only the proxy's vertices on each boundary")
     ap.add_argument("--unfold-rounds", type=int, default=0,
                     help="rounds of pinning an overlapping island's fold vertices on the line between their anchors")
+    ap.add_argument("--cut-loose", action="store_true",
+                    help="cut each island left overlapping apart at its offending faces, every part keeping its layout")
+    ap.add_argument("--proxy-faces", type=int, default=GeometricOptions().proxy_faces, help="the whole mesh's proxy size")
     ap.add_argument("--out", default="bench-out/proxy-pinned")
     a = ap.parse_args(argv)
     mesh = load_mesh(a.mesh)
     opt = P.PredictOptions()
+    opt = replace(opt, geometric=replace(opt.geometric, proxy_faces=a.proxy_faces))
     which = [int(c) for c in a.chunks.split(",") if c]
     rows = []
     for k, mc, share in chunk_meshes(mesh, which):
@@ -264,7 +314,7 @@ def main(argv=None):
         if proxy is None:
             continue
         tc, sc = current(mc, g, proxy, opt)
-        tp, sp, kinds, over = pinned(mc, g, proxy, opt, a.anchors_only, a.unfold_rounds)
+        tp, sp, kinds, over = pinned(mc, g, proxy, opt, a.anchors_only, a.unfold_rounds, a.cut_loose)
         row = {"chunk": k, "faces": len(mc.F),
                "current": {"seconds": tc, "islands": sc.islands, "distortion": sc.distortion, "overlap": sc.overlap_fraction},
                "pinned": {"seconds": tp, "islands": sp.islands, "distortion": sp.distortion, "overlap": sp.overlap_fraction,
