@@ -34,6 +34,9 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
                    "on some organic meshes, about 15% more time).")
 @click.option("--search-arap-below", type=click.IntRange(0, None), default=_G.search_arap_below, show_default=True,
               help="Meshes of at most this many faces are searched with arap whatever --search-flatten says (0: never).")
+@click.option("--proxy-faces", type=click.IntRange(0, None), default=_G.proxy_faces, show_default=True,
+              help=f"Meshes of more than {_G.proxy_above:,} faces are searched on a copy decimated to this many faces "
+                   "(fewer: faster, coarser seams; 0: on the mesh itself, slow on big meshes).")
 @click.option("--merge/--no-merge", default=True, show_default=True,
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,
@@ -60,7 +63,7 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten,
-                search_arap_below, merge, max_islands, flatten, checkpoint, k, seed, temperature, top_p, refine,
+                search_arap_below, proxy_faces, merge, max_islands, flatten, checkpoint, k, seed, temperature, top_p, refine,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
@@ -99,7 +102,9 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                                                       max_cuts=max_cuts, final_merge=merge, max_islands=max_islands,
                                                       split_overlapping_after=split_after or None,
                                                       search_method=search_flatten,
-                                                      search_arap_below=search_arap_below),
+                                                      search_arap_below=search_arap_below,
+                                                      proxy_faces=proxy_faces or _G.proxy_faces,
+                                                      proxy_above=_G.proxy_above if proxy_faces else 0),
                           unwrap=UnwrapOptions(method=flatten), checkpoint=checkpoint, k=k, seed=seed,
                           temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
     if checkpoint:
