@@ -384,17 +384,17 @@ def test_predict_split_after_16_splits_a_sphere_that_split_after_0_cuts_to_the_c
 def test_predict_proxy_faces_sets_the_size_of_the_copy_a_big_mesh_is_searched_on(cli, shapes, tmp_path):
     V, F = shapes.grid(78, 78)  # 12,168 faces: over proxy_above
     V[:, 2] = 0.02 * np.sin(V[:, 0] / 7) * np.cos(V[:, 1] / 9)
-    flat = shapes.write_obj(tmp_path / "sheet.obj", V, F)
+    sheet = shapes.write_obj(tmp_path / "sheet.obj", V, F)
     recs = {}
     for name, n in (("default", None), ("coarse", "1500"), ("whole", "0")):
         extra = [] if n is None else ["--proxy-faces", n]
-        result = cli("predict", flat, "-o", tmp_path / name, "--json", "--no-preview", *extra)
+        result = cli("predict", sheet, "-o", tmp_path / name, "--json", "--no-preview", *extra)
         assert result.exit_code == 0, result.output
         recs[name] = json.loads(result.output.strip().splitlines()[-1])["generator"]
     assert abs(recs["default"]["proxy_faces"] - GeometricOptions().proxy_faces) < 0.1 * GeometricOptions().proxy_faces
     assert abs(recs["coarse"]["proxy_faces"] - 1500) < 150
     assert "proxy_faces" not in recs["whole"]
-    bad = cli("predict", flat, "-o", tmp_path / "bad", "--proxy-faces", "-5")
+    bad = cli("predict", sheet, "-o", tmp_path / "bad", "--proxy-faces", "-5")
     assert bad.exit_code == 2 and "--proxy-faces" in bad.output
 
 
