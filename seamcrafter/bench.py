@@ -684,8 +684,8 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
                     continue
                 o = run_isolated(_load, str(e.path), timeout=config.limit_s)
                 mesh = o.value if o.status == "ok" else None
-                if mesh is not None and _outside(mesh.n_faces, config):
-                    (skipped if config.max_faces and mesh.n_faces > config.max_faces else under).append(e.name)
+                if mesh is not None and (why := _left_out(mesh.n_faces, config)):
+                    (skipped if why == "over" else under).append(e.name)
                     reporter.advance(None, len(todo))
                     continue
                 if mesh is None:  # unreadable, or the loader crashed or stalled: every method fails
@@ -734,8 +734,8 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
     for e in entries:
         mrows = [done[(e.key, n)] for n in names if (e.key, n) in done]
         faces = max((r.get("faces") or 0 for r in mrows), default=0)
-        if faces and _outside(faces, config):
-            bucket = skipped if config.max_faces and faces > config.max_faces else under
+        if faces and (why := _left_out(faces, config)):
+            bucket = skipped if why == "over" else under
             if e.name not in bucket:
                 bucket.append(e.name)
             continue
@@ -771,9 +771,14 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
                        skipped_meshes=skipped + under, report_md=md)
 
 
-def _outside(faces: int, config: BenchConfig) -> bool:
-    """Whether a mesh of ``faces`` faces is left out by --max-faces / --min-faces."""
-    return bool((config.max_faces and faces > config.max_faces) or (config.min_faces and faces < config.min_faces))
+def _left_out(faces: int, config: BenchConfig) -> str | None:
+    """Why a mesh of ``faces`` faces is left out: "over" --max-faces, "under" --min-faces, or
+    None (it is benched)."""
+    if config.max_faces and faces > config.max_faces:
+        return "over"
+    if config.min_faces and faces < config.min_faces:
+        return "under"
+    return None
 
 
 # ----------------------------------------------------------------------------------------------
