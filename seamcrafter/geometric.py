@@ -937,7 +937,7 @@ def _split_overlapping(sub, st, lab, check, uopt):
     bad = _bad_pieces(group, sub.geo.area, len(sub.F), uopt, sub.V[sub.F].mean(axis=1))
     out = {}
     joined = st.joined.copy()
-    for k, (fa, fb, _) in bad.items():
+    for k, (fa, fb, *_) in bad.items():
         out[owner[k]] = _split_faces(sub.V, sub.F, group[k][0], st.links, joined, (fa, fb), balance=fb is None)
     sub.seam |= st.joined & ~joined & (sub.topo.face_count == 2)
     return out

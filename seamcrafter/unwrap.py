@@ -55,12 +55,24 @@ class UnwrapOptions:
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
-    slit_rounds: int = 2  # ... but in the first rounds an island folding at boundary vertices is slit there first
+    # ... but in the first this many rounds an island folding at boundary vertices is slit there
+    # first. 0: measured with split_sites 8 on 56 corpus meshes (every 4th), against 2: time sum
+    # 38.0 -> 35.4 s, islands 4,091 -> 4,087, median distortion 0.0206 -> 0.0210 (a slit of one
+    # edge rarely opens the fold: an island of 5,184 faces went 17 -> 14 -> 13 wound fans in
+    # two slit rounds, each flattening it again)
+    slit_rounds: int = 0
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for (4x score's default)
     # ... in a frame holding the islands checked together, where each spans only part of it;
     # an island the proof can't clear is also rastered alone, filling a grid of this many
     # pixels (score's default): what no packing at that resolution could show (0: not)
     alone_resolution: int = 1024
+    # a repair round splits an island at up to this many of its boundary fans wound past 2 pi
+    # (apart from one another), not at one: an island traced from a proxy often has a dozen
+    # (the tea set: one of 5,184 faces with 10 after its slit rounds, one fewer per round), and
+    # one split a round flattens it again for each. 8 (no slits) against 1 (slits): on 56 corpus
+    # meshes (every 4th) time sum 41.5 -> 38.6 s, islands 4,104 -> 4,087, median distortion
+    # 0.0216 -> 0.0210; on the 10 over 20k faces x0.91 time (32: no faster)
+    split_sites: int = 8
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
     fallback_max_distortion: float = 0.5
@@ -274,7 +286,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         # offset by a fraction of a pixel, catches (1024 is also score's default)
         # pieces proven injective need no raster (packing moves each rigidly and scales it)
         proven, shown = _certainly_injective(flat, witnesses=True)
-        found = {i: [[(fa, fb)], set(off.tolist())] for i, (fa, fb, off) in _split_seeds(shown, centroids).items()}
+        found = {i: [[(fa, fb)], set(off.tolist())] for i, (fa, fb, off, _) in _split_seeds(shown, centroids).items()}
         unsure = np.flatnonzero(~proven & ~np.isin(np.arange(len(flat)), list(found)))
         if len(unsure):
             sub_faces = np.concatenate([flat[i][0] for i in unsure])
@@ -326,7 +338,7 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
     corner_link[links.a] = np.arange(len(links.a))
     corner_link[links.b] = np.arange(len(links.b))
     index = _LinkIndex(links, m)
-    for i, (fa, fb, offenders) in bad.items():
+    for i, (fa, fb, offenders, *sites) in bad.items():
         level = flat[i][5]
         n_before = len(new_parts)
         if isolate:
@@ -342,8 +354,13 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             # open, and the island stays whole (flattened again next round, and checked)
             new_parts.append(flat[i][0])
         elif round_no < opt.voronoi_split_rounds + 1 or force_split:
-            new_parts.extend(_split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None,
-                                          index=index))
+            parts = _split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None, index=index)
+            for sa, sb in _more_sites(F, sites[0] if sites else None, (fa, fb), opt.split_sites - 1):
+                for j, p in enumerate(parts):
+                    if len(p) > 1 and np.isin([sa, sb], p).all():
+                        parts[j:j + 1] = _split_faces(V, F, p, links, joined, (sa, sb), index=index)
+                        break
+            new_parts.extend(parts)
             rep.split_islands += 1
         else:  # splitting in two didn't settle it: cut the offending faces loose
             new_parts.extend(_isolate_faces(flat[i][0], offenders, links, joined, m, index))
@@ -914,6 +931,24 @@ def _bad_pieces(group, area, m, opt, centroids):
     return bad
 
 
+def _more_sites(F, pairs, first, k):
+    """Up to k more seed pairs (face, face) of ``pairs`` (c, 2), none touching (sharing a vertex
+    with) the faces of ``first`` or of a pair taken before: one per separate wound fan."""
+    if k <= 0 or pairs is None or len(pairs) < 2:
+        return []
+    near = set(F[list(first)].reshape(-1).tolist()) if first[1] is not None else set(F[first[0]].tolist())
+    out = []
+    for a, b in pairs:
+        vs = set(F[[a, b]].reshape(-1).tolist())
+        if vs & near:
+            continue
+        out.append((int(a), int(b)))
+        near |= vs
+        if len(out) == k:
+            break
+    return out
+
+
 def _split_seeds(witnesses, centroids) -> dict:
     """{piece: (face, face, offending faces)} from the proof's witnesses (c, 3) (piece, face,
     face): per piece, the pair of faces farthest apart on the surface (as the raster's pairs
@@ -927,7 +962,7 @@ def _split_seeds(witnesses, centroids) -> dict:
     starts = np.flatnonzero(np.concatenate([[True], c[1:, 0] != c[:-1, 0]]))
     for k, st in enumerate(starts):
         end = starts[k + 1] if k + 1 < len(starts) else len(c)
-        out[int(c[st, 0])] = (int(c[st, 1]), int(c[st, 2]), np.unique(c[st:end, 1:]))
+        out[int(c[st, 0])] = (int(c[st, 1]), int(c[st, 2]), np.unique(c[st:end, 1:]), c[st:end, 1:])
     return out
 
 

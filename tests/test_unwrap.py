@@ -460,6 +460,36 @@ def test_split_with_balance_gives_each_side_a_quarter_of_the_faces(shapes):
         assert lo <= small <= hi, (balance, small)
 
 
+def test_a_repair_round_splits_an_island_at_each_separate_overlap_site(shapes):
+    """An island the proof shows wound at two places far apart is split at both in one round
+    (split_sites), not at one a round; a second pair of faces touching the first is no new site."""
+    from seamcrafter.unwrap import UnwrapReport, _more_sites, _repair_round, flatten_islands
+
+    V, F = shapes.grid(40, 2)  # x = column: faces of columns 9 | 10 and 29 | 30 meet across a line
+    cen = V[F].mean(axis=1)
+
+    def face(x, y):
+        return int(np.argmin(np.abs(cen[:, 0] - x) + np.abs(cen[:, 1] - y)))
+
+    site1, site2 = (face(9.7, 0.3), face(10.3, 0.3)), (face(29.7, 0.3), face(30.3, 0.3))
+    near1 = (face(9.7, 0.7), face(10.3, 0.7))  # shares vertices with site 1
+    sites = np.array([site1, near1, site2])
+    assert _more_sites(F, sites, site1, 5) == [site2]
+    for k, n_parts in ((1, 2), (8, 3)):
+        opt = UnwrapOptions(method="lscm", split_sites=k)
+        st = flatten_islands(V, F, np.zeros((0, 2), dtype=np.int64), opt)
+        assert len(st.pieces) == 1
+        bad = {0: (*site1, np.array(sorted(site1 + site2)), sites)}
+        flat, new, _, _ = _repair_round(V, F, list(st.pieces), bad, 0, st.links, st.joined.copy(),
+                                        st.degenerate, opt, UnwrapReport(), len(F))
+        assert len(flat) == len(new) == n_parts
+        part = {int(f): i for i, x in enumerate(flat) for f in x[0]}
+        assert sorted(part) == list(range(len(F)))
+        assert part[site1[0]] != part[site1[1]]
+        assert (part[site2[0]] != part[site2[1]]) == (k > 1)
+        assert all(x[4] == 0 for x in flat)  # each part flattened again, flip-free
+
+
 def test_a_boundary_fan_wound_past_2pi_is_slit_in_the_middle():
     from seamcrafter.topology import edge_lookup, edge_topology, face_links
     from seamcrafter.unwrap import _slit_wound_fans
