@@ -55,12 +55,14 @@ class UnwrapOptions:
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
-    # ... but in the first this many rounds an island folding at boundary vertices is slit there
-    # first. 0: measured with split_sites 8 on 56 corpus meshes (every 4th), against 2: time sum
-    # 38.0 -> 35.4 s, islands 4,091 -> 4,087, median distortion 0.0206 -> 0.0210 (a slit of one
-    # edge rarely opens the fold: an island of 5,184 faces went 17 -> 14 -> 13 wound fans in
-    # two slit rounds, each flattening it again)
-    slit_rounds: int = 0
+    slit_rounds: int = 2  # ... but in the first rounds an island folding at boundary vertices is slit there first
+    # ... if it has at most this many faces: a slit of one edge rarely opens the fold of a big
+    # island (one of 5,184 faces on the tea set went 17 -> 14 -> 13 wound fans in its two slit
+    # rounds, each flattening it again). Measured with split_sites 8 on the 10 corpus meshes
+    # over 20k faces: no slits at all x0.95 time against 2,000, 500 x0.97; but on the whole
+    # corpus no slits took the median distortion 0.0197 -> 0.0203 (worse on 100 meshes, better
+    # on 65: small props' islands), 500 kept it (0.0197; mean per-mesh ratio 0.97)
+    slit_max_faces: int = 500
     overlap_resolution: int = 4096  # grid on which self-overlap is looked for (4x score's default)
     # ... in a frame holding the islands checked together, where each spans only part of it;
     # an island the proof can't clear is also rastered alone, filling a grid of this many
@@ -69,9 +71,9 @@ class UnwrapOptions:
     # a repair round splits an island at up to this many of its boundary fans wound past 2 pi
     # (apart from one another), not at one: an island traced from a proxy often has a dozen
     # (the tea set: one of 5,184 faces with 10 after its slit rounds, one fewer per round), and
-    # one split a round flattens it again for each. 8 (no slits) against 1 (slits): on 56 corpus
-    # meshes (every 4th) time sum 41.5 -> 38.6 s, islands 4,104 -> 4,087, median distortion
-    # 0.0216 -> 0.0210; on the 10 over 20k faces x0.91 time (32: no faster)
+    # one split a round flattens it again for each. 8 against 1 (with slit_max_faces 500): on
+    # the whole corpus median distortion 0.0197 either way, islands 17,585 -> 17,572; on the 10
+    # meshes over 20k faces, time x0.92 (32: no faster than 8)
     split_sites: int = 8
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
@@ -349,6 +351,7 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             # stretches far too much to be worth it; splitting is better then)
             retry.append((flat[i][0], 1))
         elif (not force_split and flat[i][4] == 0 and round_no < opt.slit_rounds
+              and len(flat[i][0]) <= opt.slit_max_faces
               and _slit_wound_fans(flat[i], links, joined, degenerate, corner_link) > 0):
             # its boundary folds over at a few vertices: a slit into each of them lets the fold
             # open, and the island stays whole (flattened again next round, and checked)

@@ -522,6 +522,32 @@ def test_a_boundary_fan_wound_past_2pi_is_slit_in_the_middle():
     assert joined.all() and edge_lookup(topo.E, len(V))(np.array([[0, 5]]))[0] >= 0
 
 
+def test_only_islands_up_to_slit_max_faces_are_slit_bigger_ones_are_split():
+    """The 400-degree fan ringed by a strip (above), as a repair round finds it: slit and kept
+    whole while it has at most slit_max_faces faces, split in two otherwise."""
+    from seamcrafter.topology import edge_topology, face_links
+    from seamcrafter.unwrap import UnwrapReport, _repair_round
+
+    th = np.radians(50.0 * np.arange(1, 10))
+    rim = np.stack([np.cos(th), np.sin(th)], axis=1)
+    uv = np.concatenate([[[0.0, 0.0]], rim, 2 * rim])
+    F = np.array([[0, i, i + 1] for i in range(1, 9)] + [f for i in range(1, 9) for f in ([i, i + 9, i + 10], [i, i + 10, i + 1])])
+    V = np.concatenate([uv, np.zeros((len(uv), 1))], axis=1)
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    piece = (np.arange(len(F)), F, uv, False, 0, 0)
+    bad = {0: (0, 7, np.array([0, 7]), np.array([[0, 7]]))}  # the fan's first and last faces
+    for limit, whole in ((len(F), True), (len(F) - 1, False)):
+        joined = np.ones(topo.n_edges, dtype=bool)
+        opt = UnwrapOptions(method="lscm", slit_max_faces=limit)
+        flat, new, _, _ = _repair_round(V, F, [piece], bad, 0, links, joined, np.zeros(len(F), dtype=bool), opt,
+                                        UnwrapReport(), len(F))
+        assert (len(flat) == 1) == whole
+        if whole:
+            assert topo.E[~joined].tolist() == [[0, 5]]  # the slit
+        assert sorted(int(f) for x in flat for f in x[0]) == list(range(len(F)))
+
+
 def test_a_piece_that_came_apart_becomes_two_keeping_its_layout(shapes):
     """A cut through a strip of faces (as a cut along a non-manifold edge does to the other
     sheets on it) leaves one piece in two parts: each becomes a piece, with the same UVs."""
