@@ -907,8 +907,8 @@ def _sane_stretch_grouped(uv_w, Vw, Fs, face_piece, P, limit: float = 1e3):
 
 
 def _bad_pieces(group, area, m, opt, centroids):
-    """{index in group: (face, other face or None, offending faces)} for pieces that flip or
-    overlap themselves."""
+    """{index in group: (face, other face or None, offending faces[, pairs])} for pieces that
+    flip or overlap themselves; pairs (w, 2) for those the proof shows wound (``_split_seeds``)."""
     # only flip-free pieces are rastered: a broken one (flipped, maybe flung far) would dwarf
     # the others in the shared frame and hide their overlaps
     clean = [i for i, x in enumerate(group) if x[4] == 0]
@@ -953,9 +953,11 @@ def _more_sites(F, pairs, first, k):
 
 
 def _split_seeds(witnesses, centroids) -> dict:
-    """{piece: (face, face, offending faces)} from the proof's witnesses (c, 3) (piece, face,
-    face): per piece, the pair of faces farthest apart on the surface (as the raster's pairs
-    are chosen), and all faces of its witnesses."""
+    """{piece: (face, face, offending faces, pairs (w, 2))} from the proof's witnesses (c, 3)
+    (piece, face, face): per piece, the pair of faces farthest apart on the surface (as the
+    raster's pairs are chosen), all faces of its witnesses, and its witnesses' face pairs, the
+    farthest apart first (one per wound fan: where else the repair may split it in the same
+    round, ``_more_sites``)."""
     out = {}
     if len(witnesses) == 0:
         return out
