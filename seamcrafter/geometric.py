@@ -95,6 +95,13 @@ class GeometricOptions:
     # rounds of merging at most: the last ones try a pair or two each (measured on zenith: 29
     # rounds for 39 merges, 37 of them in the first 10)
     final_merge_rounds: int = 10
+    # a union is tried with the bigger island kept as it lies and the smaller laid out against
+    # it (attach_island: a solve of the smaller only), not both flattened again; the islands so
+    # grown are flattened whole once more at the end, kept so where that is flip-free, not
+    # overlapping and no more distorted. On the whole corpus against flattening every union
+    # whole: islands 17,572 -> 16,983, median distortion 0.0197 -> 0.0193, time the same (sum
+    # 124.4 -> 123.9 s); on the 10 meshes over 20k faces x0.96 time (False: flattened whole)
+    merge_attach: bool = True
     # at most this many islands, if it can be done: merging goes on past the slack (x2, x5, then
     # any union that lies flat, one piece with no flip and no overlap) until there are no more
     max_islands: int | None = None
@@ -1288,9 +1295,11 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     search cut islands under an ARAP proxy of the final map. Many neighbours made so can be
     glued back once each lies flat on its own (a split's two halves rarely, a half and its
     other neighbour often). Pairs are tried smallest union first (longest shared seam among
-    equals), a round of disjoint pairs at a time (one flattening for all of a round's unions),
-    glued along the longest run of seam they share; a pair is tried again when either side has
-    grown since. Measured on the corpus against no merging, mesh by mesh:
+    equals), a round of disjoint pairs at a time, glued along the longest run of seam they
+    share: the smaller island laid out against the bigger one as it lies (``merge_attach``,
+    :func:`attach_island`; the islands so grown flattened whole once more at the end where that
+    does better), or every union of the round flattened whole at once; a pair is tried again
+    when either side has grown since. Measured on the corpus against no merging, mesh by mesh:
     islands x0.71, distortion x1.07 (medians).
 
     uv (m, 3, 2): unwrap's layout; islands: its final islands (``unwrap(...,
@@ -1300,7 +1309,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     Returns (seam edges (k, 2), merges, a checked FlatIslands of the merged layout for
     ``unwrap(..., reuse=)``, which then flattens nothing again).
     """
-    from .unwrap import FlatIslands, _bad_pieces
+    from .unwrap import FlatIslands
 
     m = len(F)
     topo = edge_topology(F)
@@ -1348,11 +1357,11 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     piece_of = dict(enumerate(pieces))
     left = (opt.final_merge_work * m + opt.work_faces) if work is None else work
     centroids_all = V[F].mean(axis=1)
-    ones = np.ones(topo.n_edges)
     # a union is tried with the first solve only: one that folds is kept apart (the fallbacks
     # would cost many solves, and measured on five corpus meshes they add one merge in 130)
     trial_opt = replace(uopt, fallbacks=False)
     slack = opt.final_merge_slack if slack is None else slack
+    attached, now_d = set(), {}  # islands last grown by attaching, and their distortion then
     for _round in range(opt.final_merge_rounds):
         if left <= 0 or P - merges <= stop_at:
             break
@@ -1387,51 +1396,264 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
         rl = roots[np.maximum(lab, 0)]
         gm = cut[two] & (pair[f1] >= 0) & (pair[f1] == pair[f2]) & (rl[f1] != rl[f2])
         glue, glue_pair = _longest_runs(V, topo.E, two[gm], pair[f1[gm]])
-        trial = cut.copy()
-        trial[glue] = False
-        faces = np.flatnonzero(pair >= 0)
-        sub = _Sub(V, F, faces, topo, trial, ones)
-        st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt, topo=sub.topo, geo=sub.geo)
-        pair_sub = pair[faces]
-        size_of = np.bincount(pair_sub, minlength=len(picked))
-        ok = np.zeros(len(picked), dtype=bool)
-        whole = {}
-        for q, x in enumerate(st.pieces):
-            j = int(pair_sub[x[0][0]])
-            if len(x[0]) == size_of[j] and x[4] == 0:
-                ok[j] = True
-                whole[j] = q
-        if len(st.extra):  # the union closed up or grew a handle: it would be cut again
-            ext = sub.find(np.asarray(st.extra).reshape(-1, 2))
-            ef = sub.topo.order[np.concatenate([np.arange(sub.topo.start[x], sub.topo.start[x + 1]) for x in ext])] // 3
-            ok[np.unique(pair_sub[ef])] = False
-        cands = [j for j in range(len(picked)) if ok[j]]
-        if cands:
-            group = [st.pieces[whole[j]] for j in cands]
-            bad = _bad_pieces(group, st.area, len(sub.F), uopt, centroids_all[faces])
-            sl = np.full(len(sub.F), -1, dtype=np.int64)
-            for q in range(len(cands)):
-                sl[group[q][0]] = q
-            du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(cands))
-            for q, j in enumerate(cands):
-                if q in bad:
-                    continue
-                ra, rb = picked[j]
-                wq = float(wu[group[q][0]].sum())
-                dq = float((du * wu)[group[q][0]].sum() / max(wq, 1e-300))
-                if P - merges <= stop_at or dq > max(opt.target_distortion,
-                                                         (1 + slack) * (dw0[ra] + dw0[rb]) / max(ww[ra] + ww[rb], 1e-300)):
-                    continue
-                x = group[q]
-                piece_of[ra] = (faces[x[0]], *x[1:])
-                del piece_of[rb]
-                parent[rb] = ra
-                ww[ra] = wq
-                dw0[ra] += dw0[rb]
-                cut[glue[glue_pair == j]] = False
-                merges += 1
+        if opt.merge_attach:
+            cands = _attached_unions(V, F, geo, picked, piece_of, topo.E, glue, glue_pair, uopt, centroids_all)
+        else:
+            cands = _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_opt, uopt, centroids_all)
+        for j, x, dq, wq, glued in cands:
+            ra, rb = picked[j]
+            if P - merges <= stop_at or dq > max(opt.target_distortion,
+                                                 (1 + slack) * (dw0[ra] + dw0[rb]) / max(ww[ra] + ww[rb], 1e-300)):
+                continue
+            piece_of[ra] = x
+            del piece_of[rb]
+            attached.discard(rb)
+            if opt.merge_attach:
+                attached.add(ra)
+                now_d[ra] = dq
+            parent[rb] = ra
+            ww[ra] = wq
+            dw0[ra] += dw0[rb]
+            cut[glued] = False
+            merges += 1
+    if attached:
+        _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt, centroids_all)
     return topo.E[cut], merges, FlatIslands(list(piece_of.values()), None, None, None, None, None, None, None, None,
                                             checked=True)
+
+
+def _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt, centroids_all):
+    """The islands grown by attaching (their first part kept as it lay) flattened whole once
+    more; a new layout replaces the attached one where it is one piece, flip-free, not
+    overlapping itself, and no more distorted. Updates ``piece_of`` in place."""
+    from .unwrap import _bad_pieces
+
+    roots = sorted(attached)
+    faces = np.sort(np.concatenate([piece_of[r][0] for r in roots]))
+    owner = np.full(len(F), -1, dtype=np.int64)
+    for r in roots:
+        owner[piece_of[r][0]] = r
+    sub = _Sub(V, F, faces, topo, cut, np.ones(topo.n_edges))
+    st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt, topo=sub.topo, geo=sub.geo)
+    if len(st.extra):
+        return
+    group, rs = [], []
+    for x in st.pieces:
+        r = int(owner[faces[x[0][0]]])
+        if x[4] == 0 and len(x[0]) == len(piece_of[r][0]):
+            group.append(x)
+            rs.append(r)
+    if not group:
+        return
+    bad = _bad_pieces(group, st.area, len(sub.F), uopt, centroids_all[faces])
+    sl = np.full(len(sub.F), -1, dtype=np.int64)
+    for q, x in enumerate(group):
+        sl[x[0]] = q
+    du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(group))
+    for q, (x, r) in enumerate(zip(group, rs)):
+        wq = float(wu[x[0]].sum())
+        if q not in bad and float((du * wu)[x[0]].sum() / max(wq, 1e-300)) <= now_d[r]:
+            piece_of[r] = (faces[x[0]], *x[1:])
+
+
+def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_opt, uopt, centroids_all):
+    """merge_islands' unions of a round, each flattened whole (all in one sub-mesh): [(j,
+    the union as a piece in F's face ids, its distortion, its weight, the edges glued)] for the
+    unions j that come out as one piece, flip-free, not closed up, not overlapping themselves."""
+    from .unwrap import _bad_pieces
+
+    trial = cut.copy()
+    trial[glue] = False
+    faces = np.flatnonzero(pair >= 0)
+    sub = _Sub(V, F, faces, topo, trial, np.ones(topo.n_edges))
+    st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt, topo=sub.topo, geo=sub.geo)
+    pair_sub = pair[faces]
+    size_of = np.bincount(pair_sub, minlength=len(picked))
+    ok = np.zeros(len(picked), dtype=bool)
+    whole = {}
+    for q, x in enumerate(st.pieces):
+        j = int(pair_sub[x[0][0]])
+        if len(x[0]) == size_of[j] and x[4] == 0:
+            ok[j] = True
+            whole[j] = q
+    if len(st.extra):  # the union closed up or grew a handle: it would be cut again
+        ext = sub.find(np.asarray(st.extra).reshape(-1, 2))
+        ef = sub.topo.order[np.concatenate([np.arange(sub.topo.start[x], sub.topo.start[x + 1]) for x in ext])] // 3
+        ok[np.unique(pair_sub[ef])] = False
+    cands = [j for j in range(len(picked)) if ok[j]]
+    if not cands:
+        return []
+    group = [st.pieces[whole[j]] for j in cands]
+    bad = _bad_pieces(group, st.area, len(sub.F), uopt, centroids_all[faces])
+    sl = np.full(len(sub.F), -1, dtype=np.int64)
+    for q in range(len(cands)):
+        sl[group[q][0]] = q
+    du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(cands))
+    out = []
+    for q, j in enumerate(cands):
+        if q not in bad:
+            x = group[q]
+            wq = float(wu[x[0]].sum())
+            out.append((j, (faces[x[0]], *x[1:]), float((du * wu)[x[0]].sum() / max(wq, 1e-300)), wq,
+                        glue[glue_pair == j]))
+    return out
+
+
+def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, uopt, centroids_all):
+    """merge_islands' unions of a round, the bigger island of each kept as it lies and the
+    smaller laid out against it (:func:`attach_island`): as :func:`_reflattened_unions` (a union
+    it can't make is not made)."""
+    from .unwrap import _bad_pieces
+
+    built = []
+    for j, (ra, rb) in enumerate(picked):
+        a, b = piece_of[ra], piece_of[rb]
+        big, small = (a, b) if len(a[0]) >= len(b[0]) else (b, a)
+        ids = glue[glue_pair == j]
+        got = attach_island(V, F, big, small, E[ids], geo.degenerate)
+        if got is not None:
+            built.append((j, got[0], ids[got[1]]))
+    if not built:
+        return []
+    group = [x for _, x, _ in built]
+    bad = _bad_pieces(group, geo.area, len(F), uopt, centroids_all)
+    faces = np.concatenate([x[0] for x in group])
+    sl = np.repeat(np.arange(len(group)), [len(x[0]) for x in group])
+    corner_uv = np.concatenate([x[2][x[1]] for x in group])
+    du, wu = _layout_distortion(face_geometry(V, F[faces]), corner_uv, sl, len(group))
+    out = []
+    for q, (j, x, glued) in enumerate(built):
+        if q not in bad:
+            sel = sl == q
+            wq = float(wu[sel].sum())
+            out.append((j, x, float((du * wu)[sel].sum() / max(wq, 1e-300)), wq, glued))
+    return out
+
+
+def attach_island(V, F, big, small, glue_edges, degenerate):
+    """Two flattened islands glued along ``glue_edges`` (g, 2) (vertex pairs, edges of both),
+    the big one kept as it lies and the small one laid out against it: LSCM of the small one
+    with its corners on the glued edges pinned where the big one has them. A union costs a
+    solve of the smaller island only, not of both (merge_islands tries hundreds).
+
+    big, small: pieces (faces (f,), Fl (f, 3) local wedges, uv (w, 2), used_fallback,
+    n_flipped, level) of one mesh V (n, 3), F (m, 3); degenerate (m,) faces degenerate in 3D.
+    Returns (the union as such a piece (the big one's wedges first, its layout unchanged; its
+    faces in increasing order), the
+    indices of the glue edges glued): the run's longest stretch along which the big island
+    meets it in one corner per vertex. None where it can't be made: the glue edges make no
+    single open run, the small one has a degenerate face, the solve fails, or a face of the
+    small one flips."""
+    import igl
+
+    fa, Fa, uva = big[0], big[1], big[2]
+    fb, Fb = small[0], small[1]
+    if len(glue_edges) == 0 or degenerate[fb].any():
+        return None
+    n = len(V)
+    g = np.sort(np.asarray(glue_edges, dtype=np.int64), axis=1)
+    key = g[:, 0] * n + g[:, 1]
+    order = np.argsort(key)
+    keys = key[order]
+    wa, wb = np.empty((len(g), 2), dtype=np.int64), np.empty((len(g), 2), dtype=np.int64)
+    wa[order], wb[order] = _glued_wedges(F, fa, Fa, keys, n), _glued_wedges(F, fb, Fb, keys, n)
+    if (wa < 0).any() or (wb < 0).any():
+        return None
+    run = _run_order(g)
+    if run is None:
+        return None
+    # where the big island meets the run in two corners (a cut of its own ends there: a relief
+    # cut's mouth), gluing on past that vertex would join them and move its layout: glue the
+    # longest stretch between such vertices
+    edges, at_end = run
+    corner_in = wa[edges, 1 - at_end]  # the big island's corner where each edge enters ...
+    corner_out = wa[edges, at_end]  # ... and where it leaves, in run order
+    breaks = np.flatnonzero(corner_out[:-1] != corner_in[1:]) + 1
+    pieces = np.split(np.arange(len(edges)), breaks)
+    keep = edges[max(pieces, key=len)]
+    pairs = np.unique(np.stack([wb[keep].reshape(-1), wa[keep].reshape(-1)], axis=1), axis=0)
+    # each glued corner of the small island meets one corner of the big one
+    if len(np.unique(pairs[:, 0])) != len(pairs) or len(pairs) < 2:
+        return None
+    nb = len(small[2])
+    Vb = np.empty((nb, 3))
+    Vb[Fb.reshape(-1)] = V[F[fb].reshape(-1)]
+    try:
+        uvb, _ = igl.lscm(Vb, Fb, pairs[:, 0], uva[pairs[:, 1]])
+        uvb = np.asarray(uvb, dtype=np.float64)
+    except Exception:
+        return None
+    if uvb.shape != (nb, 2) or not np.isfinite(uvb).all():
+        return None
+    # the union's wedges: the big island's, then the small one's not glued, in order
+    to = np.full(nb, -1, dtype=np.int64)
+    to[pairs[:, 0]] = pairs[:, 1]
+    free = np.flatnonzero(to < 0)
+    to[free] = len(uva) + np.arange(len(free))
+    Fl = np.concatenate([Fa, to[Fb]])
+    uv = np.concatenate([uva, uvb[free]])
+    s = _signed_areas(uv, to[Fb])
+    if not (s > 0).all():
+        return None
+    faces = np.concatenate([fa, fb])
+    o = np.argsort(faces, kind="stable")  # faces in increasing order, as unwrap lists an island's
+    return (faces[o], Fl[o], uv, False, 0, 0), keep
+
+
+def _run_order(g):
+    """The edges g (k, 2) of a run in order from one end: (edge indices, 0 or 1 for each: which
+    column of the edge is the vertex it leaves by), or None unless they make one path or loop
+    (a loop loses its first edge)."""
+    if len(g) == 1:
+        return np.array([0]), np.array([1])
+    verts, inv = np.unique(g, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    deg = np.bincount(inv.reshape(-1), minlength=len(verts))
+    if (deg > 2).any():
+        return None
+    ends = np.flatnonzero(deg == 1)
+    if len(ends) == 0:
+        # a closed loop (a small island filling a hole of the big one): open it at its first
+        # edge, which stays cut; with both its ends glued, the two sides of it meet in the same
+        # corners, so it is no seam in the layout
+        rest = _run_order(g[1:])
+        return None if rest is None else (rest[0] + 1, rest[1])
+    if len(ends) != 2:
+        return None
+    inc = [[] for _ in verts]
+    for e, (a, b) in enumerate(inv.tolist()):
+        inc[a].append(e)
+        inc[b].append(e)
+    edges, leave = [], []
+    v, prev = int(ends[0]), -1
+    while True:
+        nxt = [e for e in inc[v] if e != prev]
+        if not nxt:
+            break
+        e = nxt[0]
+        side = 1 if inv[e, 0] == v else 0
+        edges.append(e)
+        leave.append(side)
+        v, prev = int(inv[e, side]), e
+    if len(edges) != len(g):
+        return None
+    return np.array(edges), np.array(leave)
+
+
+def _glued_wedges(F, faces, Fl, keys, n):
+    """(g, 2) the wedges of a piece at the two ends (smaller vertex id first) of each edge
+    (sorted keys lo * n + hi) where a face of the piece has it; -1 where none has."""
+    out = np.full((len(keys), 2), -1, dtype=np.int64)
+    Fg = F[faces]
+    for k in range(3):
+        a, b = Fg[:, k], Fg[:, (k + 1) % 3]
+        key = np.minimum(a, b) * n + np.maximum(a, b)
+        at = np.searchsorted(keys, key)
+        hit = np.flatnonzero((at < len(keys)) & (keys[np.minimum(at, len(keys) - 1)] == key))
+        lo_first = a[hit] < b[hit]
+        out[at[hit], 0] = np.where(lo_first, Fl[hit, k], Fl[hit, (k + 1) % 3])
+        out[at[hit], 1] = np.where(lo_first, Fl[hit, (k + 1) % 3], Fl[hit, k])
+    return out
 
 
 def _longest_runs(V, E, edges, group):

@@ -676,12 +676,13 @@ def _cube_six(shapes):
     return V, F, uv, islands, opt
 
 
-def test_six_cube_faces_merge_into_fewer_islands_that_stay_undistorted(shapes):
+@pytest.mark.parametrize("attach", [True, False])
+def test_six_cube_faces_merge_into_fewer_islands_that_stay_undistorted(shapes, attach):
     from seamcrafter.geometric import merge_islands
     from seamcrafter.unwrap import unwrap
 
     V, F, uv, islands, opt = _cube_six(shapes)
-    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(merge_attach=attach), opt)
     assert merges >= 1
     assert len(reuse.pieces) == 6 - merges
     # two cube faces sharing an edge unfold flat: no union may add distortion (parts have 0)
@@ -696,12 +697,13 @@ def test_six_cube_faces_merge_into_fewer_islands_that_stay_undistorted(shapes):
     assert after < before and len(before) - len(after) >= merges
 
 
-def test_a_merged_layout_is_reused_as_it_is(shapes):
+@pytest.mark.parametrize("attach", [True, False])
+def test_a_merged_layout_is_reused_as_it_is(shapes, attach):
     from seamcrafter.geometric import merge_islands
     from seamcrafter.unwrap import unwrap
 
     V, F, uv, islands, opt = _cube_six(shapes)
-    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(merge_attach=attach), opt)
     uv2, _, _, again = unwrap(V, F, edges, opt, reuse=reuse, return_islands=True)
     # every island came from the merge, none was flattened again: same layouts up to packing
     layouts = {tuple(x[0]): x[2][x[1]] for x in reuse.pieces}
@@ -709,7 +711,8 @@ def test_a_merged_layout_is_reused_as_it_is(shapes):
         assert np.array_equal(uv_l[Fl], layouts[tuple(faces)])
 
 
-def test_two_halves_of_a_folded_sheet_are_glued_back_flat(shapes):
+@pytest.mark.parametrize("attach", [True, False])
+def test_two_halves_of_a_folded_sheet_are_glued_back_flat(shapes, attach):
     """A grid folded 179 degrees about x = 4, its halves apart: glued, the sheet is developable
     and unfolds without distortion or overlap, so the merge is made."""
     from seamcrafter.geometric import merge_islands
@@ -724,7 +727,7 @@ def test_two_halves_of_a_folded_sheet_are_glued_back_flat(shapes):
     opt = PredictOptions().unwrap
     uv, rep, _, islands = unwrap(V, F, mid, opt, return_islands=True)
     assert rep.islands == 2
-    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(merge_attach=attach), opt)
     assert merges == 1 and len(edges) == 0
     uv2, _, _ = unwrap(V, F, edges, opt, reuse=reuse)
     s = evaluate(V, F, uv2).scores
@@ -732,7 +735,73 @@ def test_two_halves_of_a_folded_sheet_are_glued_back_flat(shapes):
     assert s.distortion < 1e-9 and s.overlap_fraction == 0.0
 
 
-def test_halves_that_would_close_up_are_not_glued(shapes):
+def test_an_island_attached_to_a_flat_neighbour_keeps_its_layout_and_lies_flat(shapes):
+    """A planar 4 x 2 grid cut at x = 2 into two islands, each flattened isometrically: the
+    right one attached to the left along the cut lies exactly where the plane has it (the left
+    island's layout is kept as it was), one UV per vertex, distortion 0. With a slit into the
+    left island ending on the cut's middle vertex, it is glued along one edge of the cut only
+    (past that vertex the left island meets the cut in two corners)."""
+    from seamcrafter.geometric import attach_island
+    from seamcrafter.metrics import face_geometry
+    from seamcrafter.unwrap import flatten_islands
+
+    V, F = shapes.grid(4, 2)
+    topo = edge_topology(F)
+    on_cut = (np.abs(V[topo.E, 0] - 2) < 1e-9).all(axis=1)
+    run = topo.E[on_cut]  # (2, 0)-(2, 1)-(2, 2)
+    slit = topo.E[((V[topo.E, 1] == 1).all(axis=1)) & (np.isin(V[topo.E, 0], [1, 2]).all(axis=1))]  # (1, 1)-(2, 1)
+    degenerate = face_geometry(V, F).degenerate
+    for seams, glued in ((run, 2), (np.concatenate([run, slit]), 1)):
+        st = flatten_islands(V, F, seams, PredictOptions().unwrap)
+        left, right = sorted(st.pieces, key=lambda x: V[F[x[0]]].mean(axis=(0, 1))[0])
+        union, keep = attach_island(V, F, left, right, run, degenerate)
+        assert len(keep) == glued
+        faces, Fl, uv = union[0], union[1], union[2]
+        assert np.array_equal(faces, np.sort(np.concatenate([left[0], right[0]])))
+        assert np.array_equal(uv[: len(left[2])], left[2])  # the left island's layout, untouched
+        corner = uv[Fl]  # (f, 3, 2)
+        # one rigid motion takes the plane onto the layout: edge lengths as in 3D, none flipped
+        P = V[F[faces]][:, :, :2]
+        for k in range(3):
+            d3 = np.linalg.norm(P[:, (k + 1) % 3] - P[:, k], axis=1)
+            d2 = np.linalg.norm(corner[:, (k + 1) % 3] - corner[:, k], axis=1)
+            np.testing.assert_allclose(d2, d3, atol=1e-9)
+        assert union[4] == 0
+        n_vertices = len(np.unique(F[faces]))
+        # one UV per vertex when glued whole; with the slit, two at its mouth and two at the
+        # far end of the edge left cut
+        assert len(uv) == n_vertices + (0 if glued == 2 else 2)
+    # no edge to glue along: no union
+    assert attach_island(V, F, left, right, np.zeros((0, 2), dtype=np.int64), degenerate) is None
+
+
+@pytest.mark.parametrize("attach", [True, False])
+def test_an_island_filling_a_hole_of_another_is_glued_in_all_round(shapes, attach):
+    """A flat 6 x 6 grid cut around its middle 2 x 2 cells: a square island in a hole of the
+    other. Their shared seam is a closed loop; glued (attached along all of it but one edge,
+    whose two sides then meet in the same corners), the layout is one flat island again."""
+    from seamcrafter.geometric import merge_islands
+    from seamcrafter.unwrap import unwrap
+
+    V, F = shapes.grid(6, 6)
+    topo = edge_topology(F)
+    inner = (V[F][:, :, :2].mean(axis=1) > 2).all(axis=1) & (V[F][:, :, :2].mean(axis=1) < 4).all(axis=1)
+    two, c1, c2 = topo.manifold_pairs()
+    loop = topo.E[two[inner[c1 // 3] != inner[c2 // 3]]]
+    assert len(loop) == 8
+    opt = PredictOptions().unwrap
+    uv, rep, _, islands = unwrap(V, F, loop, opt, return_islands=True)
+    assert rep.islands == 2
+    edges, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(merge_attach=attach), opt)
+    assert merges == 1
+    uv2, rep2, _ = unwrap(V, F, edges, opt, reuse=reuse)
+    s = evaluate(V, F, uv2).scores
+    assert s.islands == 1 and rep2.islands == 1
+    assert s.distortion < 1e-9 and s.overlap_fraction == 0.0 and s.flipped_fraction == 0.0
+
+
+@pytest.mark.parametrize("attach", [True, False])
+def test_halves_that_would_close_up_are_not_glued(shapes, attach):
     """An icosphere cut at its equator: its two hemispheres glued make a closed surface, which
     would have to be cut open again -- no merge."""
     from seamcrafter.geometric import merge_islands
@@ -749,7 +818,7 @@ def test_halves_that_would_close_up_are_not_glued(shapes):
     opt = PredictOptions().unwrap
     uv, rep, _, islands = unwrap(V, F, equator, opt, return_islands=True)
     assert rep.islands == 2
-    _, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(), opt)
+    _, merges, reuse = merge_islands(V, F, uv, islands, GeometricOptions(merge_attach=attach), opt)
     assert merges == 0 and len(reuse.pieces) == 2
 
 
