@@ -1538,12 +1538,11 @@ def attach_island(V, F, big, small, glue_edges, degenerate):
 
     big, small: pieces (faces (f,), Fl (f, 3) local wedges, uv (w, 2), used_fallback,
     n_flipped, level) of one mesh V (n, 3), F (m, 3); degenerate (m,) faces degenerate in 3D.
-    Returns (the union as such a piece (the big one's wedges first, its layout unchanged; its
-    faces in increasing order), the
-    indices of the glue edges glued): the run's longest stretch along which the big island
-    meets it in one corner per vertex. None where it can't be made: the glue edges make no
-    single open run, the small one has a degenerate face, the solve fails, or a face of the
-    small one flips."""
+    Returns (the union as such a piece -- the big one's wedges first, its layout unchanged, its
+    faces in increasing order -- and the indices of the glue edges glued: the run's longest
+    stretch along which the big island meets it in one corner per vertex; a closed loop loses
+    one edge first). None where it can't be made: the glue edges make no single path or loop,
+    the small one has a degenerate face, the solve fails, or a face of the small one flips."""
     import igl
 
     fa, Fa, uva = big[0], big[1], big[2]
