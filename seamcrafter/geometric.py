@@ -1503,7 +1503,7 @@ def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, uopt, cent
     """merge_islands' unions of a round, the bigger island of each kept as it lies and the
     smaller laid out against it (:func:`attach_island`): as :func:`_reflattened_unions` (a union
     it can't make is not made)."""
-    from .unwrap import _bad_pieces
+    from .unwrap import _bad_pieces, _certainly_injective
 
     built = []
     for j, (ra, rb) in enumerate(picked):
@@ -1517,13 +1517,17 @@ def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, uopt, cent
         return []
     group = [x for _, x, _ in built]
     bad = _bad_pieces(group, geo.area, len(F), uopt, centroids_all)
+    # where the small island's free boundary leaves the glued run it can cross the big one's by
+    # far less than a pixel, which a raster of another packing may show: only unions proven
+    # injective are made (an attached layout is no LSCM solve the final check ever saw)
+    proven = _certainly_injective(group)
     faces = np.concatenate([x[0] for x in group])
     sl = np.repeat(np.arange(len(group)), [len(x[0]) for x in group])
     corner_uv = np.concatenate([x[2][x[1]] for x in group])
     du, wu = _layout_distortion(face_geometry(V, F[faces]), corner_uv, sl, len(group))
     out = []
     for q, (j, x, glued) in enumerate(built):
-        if q not in bad:
+        if q not in bad and proven[q]:
             sel = sl == q
             wq = float(wu[sel].sum())
             out.append((j, x, float((du * wu)[sel].sum() / max(wq, 1e-300)), wq, glued))
