@@ -237,7 +237,7 @@ def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0, cut_loose=Fal
     unfolded = 0
     for _ in range(unfold_rounds):
         fixed = {}
-        for i, (_, _, offenders) in bad.items():
+        for i, (_, _, offenders, *_) in bad.items():
             if kinds[i] == "pinned":
                 again = _unfold(pieces[i], offenders)
                 if again is not None:
@@ -276,7 +276,7 @@ def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0, cut_loose=Fal
         uv[fc] = u[f]
     seconds = time.perf_counter() - t0  # with the overlap check and the packing, as current's
     overlapping = []
-    for i, (_, _, offenders) in bad.items():
+    for i, (_, _, offenders, *_) in bad.items():
         fc, fl, u = pieces[i][0], pieces[i][1], pieces[i][2]
         tt = edge_topology(fl)
         ob = np.zeros(len(u), dtype=bool)
