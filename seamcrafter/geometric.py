@@ -1397,7 +1397,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
         gm = cut[two] & (pair[f1] >= 0) & (pair[f1] == pair[f2]) & (rl[f1] != rl[f2])
         glue, glue_pair = _longest_runs(V, topo.E, two[gm], pair[f1[gm]])
         if opt.merge_attach:
-            cands = _attached_unions(V, F, geo, picked, piece_of, topo.E, glue, glue_pair, uopt, centroids_all)
+            cands = _attached_unions(V, F, geo, picked, piece_of, topo.E, glue, glue_pair)
         else:
             cands = _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_opt, uopt, centroids_all)
         for j, x, dq, wq, glued in cands:
@@ -1499,11 +1499,11 @@ def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_op
     return out
 
 
-def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, uopt, centroids_all):
+def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair):
     """merge_islands' unions of a round, the bigger island of each kept as it lies and the
     smaller laid out against it (:func:`attach_island`): as :func:`_reflattened_unions` (a union
     it can't make is not made)."""
-    from .unwrap import _bad_pieces, _certainly_injective
+    from .unwrap import _certainly_injective
 
     built = []
     for j, (ra, rb) in enumerate(picked):
@@ -1516,10 +1516,10 @@ def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, uopt, cent
     if not built:
         return []
     group = [x for _, x, _ in built]
-    bad = _bad_pieces(group, geo.area, len(F), uopt, centroids_all)
     # where the small island's free boundary leaves the glued run it can cross the big one's by
     # far less than a pixel, which a raster of another packing may show: only unions proven
-    # injective are made (an attached layout is no LSCM solve the final check ever saw)
+    # injective are made (an attached layout is no LSCM solve the final check ever saw). The
+    # unions are flip-free (attach_island), so the proof is the whole check: no raster
     proven = _certainly_injective(group)
     faces = np.concatenate([x[0] for x in group])
     sl = np.repeat(np.arange(len(group)), [len(x[0]) for x in group])
@@ -1527,7 +1527,7 @@ def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, uopt, cent
     du, wu = _layout_distortion(face_geometry(V, F[faces]), corner_uv, sl, len(group))
     out = []
     for q, (j, x, glued) in enumerate(built):
-        if q not in bad and proven[q]:
+        if proven[q]:
             sel = sl == q
             wq = float(wu[sel].sum())
             out.append((j, x, float((du * wu)[sel].sum() / max(wq, 1e-300)), wq, glued))
