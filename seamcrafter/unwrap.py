@@ -75,6 +75,13 @@ class UnwrapOptions:
     # the whole corpus median distortion 0.0197 either way, islands 17,585 -> 17,572; on the 10
     # meshes over 20k faces, time x0.92 (32: no faster than 8)
     split_sites: int = 8
+    # an island whose map flips where it crushes a few badly shaped faces (UV/3D area scale
+    # under crushed_scale x its median, around the flipped ones) has that patch cut off, when
+    # it holds at most crushed_max_share of the island's faces (0: never), instead of being
+    # halved: halving keeps the patch in a half, which flips again (a makehuman body: the same
+    # two faces flipped through 7 halvings, from 26k faces to 4.6k)
+    crushed_scale: float = 0.3
+    crushed_max_share: float = 0.1
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
     fallback_max_distortion: float = 0.5
@@ -356,6 +363,16 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             # its boundary folds over at a few vertices: a slit into each of them lets the fold
             # open, and the island stays whole (flattened again next round, and checked)
             new_parts.append(flat[i][0])
+        elif (not force_split and flat[i][4] > 0 and opt.crushed_max_share > 0
+              and (region := _crushed_region(V, F, flat[i], links, joined, degenerate, index,
+                                             opt.crushed_scale, opt.crushed_max_share)) is not None):
+            # it flips where its map crushes a few faces to nothing (a badly shaped patch): cut
+            # that patch off; the rest keeps its shape, and halving it would only move the
+            # flip into a half that flips again
+            ids, a, b = index.inside(flat[i][0], joined)
+            joined[links.edge[ids[region[a] != region[b]]]] = False
+            new_parts.extend([flat[i][0][region], flat[i][0][~region]])
+            rep.split_islands += 1
         elif round_no < opt.voronoi_split_rounds + 1 or force_split:
             parts = _split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None, index=index)
             for sa, sb in _more_sites(F, sites[0] if sites else None, (fa, fb), opt.split_sites - 1):
@@ -924,7 +941,7 @@ def _bad_pieces(group, area, m, opt, centroids):
     rest = [k for k in range(len(clean)) if k not in found]
     for k, hit in zip(rest, _overlaps_alone([group[clean[k]] for k in rest], opt.alone_resolution)):
         if hit is not None:
-            found[k] = _split_seed(hit, centroids)
+            found[k] = _split_seed(hit, centroids, group[clean[k]])
     bad.update({clean[i]: v for i, v in found.items()})
     for i, (faces, Fl, uv_l, _, n_flipped, _) in enumerate(group):
         if n_flipped and i not in bad:
@@ -982,13 +999,16 @@ def _overlap_in_group(group, area, opt, centroids):
     found = _overlapping_pieces(corner_uv, sub, opt.overlap_resolution // 2)
     bad = {}
     for i, (pairs, allf) in found.items():
-        bad[i] = _split_seed([[(faces_all[a], faces_all[b]) for a, b in pairs], faces_all[sorted(allf)]], centroids)
+        bad[i] = _split_seed([[(faces_all[a], faces_all[b]) for a, b in pairs], faces_all[sorted(allf)]], centroids,
+                             group[i])
     return bad
 
 
-def _split_seed(hit, centroids):
-    """(face, other face or None, offending faces (k,)) from a raster's [overlapping face pairs,
-    all overlapping faces in their piece's order] (global ids)."""
+def _split_seed(hit, centroids, piece=None):
+    """(face, other face or None, offending faces (k,)[, pairs (w, 2)]) from a raster's
+    [overlapping face pairs, all overlapping faces in their piece's order] (global ids). With
+    the ``piece`` (faces, Fl, ...) they lie in, also one pair for each other place it overlaps
+    (``_overlap_sites``), where the repair may split it in the same round (``_more_sites``)."""
     pairs, allf = hit
     fb = None
     if pairs:
@@ -997,9 +1017,45 @@ def _split_seed(hit, centroids):
         p = np.asarray(pairs, dtype=np.int64)
         k = int(np.argmax(np.linalg.norm(centroids[p[:, 0]] - centroids[p[:, 1]], axis=1)))
         fa, fb = int(p[k, 0]), int(p[k, 1])
+        if piece is not None:
+            sites = _overlap_sites(piece[0], piece[1], p, np.asarray(allf, dtype=np.int64), centroids)
+            if len(sites) > 1:
+                return fa, fb, np.asarray(allf, dtype=np.int64), sites
     else:
         fa = int(allf[0])
     return fa, fb, np.asarray(allf, dtype=np.int64)
+
+
+def _overlap_sites(faces, Fl, pairs, offenders, centroids):
+    """(s, 2) one overlapping face pair per separate place a piece overlaps itself, the pair
+    farthest apart on the surface of each, those places ordered by it (farthest first).
+    faces (f,) the piece's faces, Fl (f, 3) their wedges, pairs (c, 2) overlapping face pairs
+    and offenders (k,) all overlapping faces (global ids). A place is a group of offending
+    faces joined through shared corners in the layout or by lying on one another: the two
+    sides of a slit that cross, or one fold of the boundary."""
+    order = np.argsort(faces, kind="stable")
+
+    def local(g):
+        return order[np.searchsorted(faces[order], g)]
+
+    off = local(offenders)
+    k = len(off)
+    rank = np.full(len(faces), -1, dtype=np.int64)
+    rank[off] = np.arange(k)
+    pa, pb = rank[local(pairs[:, 0])], rank[local(pairs[:, 1])]
+    keep = (pa >= 0) & (pb >= 0)
+    pairs, pa, pb = pairs[keep], pa[keep], pb[keep]
+    if len(pairs) == 0:
+        return pairs
+    W = Fl[off]
+    _, lab = _components(k + int(Fl.max()) + 1, np.concatenate([np.repeat(np.arange(k), 3), pa]),
+                         np.concatenate([k + W.reshape(-1), pb]))
+    site = lab[pa]
+    gap = np.linalg.norm(centroids[pairs[:, 0]] - centroids[pairs[:, 1]], axis=1)
+    o = np.lexsort((-gap, site))
+    first = o[np.concatenate([[True], site[o][1:] != site[o][:-1]])]
+    first = first[np.argsort(-gap[first], kind="stable")]
+    return pairs[first]
 
 
 def _certainly_injective(pieces, witnesses: bool = False, folded: bool = False):
@@ -1291,6 +1347,35 @@ def _isolate_faces(faces, offenders, links, joined, m, index: _LinkIndex | None 
     off = np.isin(faces, offenders)
     joined[links.edge[ids[off[a] | off[b]]]] = False
     return _connected_parts(faces, links, joined, m, index)
+
+
+def _crushed_region(V, F, piece, links, joined, degenerate, index, scale: float, max_share: float):
+    """(f,) bool over a flipped piece's faces: the patches its layout crushes, around its
+    flipped faces -- each flipped face and the faces joined to it whose UV/3D area scale is
+    under ``scale`` x the piece's median, one ring of faces more -- or None when they hold
+    more than ``max_share`` of the piece's faces (a limb the conformal map shrinks: a split
+    across it, not a patch cut off, is the fix)."""
+    faces, Fl, uv = piece[0], piece[1], piece[2]
+    solid = ~degenerate[faces]
+    s = _signed_areas(uv, Fl)
+    if s[solid].sum() < 0:
+        s = -s
+    flipped = solid & ~(s > 0)
+    if not flipped.any() or not np.isfinite(s[solid]).all():
+        return None
+    area = face_geometry(V, F[faces]).area
+    ratio = np.where(solid, np.abs(s) / np.where(solid, area, 1.0), np.inf)
+    low = flipped | (solid & (ratio < scale * np.median(ratio[solid]))) | ~solid
+    _, a, b = index.inside(faces, joined)
+    both = low[a] & low[b]
+    k, lab = _components(len(faces), a[both], b[both])
+    region = np.isin(lab, np.unique(lab[flipped]))
+    core = region.copy()
+    region[a[core[b]]] = True  # one ring more
+    region[b[core[a]]] = True
+    if region.sum() > max_share * len(faces) or region.all():
+        return None
+    return region
 
 
 SPLIT_MIN_SHARE = 0.25

@@ -722,3 +722,71 @@ def test_a_zero_area_face_hanging_off_an_edge_joins_the_island_there():
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0 and s.distortion < 1e-12
     a, c, m = uv[2]
     assert np.allclose(a, uv[0, 0]) and np.allclose(c, uv[0, 2]) and np.allclose(m, (a + c) / 2)
+
+
+def test_a_layout_overlapping_at_two_places_gives_a_split_site_for_each(shapes):
+    """A strip laid along a prolate cycloid (x = t - 2 sin t, y = -2 cos t) crosses itself once
+    in each of its two loops, and nowhere flips. The raster's seeds name both crossings: the
+    first to split at, and one pair in each loop for the repair to split at in the same round."""
+    from seamcrafter.metrics import face_geometry
+    from seamcrafter.unwrap import _bad_pieces, _signed_areas
+
+    n = 240
+    V, F = shapes.grid(n, 1)  # vertex (i, j): j * (n + 1) + i
+    t = np.linspace(0.6, 6 * np.pi - 0.6, n + 1)  # loops about t = 2 pi and 4 pi
+    centre = np.stack([t - 2 * np.sin(t), -2 * np.cos(t)], axis=1)
+    tangent = np.stack([1 - 2 * np.cos(t), 2 * np.sin(t)], axis=1)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+    uv = np.concatenate([centre - 0.1 * normal, centre + 0.1 * normal])
+    assert (_signed_areas(uv, F) > 0).all()
+    V = V * [0.1, 0.2, 0.0]  # a straight strip in 3D, as long as the curve about
+    piece = (np.arange(len(F)), F, uv, False, 0, 0)
+    bad = _bad_pieces([piece], face_geometry(V, F).area, len(F), UnwrapOptions(), V[F].mean(axis=1))
+    fa, fb, offenders, sites = bad[0]
+    loop = np.arange(len(F)) // 2  # the cell along the strip: faces 2i and 2i + 1 are cell i
+    first = np.abs(t[loop] - 2 * np.pi) < np.pi  # about the first loop, else the second
+    assert len(sites) == 2
+    assert {bool(first[a]) for a, b in sites} == {True, False}
+    for a, b in sites:  # each site pairs two faces of one loop, far apart along the strip
+        assert first[a] == first[b] and abs(int(loop[a]) - int(loop[b])) > n // 6
+    assert (fa, fb) == tuple(sites[0])
+
+
+def test_a_patch_crushed_to_a_flip_is_cut_off_not_the_island_halved(shapes):
+    """A flat 12 x 12 grid laid out as it lies, but for one vertex pulled across its
+    neighbour's edge: two faces flip and those about them are crushed. The repair cuts that
+    patch (the crushed faces and one ring) off the island, and the rest, whole, flattens flat
+    again; with crushed_max_share 0 it halves the island instead."""
+    from seamcrafter.topology import edge_topology
+    from seamcrafter.unwrap import UnwrapReport, _LinkIndex, _crushed_region, _repair_round, flatten_islands
+
+    V, F = shapes.grid(12, 12)
+    for share, n_parts in ((0.1, 2), (0.0, 2)):
+        opt = UnwrapOptions(method="lscm", crushed_max_share=share)
+        st = flatten_islands(V, F, np.zeros((0, 2), dtype=np.int64), opt)
+        faces, Fl, uv, *_ = st.pieces[0]
+        uv = uv.copy()
+        v = 6 * 13 + 6  # the middle vertex, pulled past vertex (7, 6)
+        w = Fl[np.argwhere(F == v)[0][0], np.argwhere(F == v)[0][1]]
+        w7 = Fl[np.argwhere(F == v + 1)[0][0], np.argwhere(F == v + 1)[0][1]]
+        uv[w] = uv[w7] + 0.3 * (uv[w7] - uv[w])
+        from seamcrafter.unwrap import _signed_areas
+        flipped = np.flatnonzero(_signed_areas(uv, Fl) <= 0)
+        assert 1 <= len(flipped) <= 6
+        piece = (faces, Fl, uv, True, len(flipped), 0)
+        index = _LinkIndex(st.links, len(F))
+        region = _crushed_region(V, F, piece, st.links, st.joined, st.degenerate, index, 0.3, 0.1)
+        assert region is not None and region[np.isin(faces, faces[flipped])].all()
+        assert region.sum() <= 0.1 * len(F)
+        assert np.isin(F[faces[region]], [v]).any()  # the patch is about the pulled vertex
+        assert _crushed_region(V, F, piece, st.links, st.joined, st.degenerate, index, 0.3, 0.001) is None
+        bad = {0: (int(faces[flipped[0]]), None, faces[flipped])}
+        flat, new, _, _ = _repair_round(V, F, [piece], bad, 0, st.links, st.joined.copy(), st.degenerate, opt,
+                                        UnwrapReport(), len(F))
+        sizes = sorted(len(x[0]) for x in flat)
+        assert len(flat) == n_parts and all(x[4] == 0 for x in flat)
+        if share:
+            assert sizes[0] == region.sum()  # the patch, and the rest of the island whole
+        else:
+            assert sizes[0] >= 0.25 * len(F)  # halved: each side at least a quarter
