@@ -758,8 +758,7 @@ def test_a_patch_crushed_to_a_flip_is_cut_off_not_the_island_halved(shapes):
     neighbour's edge: two faces flip and those about them are crushed. The repair cuts that
     patch (the crushed faces and one ring) off the island, and the rest, whole, flattens flat
     again; with crushed_max_share 0 it halves the island instead."""
-    from seamcrafter.topology import edge_topology
-    from seamcrafter.unwrap import UnwrapReport, _LinkIndex, _crushed_region, _repair_round, flatten_islands
+    from seamcrafter.unwrap import UnwrapReport, _crushed_region, _LinkIndex, _repair_round, flatten_islands
 
     V, F = shapes.grid(12, 12)
     for share, n_parts in ((0.1, 2), (0.0, 2)):
