@@ -316,9 +316,10 @@ def _module_available(name, what):
     return check
 
 
-def _importer(name):
+def _importer(*names):
     def prepare():
-        importlib.import_module(name)
+        for name in names:
+            importlib.import_module(name)
 
     return prepare
 
@@ -327,7 +328,9 @@ _METHODS: dict[str, Method] = {
     "artist": Method("artist", _artist, timed=False),
     "xatlas": Method("xatlas", _xatlas, available=_xatlas_available, prepare=_importer("xatlas")),
     "geometric": Method("geometric", _geometric, available=_module_available("seamcrafter.predict", "the geometric method"),
-                        prepare=_importer("seamcrafter.predict")),
+                        # ... and the native libraries it loads on first use (MeshLab's plugins
+                        # take 0.08 s to load: xatlas's import is not timed either)
+                        prepare=_importer("seamcrafter.predict", "pymeshlab", "igl")),
     "blender": Method("blender", _blender),
 }
 _BUILTIN = frozenset(_METHODS)

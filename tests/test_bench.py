@@ -488,3 +488,16 @@ def test_geometric_with_restarts_is_a_method_of_its_own(cli, meshes, tmp_path):
         # a restart replaces the default only if it wins on both metrics: never worse on either
         assert int(restarted["islands"]) <= int(plain["islands"])
         assert float(restarted["distortion"]) <= float(plain["distortion"]) + 1e-12
+
+
+def test_the_geometric_methods_native_libraries_are_loaded_before_the_clock():
+    """The bench times a method alone: predict's lazily loaded native libraries (MeshLab's
+    plugins take 0.08 s to load) are imported by its prepare step, as xatlas's import is, in a
+    fresh interpreter where nothing has loaded them yet."""
+    import subprocess
+
+    code = ("import sys; from seamcrafter.bench import _METHODS; m = _METHODS['geometric']; "
+            "before = {n for n in ('pymeshlab', 'igl') if n in sys.modules}; m.prepare(); "
+            "print(sorted(before), all(n in sys.modules for n in ('pymeshlab', 'igl', 'seamcrafter.predict')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["[]", "True"]
