@@ -75,6 +75,12 @@ class UnwrapOptions:
     # the whole corpus median distortion 0.0197 either way, islands 17,585 -> 17,572; on the 10
     # meshes over 20k faces, time x0.92 (32: no faster than 8)
     split_sites: int = 8
+    # ... and so at each place the raster finds an island overlapping (the two sides of a slit
+    # that cross), from this repair round on: in the first, one split often lets the others
+    # go (spot split at all 4 places in round 0: 16 islands at 0.055; at one: 12 at 0.047). On
+    # the tea set the repair flattened 134,641 faces again with one place a round, 98,976 so
+    # (from round 1), 94,854 from round 0
+    raster_sites_from_round: int = 1
     # an island whose map flips where it crushes a few badly shaped faces (UV/3D area scale
     # under crushed_scale x its median, around the flipped ones) has that patch cut off, when
     # it holds at most crushed_max_share of the island's faces (0: never), instead of being
@@ -348,6 +354,8 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
     corner_link[links.b] = np.arange(len(links.b))
     index = _LinkIndex(links, m)
     for i, (fa, fb, offenders, *sites) in bad.items():
+        rastered = len(sites) > 1  # the places the raster found (not the proof's wound fans)
+        more = opt.split_sites - 1 if not rastered or round_no >= opt.raster_sites_from_round else 0
         level = flat[i][5]
         n_before = len(new_parts)
         if isolate:
@@ -375,7 +383,7 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
             rep.split_islands += 1
         elif round_no < opt.voronoi_split_rounds + 1 or force_split:
             parts = _split_faces(V, F, flat[i][0], links, joined, (fa, fb), balance=fb is None, index=index)
-            for sa, sb in _more_sites(F, sites[0] if sites else None, (fa, fb), opt.split_sites - 1):
+            for sa, sb in _more_sites(F, sites[0] if sites else None, (fa, fb), more):
                 for j, p in enumerate(parts):
                     if len(p) > 1 and np.isin([sa, sb], p).all():
                         parts[j:j + 1] = _split_faces(V, F, p, links, joined, (sa, sb), index=index)
@@ -924,8 +932,10 @@ def _sane_stretch_grouped(uv_w, Vw, Fs, face_piece, P, limit: float = 1e3):
 
 
 def _bad_pieces(group, area, m, opt, centroids):
-    """{index in group: (face, other face or None, offending faces[, pairs])} for pieces that
-    flip or overlap themselves; pairs (w, 2) for those the proof shows wound (``_split_seeds``)."""
+    """{index in group: (face, other face or None, offending faces[, pairs[, True]])} for pieces
+    that flip or overlap themselves; pairs (w, 2): one face pair per wound fan for those the
+    proof shows wound (``_split_seeds``), one per place (and True) for those the raster finds
+    overlapping at several (``_split_seed``)."""
     # only flip-free pieces are rastered: a broken one (flipped, maybe flung far) would dwarf
     # the others in the shared frame and hide their overlaps
     clean = [i for i, x in enumerate(group) if x[4] == 0]
@@ -1005,10 +1015,11 @@ def _overlap_in_group(group, area, opt, centroids):
 
 
 def _split_seed(hit, centroids, piece=None):
-    """(face, other face or None, offending faces (k,)[, pairs (w, 2)]) from a raster's
+    """(face, other face or None, offending faces (k,)[, pairs (w, 2), True]) from a raster's
     [overlapping face pairs, all overlapping faces in their piece's order] (global ids). With
     the ``piece`` (faces, Fl, ...) they lie in, also one pair for each other place it overlaps
-    (``_overlap_sites``), where the repair may split it in the same round (``_more_sites``)."""
+    (``_overlap_sites``), where the repair may split it in the same round (``_more_sites``),
+    and True: the places are the raster's (``UnwrapOptions.raster_sites_from_round``)."""
     pairs, allf = hit
     fb = None
     if pairs:
@@ -1020,7 +1031,7 @@ def _split_seed(hit, centroids, piece=None):
         if piece is not None:
             sites = _overlap_sites(piece[0], piece[1], p, np.asarray(allf, dtype=np.int64), centroids)
             if len(sites) > 1:
-                return fa, fb, np.asarray(allf, dtype=np.int64), sites
+                return fa, fb, np.asarray(allf, dtype=np.int64), sites, True
     else:
         fa = int(allf[0])
     return fa, fb, np.asarray(allf, dtype=np.int64)

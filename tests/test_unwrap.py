@@ -743,7 +743,8 @@ def test_a_layout_overlapping_at_two_places_gives_a_split_site_for_each(shapes):
     V = V * [0.1, 0.2, 0.0]  # a straight strip in 3D, as long as the curve about
     piece = (np.arange(len(F)), F, uv, False, 0, 0)
     bad = _bad_pieces([piece], face_geometry(V, F).area, len(F), UnwrapOptions(), V[F].mean(axis=1))
-    fa, fb, offenders, sites = bad[0]
+    fa, fb, offenders, sites, rastered = bad[0]
+    assert rastered is True
     loop = np.arange(len(F)) // 2  # the cell along the strip: faces 2i and 2i + 1 are cell i
     first = np.abs(t[loop] - 2 * np.pi) < np.pi  # about the first loop, else the second
     assert len(sites) == 2
@@ -751,6 +752,15 @@ def test_a_layout_overlapping_at_two_places_gives_a_split_site_for_each(shapes):
     for a, b in sites:  # each site pairs two faces of one loop, far apart along the strip
         assert first[a] == first[b] and abs(int(loop[a]) - int(loop[b])) > n // 6
     assert (fa, fb) == tuple(sites[0])
+    # the repair splits at one place in its first round (one split often lets the others go),
+    # and at every place from round raster_sites_from_round (1) on
+    from seamcrafter.unwrap import UnwrapReport, _repair_round, flatten_islands
+
+    st = flatten_islands(V, F, np.zeros((0, 2), dtype=np.int64), UnwrapOptions(method="lscm"))
+    for round_no, n_parts in ((0, 2), (1, 3)):
+        flat, _, _, _ = _repair_round(V, F, [piece], {0: bad[0]}, round_no, st.links, st.joined.copy(), st.degenerate,
+                                      UnwrapOptions(method="lscm"), UnwrapReport(), len(F))
+        assert len(flat) == n_parts
 
 
 def test_a_patch_crushed_to_a_flip_is_cut_off_not_the_island_halved(shapes):
