@@ -1021,6 +1021,7 @@ def _split_seed(hit, centroids, piece=None):
     (``_overlap_sites``), where the repair may split it in the same round (``_more_sites``),
     and True: the places are the raster's (``UnwrapOptions.raster_sites_from_round``)."""
     pairs, allf = hit
+    allf = np.asarray(allf, dtype=np.int64)
     fb = None
     if pairs:
         # of the faces lying on top of each other, split between the pair farthest apart on
@@ -1029,12 +1030,12 @@ def _split_seed(hit, centroids, piece=None):
         k = int(np.argmax(np.linalg.norm(centroids[p[:, 0]] - centroids[p[:, 1]], axis=1)))
         fa, fb = int(p[k, 0]), int(p[k, 1])
         if piece is not None:
-            sites = _overlap_sites(piece[0], piece[1], p, np.asarray(allf, dtype=np.int64), centroids)
+            sites = _overlap_sites(piece[0], piece[1], p, allf, centroids)
             if len(sites) > 1:
-                return fa, fb, np.asarray(allf, dtype=np.int64), sites, True
+                return fa, fb, allf, sites, True
     else:
         fa = int(allf[0])
-    return fa, fb, np.asarray(allf, dtype=np.int64)
+    return fa, fb, allf
 
 
 def _overlap_sites(faces, Fl, pairs, offenders, centroids):
