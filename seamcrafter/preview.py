@@ -93,14 +93,34 @@ def render_uv_preview(uv: np.ndarray, face_values: np.ndarray, resolution: int =
     bar_img = Image.fromarray(np.repeat(bar[None], legend_h // 3, axis=0))
     y0 = R + legend_h // 6
     img.paste(bar_img, (8, y0))
-    font = _font(max(10, legend_h // 4))
+    size = max(10, legend_h // 4)
+    font = _font(size)
     draw.text((8, y0 + legend_h // 3 + 1), "0", fill=(220, 220, 220), font=font)
     draw.text((8 + bar_w - 40, y0 + legend_h // 3 + 1), f">={vmax:g}", fill=(220, 220, 220), font=font)
-    text = "distortion |s1^2 - s2^2| per face" + (f"   {caption}" if caption else "")
-    draw.text((bar_w + 24, y0), text, fill=(230, 230, 230), font=font)
+    # what the colours mean, and the caption (file name and scores) on a line of its own: a
+    # long file name on one line with both ran off the image's edge
+    x = bar_w + 24
+    lines = ["distortion |s1^2 - s2^2| per face"] + ([caption] if caption else [])
+    for k, line in enumerate(lines):
+        line, f = _fitted(draw, line, R - x - 8, size)
+        draw.text((x, y0 + k * (legend_h * 2 // 5)), line, fill=(230, 230, 230), font=f)
     buf = io.BytesIO()
     img.save(buf, format="PNG", optimize=False)
     return buf.getvalue()
+
+
+def _fitted(draw, text: str, width: float, size: int):
+    """``text`` and a font it fits ``width`` pixels in: the font shrunk down to 8 px, then the
+    text shortened in its middle (an ellipsis), so the start and the scores at its end stay."""
+    for s in range(size, 7, -1):
+        font = _font(s)
+        if draw.textlength(text, font=font) <= width:
+            return text, font
+    for keep in range(len(text) - 1, 0, -1):
+        short = text[: keep // 2] + "..." + text[len(text) - (keep - keep // 2):]
+        if draw.textlength(short, font=font) <= width:
+            return short, font
+    return "...", font
 
 
 def _font(size: int):

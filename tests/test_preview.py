@@ -42,3 +42,17 @@ def test_each_face_is_painted_in_its_own_distortion_colour():
         col = int((u + 0.06) / frame * 256)
         row = 255 - int((v + 0.06) / frame * 256)
         assert tuple(img[row, col]) == tuple(colormap(np.array([value]))[0])
+
+
+def test_a_long_caption_stays_inside_the_image():
+    # a long file name used to run off the right edge: it is shrunk, then shortened in its middle
+    uv = np.array([[[0.0, 0.0], [1, 0], [0, 1]]])
+    caption = "a_very_long_mesh_file_name_from_some_asset_library_" * 4 + ".obj: 105 islands, distortion 0.100"
+    for resolution in (256, 1024):
+        img = np.asarray(Image.open(io.BytesIO(render_uv_preview(uv, np.array([0.0]), resolution=resolution,
+                                                                  caption=caption))).convert("RGB"))
+        legend = img[resolution:]
+        background = legend[0, -1]
+        assert (legend[:, -6:] == background).all()  # nothing drawn in the last few columns
+        second_line = legend[legend.shape[0] // 2:, resolution // 3 + 24:]
+        assert (second_line != background).any()  # ... and the caption is there
