@@ -18,7 +18,7 @@ from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_fi
 from .common import EXIT_INPUT, ProgressBar, fail, handle_errors, weld_option
 
 COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet", "flipped_fraction",
-           "overlap_fraction", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
+           "overlap_fraction", "packing_fill", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
            "zero_area_uv_faces", "seconds_total", "error"]
 
 
@@ -147,7 +147,7 @@ def _table(records):
     t = Table(show_edge=False, header_style="bold", pad_edge=False)
     t.add_column("mesh", justify="left", no_wrap=True)
     for col, just in [ ("faces", "right"), ("islands", "right"), ("distortion", "right"),
-                      ("sym. Dirichlet", "right"), ("flipped", "right"), ("overlap", "right"),
+                      ("sym. Dirichlet", "right"), ("flipped", "right"), ("overlap", "right"), ("fill", "right"),
                       ("seam len", "right"), ("s", "right")]:
         t.add_column(col, justify=just, no_wrap=True)
     names = [Path(r["mesh"]).name for r in records]
@@ -155,12 +155,12 @@ def _table(records):
         names = [r["mesh"] for r in records]
     for r, name in zip(records, names):
         if not r["ok"]:
-            t.add_row(name, "", "", f"[red]{r['error']}[/red]", "", "", "", "", "")
+            t.add_row(name, "", "", f"[red]{r['error']}[/red]", "", "", "", "", "", "")
             continue
         t.add_row(name, str(r["faces"]), str(r["islands"]), _fmt(r["distortion"], ".4f"),
                   _fmt(r["symmetric_dirichlet"], ".3f"), _fmt(r["flipped_fraction"], ".2%"),
-                  _fmt(r["overlap_fraction"], ".2%"), _fmt(r["seam_length"], ".2f"), f"{r['seconds']['total']:.2f}")
+                  _fmt(r["overlap_fraction"], ".2%"), _fmt(r["packing_fill"], ".0%"), _fmt(r["seam_length"], ".2f"), f"{r['seconds']['total']:.2f}")
     console = Console()
     if not console.is_terminal:  # piped or captured: don't squeeze the table into 80 columns
-        console = Console(width=max(120, console.width))
+        console = Console(width=max(150, console.width))
     console.print(t)

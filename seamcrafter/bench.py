@@ -59,7 +59,7 @@ from .metrics import evaluate
 
 BIG_FACES = 20_000  # the report's "large meshes" restriction: meshes with more faces than this
 PARTIAL = "partial.jsonl"
-SCORE_FIELDS = ("distortion", "islands", "flipped_fraction", "overlap_fraction", "symmetric_dirichlet",
+SCORE_FIELDS = ("distortion", "islands", "flipped_fraction", "overlap_fraction", "packing_fill", "symmetric_dirichlet",
                 "uv_coverage", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
                 "zero_area_uv_faces")
 # peak resident memory (MB) of the method's process, and of the largest process it started
@@ -820,6 +820,8 @@ def _stats(rows: list[dict]) -> dict:
         "mean_flipped_fraction": _mean(r["flipped_fraction"] for r in ok),
         "mean_overlap_fraction": _mean(r["overlap_fraction"] for r in ok),
         "meshes_with_overlap": sum(1 for r in ok if (r["overlap_fraction"] or 0) > 0),
+        # rows from before the packing fill was scored have none
+        "median_packing_fill": _med(r.get("packing_fill") for r in ok),
         "meshes_with_flips": sum(1 for r in ok if (r["flipped_fraction"] or 0) > 0),
         "meshes_without_distortion": sum(1 for r in ok if not _finite([r["distortion"]])),
     }
@@ -925,13 +927,13 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
         L += ["", f"A ratio below 1 means less than {ref}. Ratios skip meshes where {ref}'s value is 0.", ""]
     L += ["## Other scores", "",
           "| method | median symmetric Dirichlet | mean flipped fraction | meshes with flips | mean overlap fraction | "
-          "meshes with overlap | meshes with no measurable distortion |",
-          "|---|---:|---:|---:|---:|---:|---:|"]
+          "meshes with overlap | median packing fill | meshes with no measurable distortion |",
+          "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for m in methods:
         s = summary["methods"][m]
         L.append(f"| {m} | {_f(s['median_symmetric_dirichlet'])} | {_f(s['mean_flipped_fraction'], '.3%')} | "
                  f"{s['meshes_with_flips']} | {_f(s['mean_overlap_fraction'], '.3%')} | "
-                 f"{s['meshes_with_overlap']} | {s['meshes_without_distortion']} |")
+                 f"{s['meshes_with_overlap']} | {_f(s['median_packing_fill'], '.2f')} | {s['meshes_without_distortion']} |")
     L.append("")
     measured = [m for m in methods if summary["methods"][m]["median_peak_rss_mb"] is not None]
     if measured:

@@ -135,6 +135,7 @@ class Scores:
     symmetric_dirichlet: float
     flipped_fraction: float
     overlap_fraction: float
+    packing_fill: float
     seam_length: float
     seam_edges: int
     degenerate_faces: int
@@ -195,7 +196,7 @@ def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: i
     seconds["distortion"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    overlap = overlap_fraction(uv[has_uv], overlap_resolution)
+    overlap, fill = _coverage(uv[has_uv], overlap_resolution)
     seconds["overlap"] = time.perf_counter() - t
 
     e_len = np.linalg.norm(V[topo.E[:, 0]] - V[topo.E[:, 1]], axis=1)
@@ -210,6 +211,7 @@ def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: i
         symmetric_dirichlet=sym_dir,
         flipped_fraction=flipped_fraction,
         overlap_fraction=overlap,
+        packing_fill=fill,
         seam_length=seam_len,
         seam_edges=int(seam.sum()),
         degenerate_faces=int((geo.degenerate & has_uv).sum()),
@@ -230,9 +232,24 @@ def overlap_fraction(uv: np.ndarray, resolution: int = 1024) -> float:
     square (coarser when triangles are stacked many deep, to bound the work); a pixel centre covered by >= 2 triangles counts as overlapped. 0 for a flat,
     non-overlapping layout; 1 when every covered point is covered at least twice.
     """
+    return _coverage(uv, resolution)[0]
+
+
+def packing_fill(uv: np.ndarray, resolution: int = 1024) -> float:
+    """Share of the layout's bounding square that its triangles cover (pixel-centre sampling, as
+    :func:`overlap_fraction`; a centre covered twice counts once): how much of a square texture
+    the islands would use. uv (t, 3, 2). 1 for a square of two triangles, 0.5 for one triangle
+    that is half its bounding square."""
+    return _coverage(uv, resolution)[1]
+
+
+def _coverage(uv: np.ndarray, resolution: int = 1024) -> tuple[float, float]:
+    """(overlap_fraction, packing_fill) of a layout uv (t, 3, 2) from one raster."""
     if len(uv) == 0:
-        return 0.0
+        return 0.0, 0.0
     uv = uv[np.isfinite(uv).all(axis=(1, 2))]
+    if len(uv) == 0:
+        return 0.0, 0.0
     # The rasteriser's work is one span per (triangle, pixel row). Stacked layouts (hair cards,
     # tiles) make every triangle span many rows; lower the resolution to bound the work.
     origin, scale = layout_transform(uv, resolution)
@@ -242,7 +259,8 @@ def overlap_fraction(uv: np.ndarray, resolution: int = 1024) -> float:
         origin, scale = layout_transform(uv, resolution)
     counts = coverage_counts((uv - origin) * scale, resolution)
     covered = int((counts >= 1).sum())
-    return float((counts >= 2).sum() / covered) if covered else 0.0
+    overlap = float((counts >= 2).sum() / covered) if covered else 0.0
+    return overlap, covered / float(resolution * resolution)
 
 
 def dominates(a: Scores, b: Scores) -> bool:

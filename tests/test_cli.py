@@ -19,7 +19,7 @@ from seamcrafter.seams import SeamSet, read_seams, write_seams
 from seamcrafter.topology import edge_topology, uv_seam_edges
 
 SCORE_COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet",
-                 "flipped_fraction", "overlap_fraction", "seam_length", "seam_edges", "degenerate_faces",
+                 "flipped_fraction", "overlap_fraction", "packing_fill", "seam_length", "seam_edges", "degenerate_faces",
                  "degenerate_islands", "zero_area_uv_faces", "seconds_total", "error"]
 
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from seamcrafter.metrics import evaluate, singular_values
+from seamcrafter.metrics import evaluate, packing_fill, singular_values
 
 
 def rotation2d(theta):
@@ -228,6 +228,29 @@ def test_half_overlapping_squares_overlap_a_third_of_the_covered_area():
     uv[2:] += [0.5, 0.0]
     s = evaluate(V, F, uv).scores
     assert s.islands == 2
+    assert s.overlap_fraction == pytest.approx(1 / 3, abs=2e-3)
+
+
+def test_a_square_fills_its_bounding_square_and_a_triangle_half_of_it():
+    V, F, _ = two_triangles((0.0, 0.0))
+    square = np.array([[[0, 0], [1, 0], [0, 1]], [[1, 0], [1, 1], [0, 1]]], dtype=float)
+    assert evaluate(V, F, square).scores.packing_fill == 1.0
+    one = two_triangles((0.0, 0.0))[2][:1]
+    # the pixel centres under the diagonal of a 1024 grid: (1024 * 1023 / 2) of 1024^2
+    assert packing_fill(one) == pytest.approx(0.5, abs=1e-3)
+
+
+def test_two_squares_side_by_side_fill_half_their_bounding_square_and_overlap_counts_once():
+    # a 2 x 1 layout: its bounding square is 2 x 2
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    V = np.concatenate([V, V + [5, 0, 0]])
+    F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    uv = V[:, :2][F].copy()
+    uv[2:] -= [4.0, 0.0]
+    assert evaluate(V, F, uv).scores.packing_fill == pytest.approx(0.5, abs=1e-3)
+    uv[2:] -= [0.5, 0.0]  # now the second overlaps the first by half: 1.5 of the 1.5 x 1.5 square
+    s = evaluate(V, F, uv).scores
+    assert s.packing_fill == pytest.approx(1.5 / 1.5**2, abs=2e-3)
     assert s.overlap_fraction == pytest.approx(1 / 3, abs=2e-3)
 
 
