@@ -43,6 +43,9 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
               help="Keep gluing islands, past the distortion slack, until there are at most this many (or none glues flat).")
 @click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="lscm", show_default=True,
               help="Final map: lscm (conformal, lowest |s1^2-s2^2|) or arap (keeps areas closer).")
+@click.option("--packing", type=click.Choice(["nest", "shelf"]), default="nest", show_default=True,
+              help="How islands are packed: nest (into each other's gaps: more of the texture used) or shelf "
+                   "(bounding rectangles in rows: quicker).")
 @click.option("--checkpoint", type=click.Path(path_type=str), default=None,
               help="A trained checkpoint (seamcraft pretrain): its model adds -k candidates; the best is kept.")
 @click.option("-k", "k", default=5, show_default=True, type=click.IntRange(1, 64), help="Model candidates per mesh (with --checkpoint).")
@@ -63,7 +66,7 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten,
-                search_arap_below, proxy_faces, merge, max_islands, flatten, checkpoint, k, seed, temperature, top_p, refine,
+                search_arap_below, proxy_faces, merge, max_islands, flatten, packing, checkpoint, k, seed, temperature, top_p, refine,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
@@ -105,7 +108,7 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                                                       search_arap_below=search_arap_below,
                                                       proxy_faces=proxy_faces or _G.proxy_faces,
                                                       proxy_above=_G.proxy_above if proxy_faces else 0),
-                          unwrap=UnwrapOptions(method=flatten), checkpoint=checkpoint, k=k, seed=seed,
+                          unwrap=UnwrapOptions(method=flatten, packing=packing), checkpoint=checkpoint, k=k, seed=seed,
                           temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
     if checkpoint:
         from seamcrafter.train import resolve_checkpoint

@@ -23,10 +23,13 @@ from .common import fail, handle_errors, weld_option
               help="arap keeps angles and areas; lscm is conformal (angles only: lowest |s1^2-s2^2|, more area stretch).")
 @click.option("--arap-iterations", default=20, show_default=True, type=click.IntRange(0, 1000), help="ARAP iterations after LSCM.")
 @click.option("--gap", default=0.004, show_default=True, type=click.FloatRange(0, 0.1), help="Space between packed islands (fraction of the square).")
+@click.option("--packing", type=click.Choice(["nest", "shelf"]), default="nest", show_default=True,
+              help="How islands are packed: nest (into each other's gaps) or shelf (bounding rectangles in rows: quicker).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @weld_option
 @handle_errors
-def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, method, arap_iterations, gap, as_json, weld):
+def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, method, arap_iterations, gap, packing, as_json,
+               weld):
     """Cut MESH along seams, flatten every island (LSCM, then ARAP) and pack them into [0,1]^2.
 
     Islands that are still closed or have handles get the fewest extra cuts that make them disks;
@@ -40,7 +43,7 @@ def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, meth
     """
     if bool(seams_path) == bool(seams_from_uv):
         fail("give exactly one of --seams FILE or --seams-from-uv", 2)
-    opts = UnwrapOptions(method=method, arap_iterations=arap_iterations, gap=gap)
+    opts = UnwrapOptions(method=method, arap_iterations=arap_iterations, gap=gap, packing=packing)
     s = unwrap_file(mesh, output, seams_path=seams_path, from_uv=seams_from_uv, preview_path=preview,
                     seams_out=seams_out, options=opts, weld=weld)
     if as_json:

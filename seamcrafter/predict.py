@@ -183,11 +183,22 @@ def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True, r
     final FlatIslands, unpacked). ``rotations``: see :func:`unwrap` (the islands a merge leaves
     as they were keep their rotation when packed again, whether or not one is given)."""
     rotations = {} if rotations is None else rotations
-    uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=_reusable_flat(flat, opt),
+    merging = merge and opt.geometric.final_merge
+    # a layout the merge packs again is packed the quick way (the final packing comes after it)
+    first = replace(opt.unwrap, packing="shelf") if merging else opt.unwrap
+    uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, first, reuse=_reusable_flat(flat, opt),
                                      return_islands=True, rotations=rotations)
     edges = np.concatenate([edges, extra]) if len(extra) else edges
-    if merge and opt.geometric.final_merge:
-        return _merge_final(mesh, uv, rep, islands, opt, rotations)
+    if merging:
+        uv, rep, edges, merges, islands = _merge_final(mesh, uv, rep, islands, opt, rotations)
+        if merges == 0 and first.packing != opt.unwrap.packing:
+            # nothing glued: the first layout is the last, packed as asked (nothing is flattened
+            # again: the islands are checked ones)
+            t = time.perf_counter()
+            uv, _, _, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=islands, return_islands=True,
+                                       rotations=rotations)
+            rep.seconds["repack"] = rep.seconds.get("repack", 0.0) + time.perf_counter() - t
+        return uv, rep, edges, merges, islands
     return uv, rep, edges, 0, islands
 
 
@@ -325,7 +336,9 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         faces = chunks[k]
         verts, Fl = np.unique(F[faces], return_inverse=True)
         sub = Mesh(V=V[verts], F=Fl.reshape(-1, 3))
-        sopt = replace(opt, geometric=chunk_options(opt.geometric, len(faces) / m, m))
+        # (its layout is packed again with every chunk's: the quick way here)
+        sopt = replace(opt, geometric=chunk_options(opt.geometric, len(faces) / m, m),
+                       unwrap=replace(opt.unwrap, packing="shelf"))
         t = time.perf_counter()
         edges, gen, flat = geometric_seams(sub.V, sub.F, sopt.geometric, return_flat=True,
                                            proxy=_chunk_proxy(proxy, verts), creases=creases[verts])
@@ -349,7 +362,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     pieces = [p for r in results for p in r["pieces"]]
     rotations = {id(uv_l): (uv_l, R) for _, _, uv_l, R in pieces if R is not None}
     placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _ in pieces], gap=opt.unwrap.gap,
-                          rotations=rotations)
+                          rotations=rotations, method=opt.unwrap.packing)
     uv = np.full((m, 3, 2), np.nan)
     for (faces, Fl, _, _), uv_p in zip(pieces, placed):
         uv[faces] = uv_p[Fl]

@@ -52,6 +52,10 @@ class UnwrapOptions:
     slim_max_faces: int = 20000
     slim_cap_faces: int = 50000  # beyond this, no SLIM at all (each repair round would redo it)
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
+    # how the islands are packed (seamcrafter.pack): "nest" (they fit into each other's gaps:
+    # the median layout fills 0.48 of its square, not 0.36; ~20 ms a mesh) or "shelf" (their
+    # bounding rectangles in rows: quicker)
+    packing: str = "nest"
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
     max_split_rounds: int = 30  # rounds of re-flattening / splitting islands that flip or overlap
     voronoi_split_rounds: int = 20  # of which the first split in two; later ones cut faces loose
@@ -292,7 +296,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         # an overlap smaller than a pixel of the check may show there
         t0p = time.perf_counter()
         placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, *_ in flat], gap=opt.gap,
-                              rotations=rotations)
+                              rotations=rotations, method=opt.packing)
         corner_uv = np.empty((m, 3, 2))
         for (faces, Fl, *_), uv_p in zip(flat, placed):
             corner_uv[faces] = uv_p[Fl]

@@ -206,6 +206,25 @@ def test_unwrap_with_a_seams_file_cuts_there_and_records_the_cut(cli, inputs, ou
     assert line == {frozenset([(1.0, 0.0, z0), (1.0, 0.0, z1)]) for z0, z1 in [(0, .5), (.5, 1), (1, 1.5), (1.5, 2)]}
 
 
+def test_unwrap_nests_two_l_shaped_islands_where_shelves_leave_them_apart(cli, inputs, out_dir, shapes):
+    # a flat 3 x 2 grid cut into two L trominoes: each in a 2 x 2 box, the boxes side by side
+    # fill 6 of a 4 x 4 square; nested (one turned half a turn) they make a 3 x 2 rectangle
+    V, F = shapes.grid(3, 2)
+    mesh_path = shapes.write_obj(inputs / "ells.obj", V, F)
+    seams_path = inputs / "ells.seams.json"
+    cuts = [[[2, 0, 0], [2, 1, 0]], [[1, 1, 0], [1, 2, 0]], [[1, 1, 0], [2, 1, 0]]]
+    write_seams(seams_path, SeamSet.for_mesh(load_mesh(mesh_path), segments=cuts))
+    scores = {}
+    for packing in ("shelf", "nest"):
+        out = out_dir / f"{packing}.obj"
+        result = cli("unwrap", mesh_path, "--seams", seams_path, "-o", out, "--packing", packing, "--json")
+        assert result.exit_code == 0, result.output
+        scores[packing] = json.loads(result.stdout)["scores"]
+    for s in scores.values():
+        assert s["islands"] == 2 and s["distortion"] == pytest.approx(0.0, abs=1e-9) and s["overlap_fraction"] == 0.0
+    assert scores["shelf"]["packing_fill"] < 0.4 < 0.6 < scores["nest"]["packing_fill"]
+
+
 # ----------------------------------------------------------------------------------------------
 # usage errors: exit 2
 # ----------------------------------------------------------------------------------------------
