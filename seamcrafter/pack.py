@@ -272,7 +272,10 @@ def _nest_in(masks, order, W: int, g: int):
     for i in order:
         turns = masks[i]
         big = turns[0][0].size > NEST_BIG_TEXELS
-        turns = turns[:NEST_BIG_TURNS] if big else turns[:2]
+        if big:
+            turns = turns[:NEST_BIG_TURNS]
+        else:  # a box is the same box turned by a half turn, and nearly so by a quarter when square
+            turns = turns[:1] if abs(turns[0][0].shape[0] - turns[0][0].shape[1]) <= 1 else turns[:2]
         mh_max = max(M.shape[0] for M, _ in turns)
         Hb = top + mh_max
         if Hb > len(O):
