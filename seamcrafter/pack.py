@@ -151,6 +151,12 @@ def _nest(points, faces, total_area: float, gap: float):
     if not total_area > 0:
         return None
     h = float(np.sqrt(total_area / NEST_FILL) / NEST_TEXELS)  # a texel's side
+    # islands whose boxes are far bigger than their areas (nearly collapsed ones: a zigzag
+    # strip's spanned 1e10 texels) would need a grid too big to hold: shelves take them
+    box = np.array([p.max(axis=0) for p in points]) / h
+    if not (np.isfinite(box).all() and box.max() <= 8 * NEST_TEXELS
+            and (box[:, 0] * box[:, 1]).sum() <= 16 * NEST_TEXELS ** 2):
+        return None
     g = max(1, int(round(gap * NEST_TEXELS)))
     masks = [_turned_masks(M, lo) for M, lo in _texel_masks(points, faces, h)]
     areas = np.array([m[0][0].sum() for m in masks], dtype=np.float64)

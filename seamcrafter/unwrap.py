@@ -1236,6 +1236,8 @@ def _overlapping_pieces(corner_uv, flat, resolution, frame=None):
     order = np.argsort(row * stride + c0, kind="stable")
     tri, row, c0, c1 = tri[order], row[order], c0[order], c1[order]
     n = len(tri)
+    if n == 0:  # (spans in chunks, all of them empty: zero-area pieces cover no centre)
+        return {}
     # running max of (row, end) with the index of the span that reached it
     key = (row * stride + c1) * n + np.arange(n)
     run = np.maximum.accumulate(key)

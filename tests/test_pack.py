@@ -119,3 +119,12 @@ def test_every_point_of_an_island_lies_in_a_masked_texel_in_every_turn(seed):
         t = np.floor(inside @ R.T).astype(np.int64) - lok
         assert (t >= 0).all() and (t < np.array(Mk.shape[::-1])).all()
         assert Mk[t[:, 1], t[:, 0]].all()
+
+
+def test_nearly_collapsed_islands_are_shelved_not_rastered():
+    # a needle of almost no area, scaled to its 3D area, spans a huge box: no grid holds it
+    # (a zigzag strip's islands spanned 1e10 texels and ran out of memory)
+    needle = (np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 1e-9]]), np.array([[0, 1, 2]]), np.array([1.0]))
+    islands = [_squares([(0, 0), (1, 0), (0, 1)]), needle, _squares([(0, 0), (1, 0), (0, 1)])]
+    got, shelf = pack_islands(islands, method="nest"), pack_islands(islands, method="shelf")
+    assert all(np.array_equal(a, b) for a, b in zip(got, shelf))

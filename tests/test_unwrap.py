@@ -799,3 +799,11 @@ def test_a_patch_crushed_to_a_flip_is_cut_off_not_the_island_halved(shapes):
             assert sizes[0] == region.sum()  # the patch, and the rest of the island whole
         else:
             assert sizes[0] >= 0.25 * len(F)  # halved: each side at least a quarter
+
+
+def test_the_overlap_raster_of_pieces_that_cover_no_pixel_centre_finds_nothing():
+    # zero-area pieces (a face collapsed to a segment) give the rasteriser spans, all empty
+    from seamcrafter.unwrap import _overlapping_pieces
+
+    corner_uv = np.array([[[0.0, 0.0], [1.0, 1.0], [0.5, 0.5]], [[2.0, 2.0], [3.0, 3.0], [2.5, 2.5]]])
+    assert _overlapping_pieces(corner_uv, [(np.array([0]),), (np.array([1]),)], 64) == {}
