@@ -164,12 +164,18 @@ def _nest(points, faces, total_area: float, gap: float):
     order = np.argsort(-areas, kind="stable")
     W = max(narrow, int(np.ceil(np.sqrt(areas.sum() / 0.6))))  # (the masks fill about 0.6 of it)
     place, H = _nest_in(masks, order, W, g)
-    if abs(H / W - 1) > NEST_RETRY:  # far from square: once more, as wide as the first was tall and wide
-        W2 = max(narrow, int(round(np.sqrt(W * H))))
-        if W2 != W:
-            p2, H2 = _nest_in(masks, order, W2, g)
-            if max(W2, H2) < max(W, H):
-                place, W, H = p2, W2, H2
+    tried = {W}
+    # far from square: once more, as wide as the first was tall and wide; and an island longer
+    # than the grid is wide stands on end and makes the layout tall: as wide as it is long
+    longest = max(max(m[0][0].shape) for m in masks) + 2 * g
+    for W2 in (max(narrow, int(round(np.sqrt(W * H)))) if abs(H / W - 1) > NEST_RETRY else W,
+               longest if W < longest <= 2 * W and H > 1.05 * W else W):
+        if W2 in tried:
+            continue
+        tried.add(W2)
+        p2, H2 = _nest_in(masks, order, W2, g)
+        if max(W2, H2) < max(W, H):
+            place, W, H = p2, W2, H2
     side = max(W, H)
     out = []
     for p, (k, shift) in zip(points, place):
