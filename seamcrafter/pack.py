@@ -140,7 +140,6 @@ NEST_RETRY = 0.15  # a layout further than this from square is nested again at a
 NEST_BIG_TURNS = 4  # quarter turns tried for a big island (small ones: 2)
 NEST_TABLE_EVERY = 8  # small islands placed between two summed-area tables of the taken texels
 NEST_BIG_TEXELS = 2000  # islands of more texels rest on the skyline by their shape; the rest fill gaps by their box
-_BIG = 1 << 40
 _TURNS = (np.eye(2), np.array([[0.0, -1.0], [1.0, 0.0]]), -np.eye(2), np.array([[0.0, 1.0], [-1.0, 0.0]]))
 
 

@@ -28,6 +28,7 @@ from .geometric import (
 )
 from .metrics import Scores, dominates, evaluate, face_geometry
 from .pack import pack_islands
+from .topology import edge_topology
 from .unwrap import UnwrapOptions, UnwrapReport, snap_degenerate_islands, unwrap
 
 
@@ -195,8 +196,13 @@ def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True, r
             # nothing glued: the first layout is the last, packed as asked (nothing is flattened
             # again: the islands are checked ones)
             t = time.perf_counter()
-            uv, _, _, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=islands, return_islands=True,
-                                       rotations=rotations)
+            n = len(islands.pieces)
+            uv, again, _, islands = unwrap(mesh.V, mesh.F, edges, opt.unwrap, reuse=islands, return_islands=True,
+                                           rotations=rotations)
+            if len(islands.pieces) != n:  # its last check split an island: its cut is a seam too
+                topo = edge_topology(mesh.F)
+                edges = topo.E[~islands.joined & (topo.face_count >= 2)]
+                rep.split_islands += again.split_islands
             rep.seconds["repack"] = rep.seconds.get("repack", 0.0) + time.perf_counter() - t
         return uv, rep, edges, merges, islands
     return uv, rep, edges, 0, islands
