@@ -130,7 +130,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         again = " (done before: resumed)" if r.get("resumed") else ""
         chunks = (r.get("generator") or {}).get("parts_chunks")
         parts = f", its parts in {chunks} chunks" if chunks else ""
-        click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}, "
+        fill = f", filling {r['packing_fill']:.0%} of its square" if r.get("packing_fill") is not None else ""
+        click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}{fill}, "
                    f"{r['seam_edges']} seam edges{parts} ({r['seconds']['all']:.2f} s){again}")
         if "winner" in r:
             click.echo(f"  kept {r['winner']}: {r['why']}")

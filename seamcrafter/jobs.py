@@ -193,6 +193,7 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
         "distortion": None if math.isnan(ev.scores.distortion) else ev.scores.distortion,
         "flipped_fraction": ev.scores.flipped_fraction,
         "overlap_fraction": ev.scores.overlap_fraction,
+        "packing_fill": ev.scores.packing_fill,
         "seam_edges": int(len(info["seam_edges"])),
         "generator": {k: v for k, v in gen.items() if k != "seconds"},
         "split_islands": info["unwrap"]["split_islands"],

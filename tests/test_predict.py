@@ -355,6 +355,7 @@ def test_predict_writes_seams_mesh_and_preview(cli, cube_obj, tmp_path):
     for name in (f"{stem}.seams.json", f"{stem}.obj", f"{stem}.png"):
         assert (out / name).is_file()
     assert rec["islands"] == 1 and rec["distortion"] < 1e-9
+    assert 0.3 < rec["packing_fill"] <= 1.0  # the cube's one island (a cross or so) in its square
     # the written mesh re-scores the same, and its seams file drives unwrap to the same islands
     again = cli("score", out / f"{stem}.obj", "--json")
     assert json.loads(again.output)[0]["islands"] == 1
