@@ -53,7 +53,7 @@ class UnwrapOptions:
     slim_cap_faces: int = 50000  # beyond this, no SLIM at all (each repair round would redo it)
     gap: float = 0.004  # space between packed islands, as a fraction of the layout's side
     # how the islands are packed (seamcrafter.pack): "nest" (they fit into each other's gaps:
-    # the median layout fills 0.48 of its square, not 0.36; ~20 ms a mesh) or "shelf" (their
+    # predict's median layout fills 0.47 of its square, not 0.36; ~17 ms a mesh) or "shelf" (their
     # bounding rectangles in rows: quicker)
     packing: str = "nest"
     method: str = "arap"  # "arap" (angles and areas) or "lscm" (conformal: angles only)
