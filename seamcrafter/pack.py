@@ -163,15 +163,15 @@ def _nest(points, faces, total_area: float, gap: float):
     order = np.argsort(-areas, kind="stable")
     W = max(narrow, int(np.ceil(np.sqrt(areas.sum() / 0.6))))  # (the masks fill about 0.6 of it)
     place, H = _nest_in(masks, order, W, g)
-    tried = {W}
     # far from square: once more, as wide as the first was tall and wide; and an island longer
     # than the grid is wide stands on end and makes the layout tall: as wide as it is long
     longest = max(max(m[0][0].shape) for m in masks) + 2 * g
-    for W2 in (max(narrow, int(round(np.sqrt(W * H)))) if abs(H / W - 1) > NEST_RETRY else W,
-               longest if W < longest <= 2 * W and H > 1.05 * W else W):
-        if W2 in tried:
-            continue
-        tried.add(W2)
+    widths = []
+    if abs(H / W - 1) > NEST_RETRY:
+        widths.append(max(narrow, int(round(np.sqrt(W * H)))))
+    if W < longest <= 2 * W and H > 1.05 * W:
+        widths.append(longest)
+    for W2 in dict.fromkeys(w for w in widths if w != W):
         p2, H2 = _nest_in(masks, order, W2, g)
         if max(W2, H2) < max(W, H):
             place, W, H = p2, W2, H2

@@ -199,6 +199,16 @@ def two_triangles(uv_second_offset):
     return V, F, np.stack([tri, tri + np.asarray(uv_second_offset)])
 
 
+def two_squares(uv_second_offset):
+    """Two separate unit squares in 3D (two triangles each), both with UV [0, 1]^2 + offset for the second."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    V = np.concatenate([V, V + [5, 0, 0]])
+    F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    uv = V[:, :2][F].copy()
+    uv[2:] += np.asarray(uv_second_offset, dtype=float) - [5.0, 0.0]
+    return V, F, uv
+
+
 def test_two_identical_uv_triangles_overlap_completely():
     V, F, uv = two_triangles((0.0, 0.0))
     s = evaluate(V, F, uv).scores
@@ -220,12 +230,7 @@ def test_two_triangles_sharing_a_uv_edge_do_not_overlap():
 
 def test_half_overlapping_squares_overlap_a_third_of_the_covered_area():
     # two unit squares in UV, the second shifted by 0.5 in u: covered 1.5, doubly covered 0.5 -> 1/3
-    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
-    V = np.concatenate([V, V + [5, 0, 0]])
-    F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
-    uv = V[:, :2][F].copy()
-    uv[2:] -= [5.0, 0.0]
-    uv[2:] += [0.5, 0.0]
+    V, F, uv = two_squares((0.5, 0.0))
     s = evaluate(V, F, uv).scores
     assert s.islands == 2
     assert s.overlap_fraction == pytest.approx(1 / 3, abs=2e-3)
@@ -242,13 +247,9 @@ def test_a_square_fills_its_bounding_square_and_a_triangle_half_of_it():
 
 def test_two_squares_side_by_side_fill_half_their_bounding_square_and_overlap_counts_once():
     # a 2 x 1 layout: its bounding square is 2 x 2
-    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
-    V = np.concatenate([V, V + [5, 0, 0]])
-    F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
-    uv = V[:, :2][F].copy()
-    uv[2:] -= [4.0, 0.0]
+    V, F, uv = two_squares((1.0, 0.0))
     assert evaluate(V, F, uv).scores.packing_fill == pytest.approx(0.5, abs=1e-3)
-    uv[2:] -= [0.5, 0.0]  # now the second overlaps the first by half: 1.5 of the 1.5 x 1.5 square
+    V, F, uv = two_squares((0.5, 0.0))  # now the second overlaps the first by half: 1.5 of the 1.5 x 1.5 square
     s = evaluate(V, F, uv).scores
     assert s.packing_fill == pytest.approx(1.5 / 1.5**2, abs=2e-3)
     assert s.overlap_fraction == pytest.approx(1 / 3, abs=2e-3)
