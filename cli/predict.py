@@ -37,6 +37,9 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--proxy-faces", type=click.IntRange(0, None), default=_G.proxy_faces, show_default=True,
               help=f"Meshes of more than {_G.proxy_above:,} faces are searched on a copy decimated to this many faces "
                    "(fewer: faster, coarser seams; 0: on the mesh itself, slow on big meshes).")
+@click.option("--copies/--no-copies", default=True, show_default=True,
+              help="Give parts that are copies of others (moved, turned, mirrored or scaled) the same seams and "
+                   "islands, searched once.")
 @click.option("--merge/--no-merge", default=True, show_default=True,
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,
@@ -66,7 +69,7 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten,
-                search_arap_below, proxy_faces, merge, max_islands, flatten, packing, checkpoint, k, seed, temperature, top_p, refine,
+                search_arap_below, proxy_faces, copies, merge, max_islands, flatten, packing, checkpoint, k, seed, temperature, top_p, refine,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
@@ -107,7 +110,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                                                       search_method=search_flatten,
                                                       search_arap_below=search_arap_below,
                                                       proxy_faces=proxy_faces or _G.proxy_faces,
-                                                      proxy_above=_G.proxy_above if proxy_faces else 0),
+                                                      proxy_above=_G.proxy_above if proxy_faces else 0,
+                                                      copies=copies),
                           unwrap=UnwrapOptions(method=flatten, packing=packing), checkpoint=checkpoint, k=k, seed=seed,
                           temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
     if checkpoint:
@@ -128,8 +132,11 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
             return
         d = "n/a" if r["distortion"] is None else f"{r['distortion']:.4f}"
         again = " (done before: resumed)" if r.get("resumed") else ""
-        chunks = (r.get("generator") or {}).get("parts_chunks")
+        gen = r.get("generator") or {}
+        chunks, copied = gen.get("parts_chunks"), gen.get("parts_copied")
         parts = f", its parts in {chunks} chunks" if chunks else ""
+        if copied:
+            parts += f" and {copied} {'copy' if copied == 1 else 'copies'} of them"
         fill = f", filling {r['packing_fill']:.0%} of its square" if r.get("packing_fill") is not None else ""
         click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}{fill}, "
                    f"{r['seam_edges']} seam edges{parts} ({r['seconds']['all']:.2f} s){again}")

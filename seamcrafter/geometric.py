@@ -129,6 +129,13 @@ class GeometricOptions:
     # layout's scores the same (at 150 for every mesh, those over 1,000 faces took 9-15% longer)
     parts_above: int = 300
     parts_faces: int = 300
+    # parts of at least copies_min_faces faces that are copies of an earlier part (moved, turned,
+    # mirrored or scaled; seamcrafter.copies) are not searched: they get that part's seams and
+    # islands, so copies look alike in the texture. Only for meshes predicted in parts. Below
+    # 20 faces a part costs little to search, and a ship's hundreds of rigging bits, alike in
+    # size but not in shape, cost more to match (the dutch ship: 2.1 s of matching at 1, 0.5 s at 20)
+    copies: bool = True
+    copies_min_faces: int = 20
     parts_budget: float = 2.0  # a chunk's work budgets: this x its share of the mesh's
     # islands of at most this many faces still over the target once the proxy's seams are
     # traced back get relief cuts on the mesh itself (0: none)

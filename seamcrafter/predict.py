@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .copies import copy_pieces, find_copies
 from .geometric import (
     GeometricOptions,
     decimate_to,
@@ -208,13 +209,16 @@ def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True, r
     return uv, rep, edges, 0, islands
 
 
-def part_chunks(F: np.ndarray, opt: GeometricOptions) -> list[np.ndarray] | None:
+def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | None = None) -> list[np.ndarray] | None:
     """The chunks a mesh is predicted in (``GeometricOptions.parts_above``): face index arrays,
     each a run of whole parts (faces joined through shared vertices), parts in the order of
     their first face, a chunk closed once it has ``parts_faces`` faces -- half as many on a mesh
     of at most twice that, which would otherwise make one chunk -- (a last, smaller run joins
     the chunk before it). None when the mesh is predicted whole: at most ``parts_above`` faces,
-    one chunk, or ``max_islands`` set (a limit on the whole mesh)."""
+    one chunk, or ``max_islands`` set (a limit on the whole mesh).
+
+    leave_out (m,) bool: faces of whole parts left out of every chunk (copies, laid out from
+    their originals); the chunks of the rest are then returned even if there is one."""
     from .topology import _components
 
     F = np.asarray(F, dtype=np.int64)
@@ -229,6 +233,8 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions) -> list[np.ndarray] | None
     first = np.full(k, m, dtype=np.int64)
     np.minimum.at(first, part, np.arange(m))
     size = np.bincount(part, minlength=k)
+    if leave_out is not None:
+        size[np.unique(part[leave_out])] = 0
     chunk_faces = opt.parts_faces if m > 2 * opt.parts_faces else max(1, opt.parts_faces // 2)
     groups, current, faces = [], [], 0
     for c in np.argsort(first, kind="stable"):
@@ -244,14 +250,14 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions) -> list[np.ndarray] | None
             groups[-1] += current
         else:
             groups.append(current)
-    if len(groups) < 2:
+    if len(groups) < (1 if leave_out is not None else 2):
         return None
-    chunk_of = np.empty(k, dtype=np.int64)
+    chunk_of = np.full(k, len(groups), dtype=np.int64)  # parts left out: past the last chunk
     for i, g in enumerate(groups):
         chunk_of[g] = i
     c = chunk_of[part]
     order = np.argsort(c, kind="stable")
-    return np.split(order, np.cumsum(np.bincount(c, minlength=len(groups)))[:-1])
+    return np.split(order, np.cumsum(np.bincount(c, minlength=len(groups) + 1))[:-1])[:len(groups)]
 
 
 def chunk_options(g: GeometricOptions, share: float, whole_faces: int | None = None) -> GeometricOptions:
@@ -332,11 +338,25 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     # sizes (parts_proxy) ... and its creases are judged whole (the noise rule was tuned on
     # whole surfaces: judged chunk by chunk, scifihelmet lost 90 of its 139 creases and went
     # 0.104 -> 0.121)
+    # ... copies included: the proxy of the parts searched is then the one they would have had
+    # alone (decimated without the copies, the helmet's seams went 0.100 -> 0.116, the tea
+    # set's 0.050 -> 0.058; with them 0.101 and 0.054, in the same time: docs/predict.md)
     t = time.perf_counter()
     workers = opt.workers if opt.workers is not None else cpu_count()
     proxy = parts_proxy(V, F, chunks, opt.geometric, workers)
     creases, noise = search_creases(V, F, opt.geometric, proxy)
     t_proxy = time.perf_counter() - t
+    t = time.perf_counter()
+    originals, copies = [], []
+    if opt.geometric.copies:
+        # parts that copy earlier ones are left out of the chunks: they get their originals' islands
+        originals, copies = find_copies(V, F, min_faces=opt.geometric.copies_min_faces)
+        if copies:
+            leave = np.zeros(m, dtype=bool)
+            for c in copies:
+                leave[c.faces] = True
+            chunks = part_chunks(F, opt.geometric, leave_out=leave)
+    t_copies = time.perf_counter() - t
 
     def job(k):
         faces = chunks[k]
@@ -366,6 +386,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     t = time.perf_counter()
     area = face_geometry(V, F).area
     pieces = [p for r in results for p in r["pieces"]]
+    pieces += _copied_pieces(pieces, originals, copies, m)
     rotations = {id(uv_l): (uv_l, R) for _, _, uv_l, R in pieces if R is not None}
     placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _ in pieces], gap=opt.unwrap.gap,
                           rotations=rotations, method=opt.unwrap.packing)
@@ -375,6 +396,9 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     snapped = snap_degenerate_islands(V, F, uv)
     t_pack = time.perf_counter() - t
     gen: dict = {"parts_chunks": len(chunks)}
+    if copies:
+        gen["parts_copied"] = len(copies)
+        gen["faces_copied"] = int(sum(len(c.faces) for c in copies))
     if noise:
         gen["creases_ignored_as_noise"] = noise
     for r in results:
@@ -399,14 +423,44 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     rep.islands = len(pieces) - snapped
     rep.seconds["pack"] = rep.seconds.get("pack", 0.0) + t_pack
     edges = np.concatenate([r["edges"] for r in results]) if results else np.zeros((0, 2), dtype=np.int64)
+    if copies:  # a copy's seams are its original's, edge for edge
+        owner = np.full(len(V), -1, dtype=np.int64)
+        for i, faces in enumerate(originals):
+            owner[F[faces].reshape(-1)] = i
+        of = owner[edges[:, 0]]
+        edges = np.concatenate([edges] + [c.vertices[edges[of == c.original]] for c in copies])
     info = {
         "method": "geometric",
         "seam_edges": edges,
         "generator": gen,
         "unwrap": rep.as_dict(),
-        "seconds": {"proxy": t_proxy, "parts": t_parts, "pack": t_pack},
+        "seconds": {"proxy": t_proxy, "copies": t_copies, "parts": t_parts, "pack": t_pack},
     }
     return uv, info
+
+
+def _copied_pieces(pieces, originals, copies, m: int) -> list:
+    """The islands of the parts that copy others (``find_copies``' originals and copies) from
+    their originals' ``pieces`` (faces, Fl, uv, rotation): the same list form. A mirrored
+    copy's islands are mirrored, and so is their packing rotation (M R M, M = diag(-1, 1))."""
+    if not copies:
+        return []
+    owner = np.full(m, -1, dtype=np.int64)
+    for i, faces in enumerate(originals):
+        owner[faces] = i
+    mine: dict[int, list] = {}
+    for piece in pieces:
+        o = int(owner[piece[0][0]])  # an island lies on one part
+        if o >= 0:
+            mine.setdefault(o, []).append(piece)
+    M = np.diag([-1.0, 1.0])
+    out = []
+    for c in copies:
+        src = mine.get(c.original, [])
+        made = copy_pieces([(f, Fl, uv) for f, Fl, uv, _ in src], c, originals[c.original])
+        for (_, _, _, R), (faces, Fl, uv) in zip(src, made):
+            out.append((faces, Fl, uv, None if R is None else (M @ R @ M if c.mirrored else R)))
+    return out
 
 
 def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):

@@ -28,6 +28,10 @@ class Tolerances:
     # A face counts as flipped only when det J < -flip_det (rescaled), so round-off on
     # near-degenerate UV triangles is not reported as a flip.
     flip_det: float = 1e-12
+    # Two parts are copies of each other (seamcrafter.copies) when, matched vertex to vertex and
+    # brought onto each other by a similarity, no vertex lies further than this from its match,
+    # relative to the part's RMS radius (an OBJ's 6 decimals on a part of unit size: 1e-6)
+    copy_rel: float = 1e-5
 
 
 TOL = Tolerances()

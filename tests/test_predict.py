@@ -918,11 +918,12 @@ def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes):
 
 
 def _parts(shapes, levels, spacing=3.0):
-    """Icospheres of the given subdivision levels side by side, one part each: (V, F)."""
+    """Icospheres of the given subdivision levels side by side, one part each, each stretched
+    along z a little more than the one before (so none is a copy of another): (V, F)."""
     Vs, Fs, n = [], [], 0
     for k, level in enumerate(levels):
         V, F = shapes.icosphere(level)
-        Vs.append(V + [spacing * k, 0.0, 0.0])
+        Vs.append(V * [1.0, 1.0, 1.0 + 0.1 * k] + [spacing * k, 0.0, 0.0])
         Fs.append(F + n)
         n += len(V)
     return np.concatenate(Vs), np.concatenate(Fs)
@@ -1130,7 +1131,8 @@ def test_creases_of_a_mesh_in_parts_are_judged_on_the_whole_surface(shapes, nois
     Vs = Vs * (1 + noise * rng.standard_normal((len(Vs), 1))) + [4.0, 0, 0]
     V = np.concatenate([Vc, Vc + [2.0, 0, 0], Vs])
     F = np.concatenate([Fc, Fc + len(Vc), Fs + 2 * len(Vc)])
-    g = GeometricOptions(parts_above=1000, parts_faces=300)
+    # (copies off: the second cube would be given the first's seams, not searched)
+    g = GeometricOptions(parts_above=1000, parts_faces=300, copies=False)
     whole = _search(V, F, g, None)[1]
     assert whole["crease_edges"] == whole_creases
     uv, info = predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=1))
