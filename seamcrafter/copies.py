@@ -38,6 +38,8 @@ MAX_TRIES = 8
 # copy's agree to about 2 x TOL.copy_rel; a part's near-copy (a rope's next segment, moved and
 # bent by a hair) differs by more, and is sieved out before any match is tried
 SIEVE_REL = 20 * TOL.copy_rel
+# faces of the copy a seed face of its original is tried on (_match_by_seed_face)
+SEED_TRIES = 64
 # vertices paired up by principal frames are each within this of their match (over the RMS radius)
 NEAR = 0.02
 
@@ -170,6 +172,57 @@ def _match_by_shape(V, FA, FB, va, vb, frame_a=None, frame_b=None):
     return None
 
 
+def _match_by_seed_face(V, FA, FB, va, vb):
+    """Vertex pairs (p, 2) original -> copy, for parts whose principal frame is not unique (a
+    cup, a bolt, a wheel: round about an axis), else None. One face of the original, of the
+    shape fewest of its faces share, must land on a face of the copy of the same shape: each
+    such face, in each order of its corners that fits, fixes a turn (or mirror) about the
+    centroids, which pairs every vertex with its nearest; the pairs then pass the same tests
+    as any match. At most SEED_TRIES faces are tried."""
+    from scipy.spatial import cKDTree
+
+    A, B = V[va], V[vb]
+    ca, cb = A.mean(axis=0), B.mean(axis=0)
+    ra = float(np.sqrt(((A - ca) ** 2).sum(axis=1).mean()))
+    rb = float(np.sqrt(((B - cb) ** 2).sum(axis=1).mean()))
+    if ra == 0 or rb == 0:
+        return None
+
+    def lengths(FF, r, order=(0, 1, 2)):  # edge lengths of each face, in its corner order, over r
+        P = V[FF[:, list(order)]]
+        return np.linalg.norm(P - np.roll(P, -1, axis=1), axis=2) / r
+
+    la, lb = lengths(FA, ra), lengths(FB, rb)
+    sa, sb = np.sort(la, axis=1), np.sort(lb, axis=1)
+    tol = 4 * TOL.copy_rel
+    # the seed: a face of the rarest shape (shapes rounded only to pick it), the biggest of those
+    _, inv, count = np.unique(np.round(sa / (10 * tol)), axis=0, return_inverse=True, return_counts=True)
+    rare = count[inv.reshape(-1)]
+    seed = int(np.lexsort((-sa.prod(axis=1), rare))[0])
+    cand = np.flatnonzero((np.abs(sb - sa[seed]) <= tol).all(axis=1))[:SEED_TRIES]
+    tree = cKDTree(B)
+    n = max(int(FA.max()), int(FB.max())) + 1
+    w = np.array([n * n, n, 1], dtype=np.int64)
+    face_keys_b = np.sort(np.sort(FB, axis=1) @ w)
+    a = V[FA[seed]] - ca
+    for j in cand:
+        for order in _CORNER_ORDERS:
+            if not (np.abs(lengths(FB[j:j + 1], rb, order)[0] - la[seed]) <= tol).all():
+                continue
+            b = V[FB[j, order]] - cb
+            U, _, Vt = np.linalg.svd(a.T @ b)  # the orthogonal map (mirrors allowed) a -> b
+            d, k = tree.query((A - ca) @ (U @ Vt) * (rb / ra) + cb)
+            if d.max() > NEAR * rb or len(np.unique(k)) != len(k):
+                continue
+            if _similarity_residual(A, B[k]) > TOL.copy_rel:
+                continue
+            to = np.full(n, -1, dtype=np.int64)
+            to[va] = vb[k]
+            if np.array_equal(np.sort(np.sort(to[FA], axis=1) @ w), face_keys_b):
+                return np.stack([va, vb[k]], axis=1)
+    return None
+
+
 def _face_correspondence(FA, FB, pairs, n):
     """For vertex pairs (p, 2) that map FA's faces onto FB's: (faces (k,) of FB matching FA's in
     order, corners (k, 3), mirrored) or None where the winding flips on some faces only."""
@@ -264,6 +317,8 @@ def _match(V, F, ga, gb, va, vb, n, frames, qa, qb):
             if q not in frames:
                 frames[q] = _principal(V[vq])
         pairs = _match_by_shape(V, FA, FB, va, vb, frames[qa], frames[qb])
+        if pairs is None and (frames[qa] is None or frames[qb] is None):
+            pairs = _match_by_seed_face(V, FA, FB, va, vb)
     if pairs is None:
         return None
     corr = _face_correspondence(FA, FB, pairs, n)

@@ -88,6 +88,24 @@ def test_a_copy_listed_in_another_order_is_found_by_its_shape(shapes):
     _check_correspondence(V2, F2, originals[0], copies[0], make)
 
 
+def test_a_round_part_listed_in_another_order_is_found_from_a_seed_face(shapes):
+    # a tube is round about its axis: its principal frame turns freely, so the copy is found by
+    # laying one face of the original on each face of the copy of its shape until all fit
+    from seamcrafter.copies import _principal, _similarity_residual
+
+    rng = np.random.default_rng(5)
+    V, F, _ = shapes.cylinder(16, 4)
+    assert _principal(V) is None
+    perm = rng.permutation(len(V))
+    Fc = np.argsort(perm)[F][rng.permutation(len(F))]
+    V2, F2 = _join((V, F), (3.0 * V[perm] @ _turn(1.2, [1, 1, 0]).T + 7.0, Fc))
+    originals, copies = find_copies(V2, F2)
+    assert len(copies) == 1
+    _check_correspondence(V2, F2, originals[0], copies[0])
+    vo = np.unique(F)
+    assert _similarity_residual(V2[vo], V2[copies[0].vertices[vo]]) < 1e-9
+
+
 def test_near_copies_and_other_triangulations_are_not_copies(shapes):
     V, F = _blob(shapes)
     bent = V + [6.0, 0.0, 0.0]
