@@ -18,7 +18,9 @@ Two ways a copy is recognised (:func:`find_copies`), both checked to the vertex:
   cylinder's, a cube's) are left to the first way.
 
 A part matched to no earlier one is an original. Nothing here approximates: a part is a copy
-only if every vertex lies within ``TOL.copy_rel`` of its match (relative to the part's size).
+only if every vertex lies within ``TOL.copy_rel`` of its match (relative to the part's size) --
+or, for a small part far from the origin, within what the file's digits can say
+(``TOL.copy_coordinate_rel`` of the largest coordinate), but never more than ``EPS_MAX``.
 """
 
 from __future__ import annotations
@@ -30,14 +32,17 @@ import numpy as np
 from .tolerances import TOL
 from .topology import _components
 
+# however far from the origin a part lies, a copy must match it to this (over its RMS radius)
+EPS_MAX = 1e-3
 # a part is tried against at most this many earlier parts alike in size and spread: parts that
 # no way matches (a cylinder's copies, listed in other orders) would otherwise be tried against
 # each other, pair by pair
 MAX_TRIES = 8
-# ... and only when their faces' areas, sorted and as shares of the part's, agree to this: a
-# copy's agree to about 2 x TOL.copy_rel; a part's near-copy (a rope's next segment, moved and
-# bent by a hair) differs by more, and is sieved out before any match is tried
-SIEVE_REL = 20 * TOL.copy_rel
+# ... and only when their faces' areas, sorted and as shares of the part's, agree to this many
+# times the match's tolerance (relative), and their vertices' distances to the centroid to
+# twice it: a copy's do; a part's near-copy (a rope's next segment, moved and bent by a hair)
+# doesn't, and is sieved out before any match is tried
+SIEVE = 20
 # faces of the copy a seed face of its original is tried on (_match_by_seed_face)
 SEED_TRIES = 64
 # vertices paired up by principal frames are each within this of their match (over the RMS radius)
@@ -97,7 +102,7 @@ def _similarity_residual(A: np.ndarray, B: np.ndarray) -> float:
     return float(np.sqrt(((s * (a @ R) - b) ** 2).sum(axis=1).max()) / rms)
 
 
-def _match_by_order(V, FA, FB):
+def _match_by_order(V, FA, FB, eps=TOL.copy_rel):
     """(corner order (3,), vertex pairs (p, 2) original -> copy) where FB lists FA's faces in
     the same order with every face's corners in one same order, and the vertices so matched
     are a similarity apart; else None."""
@@ -105,7 +110,7 @@ def _match_by_order(V, FA, FB):
     A = V[a]
     for order in _CORNER_ORDERS:
         b = FB[:, order].reshape(-1)
-        if _similarity_residual(A, V[b]) > TOL.copy_rel:  # the corners first: no sort needed
+        if _similarity_residual(A, V[b]) > eps:  # the corners first: no sort needed
             continue
         pairs = np.unique(np.stack([a, b], axis=1), axis=0)
         na = len(np.unique(a))
@@ -120,6 +125,11 @@ def _spread(P):
     c = P - P.mean(axis=0)
     r2 = float((c * c).sum(axis=1).mean())
     return np.linalg.eigvalsh(c.T @ c / len(c) / r2) if r2 > 0 else np.zeros(3)
+
+
+def _rms(P):
+    """P's (p, 3) RMS distance to its centroid."""
+    return float(np.sqrt(((P - P.mean(axis=0)) ** 2).sum(axis=1).mean())) if len(P) else 0.0
 
 
 def _radii(P):
@@ -144,7 +154,7 @@ def _principal(P):
     return c @ E, w
 
 
-def _match_by_shape(V, FA, FB, va, vb, frame_a=None, frame_b=None):
+def _match_by_shape(V, FA, FB, va, vb, frame_a=None, frame_b=None, eps=TOL.copy_rel):
     """Vertex pairs (p, 2) original -> copy where the parts' principal frames lay the vertices
     and faces of one on the other's, else None. The frames only pair the vertices up (each
     with its nearest, within NEAR of the radius: the axes are only as exact as the
@@ -163,7 +173,7 @@ def _match_by_shape(V, FA, FB, va, vb, frame_a=None, frame_b=None):
         d, j = tree.query(fa[0] * signs)
         if d.max() > NEAR or len(np.unique(j)) != len(j):
             continue
-        if _similarity_residual(V[va], V[vb[j]]) > TOL.copy_rel:
+        if _similarity_residual(V[va], V[vb[j]]) > eps:
             continue
         to = np.full(n, -1, dtype=np.int64)
         to[va] = vb[j]
@@ -172,7 +182,7 @@ def _match_by_shape(V, FA, FB, va, vb, frame_a=None, frame_b=None):
     return None
 
 
-def _match_by_seed_face(V, FA, FB, va, vb):
+def _match_by_seed_face(V, FA, FB, va, vb, eps=TOL.copy_rel):
     """Vertex pairs (p, 2) original -> copy, for parts whose principal frame is not unique (a
     cup, a bolt, a wheel: round about an axis), else None. One face of the original, of the
     shape fewest of its faces share, must land on a face of the copy of the same shape: each
@@ -194,7 +204,7 @@ def _match_by_seed_face(V, FA, FB, va, vb):
 
     la, lb = lengths(FA, ra), lengths(FB, rb)
     sa, sb = np.sort(la, axis=1), np.sort(lb, axis=1)
-    tol = 4 * TOL.copy_rel
+    tol = 4 * eps
     # the seed: a face of the rarest shape (shapes rounded only to pick it), the biggest of those
     _, inv, count = np.unique(np.round(sa / (10 * tol)), axis=0, return_inverse=True, return_counts=True)
     rare = count[inv.reshape(-1)]
@@ -214,7 +224,7 @@ def _match_by_seed_face(V, FA, FB, va, vb):
             d, k = tree.query((A - ca) @ (U @ Vt) * (rb / ra) + cb)
             if d.max() > NEAR * rb or len(np.unique(k)) != len(k):
                 continue
-            if _similarity_residual(A, B[k]) > TOL.copy_rel:
+            if _similarity_residual(A, B[k]) > eps:
                 continue
             to = np.full(n, -1, dtype=np.int64)
             to[va] = vb[k]
@@ -272,6 +282,9 @@ def find_copies(V: np.ndarray, F: np.ndarray, parts: tuple[int, np.ndarray] | No
             verts[p] = np.unique(F[g])
             alike.setdefault((len(g), len(verts[p]), *np.round(_spread(V[verts[p]]), 4)), []).append(p)
     area = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    # how exactly a part's copies can match, over its RMS radius: TOL.copy_rel, or what the
+    # file's digits leave of a small part far from the origin
+    quantum = TOL.copy_coordinate_rel * (float(np.abs(V).max()) if len(V) else 0.0)
     originals: list[np.ndarray] = []
     index_of: dict[int, int] = {}
     copies: list[PartCopy] = []
@@ -283,16 +296,19 @@ def find_copies(V: np.ndarray, F: np.ndarray, parts: tuple[int, np.ndarray] | No
         S /= np.maximum(S.sum(axis=1, keepdims=True), 1e-300)
         # ... and its vertices' distances to its centroid, sorted, over its RMS radius
         R = np.stack([_radii(V[verts[p]]) for p in same])
+        eps = np.array([min(max(TOL.copy_rel, quantum / max(_rms(V[verts[p]]), 1e-300)), EPS_MAX) for p in same])
         kept: list[int] = []  # indices into same of the parts matched to none before them
         frames: dict[int, object] = {}
         for i, p in enumerate(same):
             hit = None
             if kept:
-                near = (np.abs(S[kept] - S[i]) <= SIEVE_REL * S[i] + 1e-12).all(axis=1)
-                near &= (np.abs(R[kept] - R[i]) <= 2 * TOL.copy_rel).all(axis=1)
+                e = np.maximum(eps[kept], eps[i])[:, None]
+                near = (np.abs(S[kept] - S[i]) <= SIEVE * e * S[i] + 1e-12).all(axis=1)
+                near &= (np.abs(R[kept] - R[i]) <= 2 * e).all(axis=1)
                 for j in np.asarray(kept)[near][:MAX_TRIES]:
                     q = same[j]
-                    hit = _match(V, F, groups[q], groups[p], verts[q], verts[p], n, frames, q, p)
+                    hit = _match(V, F, groups[q], groups[p], verts[q], verts[p], n, frames, q, p,
+                                 max(eps[j], eps[i]))
                     if hit is not None:
                         if q not in index_of:
                             index_of[q] = len(originals)
@@ -307,18 +323,19 @@ def find_copies(V: np.ndarray, F: np.ndarray, parts: tuple[int, np.ndarray] | No
     return originals, copies
 
 
-def _match(V, F, ga, gb, va, vb, n, frames, qa, qb):
-    """(faces, corners, mirrored, vertex pairs) when part gb copies part ga, else None."""
+def _match(V, F, ga, gb, va, vb, n, frames, qa, qb, eps):
+    """(faces, corners, mirrored, vertex pairs) when part gb copies part ga to within eps (over
+    its RMS radius), else None."""
     FA, FB = F[ga], F[gb]
-    got = _match_by_order(V, FA, FB)
+    got = _match_by_order(V, FA, FB, eps)
     pairs = got[1] if got is not None else None
     if pairs is None:
         for q, vq in ((qa, va), (qb, vb)):
             if q not in frames:
                 frames[q] = _principal(V[vq])
-        pairs = _match_by_shape(V, FA, FB, va, vb, frames[qa], frames[qb])
+        pairs = _match_by_shape(V, FA, FB, va, vb, frames[qa], frames[qb], eps)
         if pairs is None and (frames[qa] is None or frames[qb] is None):
-            pairs = _match_by_seed_face(V, FA, FB, va, vb)
+            pairs = _match_by_seed_face(V, FA, FB, va, vb, eps)
     if pairs is None:
         return None
     corr = _face_correspondence(FA, FB, pairs, n)

@@ -32,6 +32,9 @@ class Tolerances:
     # brought onto each other by a similarity, no vertex lies further than this from its match,
     # relative to the part's RMS radius (an OBJ's 6 decimals on a part of unit size: 1e-6)
     copy_rel: float = 1e-5
+    # ... or, when more, this fraction of the mesh's largest coordinate: what the 6 significant
+    # digits most files are written with leave of a small part far from the origin
+    copy_coordinate_rel: float = 1e-5
 
 
 TOL = Tolerances()

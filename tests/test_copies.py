@@ -106,6 +106,27 @@ def test_a_round_part_listed_in_another_order_is_found_from_a_seed_face(shapes):
     assert _similarity_residual(V2[vo], V2[copies[0].vertices[vo]]) < 1e-9
 
 
+def test_small_copies_far_from_the_origin_match_to_the_files_digits(shapes, monkeypatch):
+    # a part 0.1 across, 10 units from the origin, written with 6 decimals: each copy is off by
+    # up to 5e-7 (1e-5 of its size), over TOL.copy_rel alone, within what the digits can say
+    from dataclasses import replace
+
+    import seamcrafter.copies as copies
+
+    V, F = _blob(shapes)
+    V = 0.05 * V
+    V2, F2 = _join((V + [10.0, 0.0, 0.0], F), (V @ _turn(0.4, [0, 0, 1]).T + [10.3, 0.2, 0.0], F))
+    V2 = np.round(V2, 6)
+    assert len(find_copies(V2, F2)[1]) == 1
+    monkeypatch.setattr(copies, "TOL", replace(copies.TOL, copy_coordinate_rel=0.0))
+    assert find_copies(V2, F2) == ([], [])
+    # ... but never further than EPS_MAX of the part's size, however far out it lies
+    monkeypatch.setattr(copies, "TOL", replace(copies.TOL, copy_coordinate_rel=1.0))
+    bent = V2.copy()
+    bent[len(V):] += 0.01 * 0.05 * np.random.default_rng(0).normal(size=(len(V), 3))  # 1% of its size
+    assert find_copies(bent, F2) == ([], [])
+
+
 def test_near_copies_and_other_triangulations_are_not_copies(shapes):
     V, F = _blob(shapes)
     bent = V + [6.0, 0.0, 0.0]
