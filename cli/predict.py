@@ -40,6 +40,9 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--copies/--no-copies", default=True, show_default=True,
               help="Give parts that are copies of others (moved, turned, mirrored or scaled) the same seams and "
                    "islands, searched once.")
+@click.option("--stack-copies", is_flag=True,
+              help="Lay the copies' islands on their originals' in UV, sharing their texture (mirrored copies "
+                   "mirror it): less texture for the same detail; the layout then overlaps by design.")
 @click.option("--merge/--no-merge", default=True, show_default=True,
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,
@@ -69,7 +72,7 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten,
-                search_arap_below, proxy_faces, copies, merge, max_islands, flatten, packing, checkpoint, k, seed, temperature, top_p, refine,
+                search_arap_below, proxy_faces, copies, stack_copies, merge, max_islands, flatten, packing, checkpoint, k, seed, temperature, top_p, refine,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
@@ -113,7 +116,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                                                       proxy_above=_G.proxy_above if proxy_faces else 0,
                                                       copies=copies),
                           unwrap=UnwrapOptions(method=flatten, packing=packing), checkpoint=checkpoint, k=k, seed=seed,
-                          temperature=temperature, top_p=top_p, refine=refine, restarts=restarts)
+                          temperature=temperature, top_p=top_p, refine=refine, restarts=restarts,
+                          stack_copies=stack_copies)
     if checkpoint:
         from seamcrafter.train import resolve_checkpoint
 

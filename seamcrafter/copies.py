@@ -58,16 +58,20 @@ class PartCopy:
 
     faces (k,): the copy's faces, ``faces[i]`` matching face ``original_faces[i]`` of the
     original; corners (k, 3): corner j of ``faces[i]`` is corner ``corners[i, j]`` of its
-    original face; vertices (n,): the copy's vertex matching each of the original's (-1
-    off the original); mirrored: the match reverses the faces' winding (its UVs are then
-    mirrored, so its faces keep their orientation in UV).
+    original face; pairs (p, 2): each vertex of the original (sorted) and the copy's vertex
+    matching it; mirrored: the match reverses the faces' winding (its UVs are then mirrored,
+    so its faces keep their orientation in UV).
     """
 
     original: int  # index into the originals' face lists find_copies returns
     faces: np.ndarray
     corners: np.ndarray
-    vertices: np.ndarray
+    pairs: np.ndarray
     mirrored: bool
+
+    def vertex(self, ids: np.ndarray) -> np.ndarray:
+        """The copy's vertices matching the original's vertices ``ids`` (any shape)."""
+        return self.pairs[np.searchsorted(self.pairs[:, 0], ids), 1]
 
 
 def mesh_parts(F: np.ndarray) -> tuple[int, np.ndarray]:
@@ -314,9 +318,8 @@ def find_copies(V: np.ndarray, F: np.ndarray, parts: tuple[int, np.ndarray] | No
                             index_of[q] = len(originals)
                             originals.append(groups[q])
                         faces, corners, mirrored, pairs = hit
-                        to = np.full(n, -1, dtype=np.int64)
-                        to[pairs[:, 0]] = pairs[:, 1]
-                        copies.append(PartCopy(index_of[q], groups[p][faces], corners, to, mirrored))
+                        pairs = pairs[np.argsort(pairs[:, 0], kind="stable")]
+                        copies.append(PartCopy(index_of[q], groups[p][faces], corners, pairs, mirrored))
                         break
             if hit is None:
                 kept.append(i)

@@ -56,6 +56,10 @@ class PredictOptions:
     # processes one mesh's parts are predicted in at once (GeometricOptions.parts_above); None:
     # every CPU this process may use. Never changes the result, only how long it takes
     workers: int | None = None
+    # copies (GeometricOptions.copies) laid on their originals' islands in UV, sharing their
+    # texture (a mirrored copy mirrors it, as artists share a texture between mirrored halves):
+    # less texture for the same texel density, and a layout that overlaps by design
+    stack_copies: bool = False
 
 
 def choose_candidate(scores: list[Scores], names: list[str] | None = None) -> tuple[int, str]:
@@ -386,13 +390,18 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     t = time.perf_counter()
     area = face_geometry(V, F).area
     pieces = [p for r in results for p in r["pieces"]]
-    pieces += _copied_pieces(pieces, originals, copies, m)
+    copied = _copied_pieces(pieces, originals, copies, m)
+    if not opt.stack_copies:
+        pieces += copied
     rotations = {id(uv_l): (uv_l, R) for _, _, uv_l, R in pieces if R is not None}
     placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _ in pieces], gap=opt.unwrap.gap,
                           rotations=rotations, method=opt.unwrap.packing)
     uv = np.full((m, 3, 2), np.nan)
     for (faces, Fl, _, _), uv_p in zip(pieces, placed):
         uv[faces] = uv_p[Fl]
+    if opt.stack_copies:  # each copy's corners take its original's corners' UVs
+        for c in copies:
+            uv[c.faces] = np.take_along_axis(uv[originals[c.original]], c.corners[:, :, None], axis=1)
     snapped = snap_degenerate_islands(V, F, uv)
     t_pack = time.perf_counter() - t
     gen: dict = {"parts_chunks": len(chunks)}
@@ -420,7 +429,9 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
                     rep.seconds[name] = rep.seconds.get(name, 0.0) + sec
             else:
                 setattr(rep, key, getattr(rep, key) + v)
-    rep.islands = len(pieces) - snapped
+    rep.islands = len(pieces) + (len(copied) if opt.stack_copies else 0) - snapped
+    if opt.stack_copies and copies:
+        rep.notes.append(f"{len(copies)} copied parts lie on their originals' islands in UV (overlapping by design)")
     rep.seconds["pack"] = rep.seconds.get("pack", 0.0) + t_pack
     edges = np.concatenate([r["edges"] for r in results]) if results else np.zeros((0, 2), dtype=np.int64)
     if copies:  # a copy's seams are its original's, edge for edge
@@ -428,7 +439,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         for i, faces in enumerate(originals):
             owner[F[faces].reshape(-1)] = i
         of = owner[edges[:, 0]]
-        edges = np.concatenate([edges] + [c.vertices[edges[of == c.original]] for c in copies])
+        edges = np.concatenate([edges] + [c.vertex(edges[of == c.original]) for c in copies])
     info = {
         "method": "geometric",
         "seam_edges": edges,

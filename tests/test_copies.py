@@ -37,11 +37,11 @@ def _join(*meshes):
 def _check_correspondence(V, F, original_faces, c, similarity=None):
     """Every copy face is its original face with the corners in the order c.corners says."""
     got = F[c.faces]
-    want = c.vertices[F[original_faces]]
+    want = c.vertex(F[original_faces])
     assert np.array_equal(got, np.take_along_axis(want, c.corners, axis=1))
     if similarity is not None:  # the vertex map is the similarity that made the copy
         vo = np.unique(F[original_faces])
-        assert np.allclose(V[c.vertices[vo]], similarity(V[vo]), atol=1e-9)
+        assert np.allclose(V[c.vertex(vo)], similarity(V[vo]), atol=1e-9)
 
 
 def test_a_moved_turned_and_scaled_copy_is_found_vertex_for_vertex(shapes):
@@ -103,7 +103,7 @@ def test_a_round_part_listed_in_another_order_is_found_from_a_seed_face(shapes):
     assert len(copies) == 1
     _check_correspondence(V2, F2, originals[0], copies[0])
     vo = np.unique(F)
-    assert _similarity_residual(V2[vo], V2[copies[0].vertices[vo]]) < 1e-9
+    assert _similarity_residual(V2[vo], V2[copies[0].vertex(vo)]) < 1e-9
 
 
 def test_small_copies_far_from_the_origin_match_to_the_files_digits(shapes, monkeypatch):
@@ -224,3 +224,27 @@ def test_predict_cli_says_how_many_parts_were_copies(cli, shapes, tmp_path):
     out = cli("predict", mesh, "-o", tmp_path / "off", "--no-preview", "--no-copies")
     assert out.exit_code == 0, out.output
     assert "copies of them" not in out.output and "in 4 chunks" in out.output
+
+
+def test_stacked_copies_share_their_originals_uvs(shapes):
+    V, F = _copies_mesh(shapes)
+    m = len(shapes.icosphere(2)[1])
+    uv, info = predict_uv(Mesh(V, F), PredictOptions(workers=1, stack_copies=True))
+    apart, _ = predict_uv(Mesh(V, F), PredictOptions(workers=1))
+    ev = evaluate(V, F, uv)
+    # every corner of a copy lies where its original corner lies (the mirrored copy too: it
+    # shares the texture mirrored, as mirrored halves do)
+    from seamcrafter.copies import find_copies as find
+
+    originals, copies = find(V, F, min_faces=20)
+    for c in copies:
+        assert np.allclose(uv[c.faces], np.take_along_axis(uv[originals[c.original]], c.corners[:, :, None], axis=1))
+    # the islands are as many, and as distorted, as laid apart; the layout now overlaps (by
+    # design), and the originals' islands, packed without the copies', take more of the square
+    s, t = ev.scores, evaluate(V, F, apart).scores
+    assert s.islands == t.islands and np.isclose(s.distortion, t.distortion, rtol=1e-6)
+    assert s.overlap_fraction > 0 and s.flipped_fraction == 0
+    side = lambda u: np.ptp(u[:m].reshape(-1, 2), axis=0).max()  # noqa: E731
+    assert side(uv) > 1.3 * side(apart)
+    assert info["unwrap"]["islands"] == s.islands
+    assert any("overlapping by design" in n for n in info["unwrap"]["notes"])
