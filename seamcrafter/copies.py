@@ -7,15 +7,17 @@ original once and gives every copy the original's seams and islands (:func:`copy
 similarity keeps every face's shape, so a copy's layout has its original's distortion, islands
 and injectivity, and copies look alike in the texture.
 
-Two ways a copy is recognised (:func:`find_copies`), both checked to the vertex:
+Three ways a copy is recognised (:func:`find_copies`), each checked to the vertex:
 
 - **by order**: the copy's faces list its vertices as the original's do, face by face, up to
   the same turn (or, mirrored, reversal) of each face's corners -- a part duplicated in the
   modelling tool, whatever its vertices' numbering;
 - **by shape**: the two parts' vertices brought to their principal axes (each axis's sign
   tried both ways) fall on one another, and the faces with them -- a copy whose faces or
-  vertices were listed in another order. Parts whose principal axes are not unique (a
-  cylinder's, a cube's) are left to the first way.
+  vertices were listed in another order;
+- **from a seed face**, for parts whose principal axes are not unique (round about an axis:
+  a cup, a bolt, a wheel): a face of the original's rarest shape laid on each face of the
+  copy of that shape, in each order of its corners, until every vertex lands on one.
 
 A part matched to no earlier one is an original. Nothing here approximates: a part is a copy
 only if every vertex lies within ``TOL.copy_rel`` of its match (relative to the part's size) --
@@ -106,20 +108,18 @@ def _similarity_residual(A: np.ndarray, B: np.ndarray) -> float:
     return float(np.sqrt(((s * (a @ R) - b) ** 2).sum(axis=1).max()) / rms)
 
 
-def _match_by_order(V, FA, FB, eps=TOL.copy_rel):
-    """(corner order (3,), vertex pairs (p, 2) original -> copy) where FB lists FA's faces in
-    the same order with every face's corners in one same order, and the vertices so matched
-    are a similarity apart; else None."""
+def _match_by_order(A, B, FA, FB, eps=TOL.copy_rel):
+    """Vertex pairs (p, 2) original -> copy where the copy's faces FB list the original's FA in
+    the same order, every face's corners in one same order, and the vertices so matched are a
+    similarity apart; else None. A (p, 3), B (p, 3) the parts' vertices, FA, FB into them."""
     a = FA.reshape(-1)
-    A = V[a]
     for order in _CORNER_ORDERS:
         b = FB[:, order].reshape(-1)
-        if _similarity_residual(A, V[b]) > eps:  # the corners first: no sort needed
+        if _similarity_residual(A[a], B[b]) > eps:  # the corners first: no sort needed
             continue
         pairs = np.unique(np.stack([a, b], axis=1), axis=0)
-        na = len(np.unique(a))
-        if len(pairs) == na and len(np.unique(pairs[:, 1])) == na:  # one vertex for one vertex
-            return order, pairs
+        if len(pairs) == len(A) and len(np.unique(pairs[:, 1])) == len(B):  # one vertex for one vertex
+            return pairs
     return None
 
 
@@ -158,35 +158,36 @@ def _principal(P):
     return c @ E, w
 
 
-def _match_by_shape(V, FA, FB, va, vb, frame_a=None, frame_b=None, eps=TOL.copy_rel):
+def _same_faces(FA, FB, to) -> bool:
+    """Whether the map ``to`` of FA's vertex ids onto FB's takes FA's faces onto FB's (as sets of
+    vertices; ids local to their part, so the keys fit in int64)."""
+    n = len(to)
+    w = np.array([n * n, n, 1], dtype=np.int64)
+    return np.array_equal(np.sort(np.sort(to[FA], axis=1) @ w), np.sort(np.sort(FB, axis=1) @ w))
+
+
+def _match_by_shape(A, B, FA, FB, frame_a=None, frame_b=None, eps=TOL.copy_rel):
     """Vertex pairs (p, 2) original -> copy where the parts' principal frames lay the vertices
     and faces of one on the other's, else None. The frames only pair the vertices up (each
     with its nearest, within NEAR of the radius: the axes are only as exact as the
     coordinates); the pairs must then pass the same similarity test as a match by order."""
     from scipy.spatial import cKDTree
 
-    fa = frame_a if frame_a is not None else _principal(V[va])
-    fb = frame_b if frame_b is not None else _principal(V[vb])
+    fa = frame_a if frame_a is not None else _principal(A)
+    fb = frame_b if frame_b is not None else _principal(B)
     if fa is None or fb is None or not np.allclose(fa[1], fb[1], rtol=1e-3, atol=1e-9):
         return None
     tree = cKDTree(fb[0])
-    n = max(int(FA.max()), int(FB.max())) + 1
-    w = np.array([n * n, n, 1], dtype=np.int64)
-    face_keys_b = np.sort(np.sort(FB, axis=1) @ w)
     for signs in np.array(np.meshgrid([1, -1], [1, -1], [1, -1])).T.reshape(-1, 3):
         d, j = tree.query(fa[0] * signs)
         if d.max() > NEAR or len(np.unique(j)) != len(j):
             continue
-        if _similarity_residual(V[va], V[vb[j]]) > eps:
-            continue
-        to = np.full(n, -1, dtype=np.int64)
-        to[va] = vb[j]
-        if np.array_equal(np.sort(np.sort(to[FA], axis=1) @ w), face_keys_b):
-            return np.stack([va, vb[j]], axis=1)
+        if _similarity_residual(A, B[j]) <= eps and _same_faces(FA, FB, j):
+            return np.stack([np.arange(len(A)), j], axis=1)
     return None
 
 
-def _match_by_seed_face(V, FA, FB, va, vb, eps=TOL.copy_rel):
+def _match_by_seed_face(A, B, FA, FB, eps=TOL.copy_rel):
     """Vertex pairs (p, 2) original -> copy, for parts whose principal frame is not unique (a
     cup, a bolt, a wheel: round about an axis), else None. One face of the original, of the
     shape fewest of its faces share, must land on a face of the copy of the same shape: each
@@ -195,18 +196,16 @@ def _match_by_seed_face(V, FA, FB, va, vb, eps=TOL.copy_rel):
     as any match. At most SEED_TRIES faces are tried."""
     from scipy.spatial import cKDTree
 
-    A, B = V[va], V[vb]
     ca, cb = A.mean(axis=0), B.mean(axis=0)
-    ra = float(np.sqrt(((A - ca) ** 2).sum(axis=1).mean()))
-    rb = float(np.sqrt(((B - cb) ** 2).sum(axis=1).mean()))
+    ra, rb = _rms(A), _rms(B)
     if ra == 0 or rb == 0:
         return None
 
-    def lengths(FF, r, order=(0, 1, 2)):  # edge lengths of each face, in its corner order, over r
-        P = V[FF[:, list(order)]]
-        return np.linalg.norm(P - np.roll(P, -1, axis=1), axis=2) / r
+    def lengths(P, FF, r, order=(0, 1, 2)):  # edge lengths of each face, in its corner order, over r
+        T = P[FF[:, list(order)]]
+        return np.linalg.norm(T - np.roll(T, -1, axis=1), axis=2) / r
 
-    la, lb = lengths(FA, ra), lengths(FB, rb)
+    la, lb = lengths(A, FA, ra), lengths(B, FB, rb)
     sa, sb = np.sort(la, axis=1), np.sort(lb, axis=1)
     tol = 4 * eps
     # the seed: a face of the rarest shape (shapes rounded only to pick it), the biggest of those
@@ -215,31 +214,25 @@ def _match_by_seed_face(V, FA, FB, va, vb, eps=TOL.copy_rel):
     seed = int(np.lexsort((-sa.prod(axis=1), rare))[0])
     cand = np.flatnonzero((np.abs(sb - sa[seed]) <= tol).all(axis=1))[:SEED_TRIES]
     tree = cKDTree(B)
-    n = max(int(FA.max()), int(FB.max())) + 1
-    w = np.array([n * n, n, 1], dtype=np.int64)
-    face_keys_b = np.sort(np.sort(FB, axis=1) @ w)
-    a = V[FA[seed]] - ca
+    a = A[FA[seed]] - ca
     for j in cand:
         for order in _CORNER_ORDERS:
-            if not (np.abs(lengths(FB[j:j + 1], rb, order)[0] - la[seed]) <= tol).all():
+            if not (np.abs(lengths(B, FB[j:j + 1], rb, order)[0] - la[seed]) <= tol).all():
                 continue
-            b = V[FB[j, order]] - cb
-            U, _, Vt = np.linalg.svd(a.T @ b)  # the orthogonal map (mirrors allowed) a -> b
+            U, _, Vt = np.linalg.svd(a.T @ (B[FB[j, order]] - cb))  # the orthogonal map (mirrors allowed)
             d, k = tree.query((A - ca) @ (U @ Vt) * (rb / ra) + cb)
             if d.max() > NEAR * rb or len(np.unique(k)) != len(k):
                 continue
-            if _similarity_residual(A, B[k]) > eps:
-                continue
-            to = np.full(n, -1, dtype=np.int64)
-            to[va] = vb[k]
-            if np.array_equal(np.sort(np.sort(to[FA], axis=1) @ w), face_keys_b):
-                return np.stack([va, vb[k]], axis=1)
+            if _similarity_residual(A, B[k]) <= eps and _same_faces(FA, FB, k):
+                return np.stack([np.arange(len(A)), k], axis=1)
     return None
 
 
-def _face_correspondence(FA, FB, pairs, n):
-    """For vertex pairs (p, 2) that map FA's faces onto FB's: (faces (k,) of FB matching FA's in
-    order, corners (k, 3), mirrored) or None where the winding flips on some faces only."""
+def _face_correspondence(FA, FB, pairs):
+    """For vertex pairs (p, 2) that map FA's faces onto FB's (ids local to their parts): (faces
+    (k,) of FB matching FA's in order, corners (k, 3), mirrored) or None where the winding
+    flips on some faces only."""
+    n = len(pairs)
     to = np.full(n, -1, dtype=np.int64)
     to[pairs[:, 0]] = pairs[:, 1]
     M = to[FA]  # FA's faces in the copy's vertices
@@ -276,7 +269,6 @@ def find_copies(V: np.ndarray, F: np.ndarray, parts: tuple[int, np.ndarray] | No
     k, part = parts if parts is not None else mesh_parts(F)
     if k < 2:
         return [], []
-    n = int(F.max()) + 1
     order = np.argsort(part, kind="stable")
     groups = np.split(order, np.cumsum(np.bincount(part, minlength=k))[:-1])
     verts = {}
@@ -311,7 +303,7 @@ def find_copies(V: np.ndarray, F: np.ndarray, parts: tuple[int, np.ndarray] | No
                 near &= (np.abs(R[kept] - R[i]) <= 2 * e).all(axis=1)
                 for j in np.asarray(kept)[near][:MAX_TRIES]:
                     q = same[j]
-                    hit = _match(V, F, groups[q], groups[p], verts[q], verts[p], n, frames, q, p,
+                    hit = _match(V, F, groups[q], groups[p], verts[q], verts[p], frames, q, p,
                                  max(eps[j], eps[i]))
                     if hit is not None:
                         if q not in index_of:
@@ -326,26 +318,27 @@ def find_copies(V: np.ndarray, F: np.ndarray, parts: tuple[int, np.ndarray] | No
     return originals, copies
 
 
-def _match(V, F, ga, gb, va, vb, n, frames, qa, qb, eps):
-    """(faces, corners, mirrored, vertex pairs) when part gb copies part ga to within eps (over
-    its RMS radius), else None."""
-    FA, FB = F[ga], F[gb]
-    got = _match_by_order(V, FA, FB, eps)
-    pairs = got[1] if got is not None else None
+def _match(V, F, ga, gb, va, vb, frames, qa, qb, eps):
+    """(faces, corners, mirrored, vertex pairs (p, 2) in the mesh's ids) when part gb (faces)
+    copies part ga to within eps (over its RMS radius), else None. va, vb: the parts' sorted
+    vertex ids; frames: a cache of principal frames by part."""
+    A, B = V[va], V[vb]
+    FA, FB = np.searchsorted(va, F[ga]), np.searchsorted(vb, F[gb])  # ids local to each part
+    pairs = _match_by_order(A, B, FA, FB, eps)
     if pairs is None:
-        for q, vq in ((qa, va), (qb, vb)):
+        for q, P in ((qa, A), (qb, B)):
             if q not in frames:
-                frames[q] = _principal(V[vq])
-        pairs = _match_by_shape(V, FA, FB, va, vb, frames[qa], frames[qb], eps)
+                frames[q] = _principal(P)
+        pairs = _match_by_shape(A, B, FA, FB, frames[qa], frames[qb], eps)
         if pairs is None and (frames[qa] is None or frames[qb] is None):
-            pairs = _match_by_seed_face(V, FA, FB, va, vb, eps)
+            pairs = _match_by_seed_face(A, B, FA, FB, eps)
     if pairs is None:
         return None
-    corr = _face_correspondence(FA, FB, pairs, n)
+    corr = _face_correspondence(FA, FB, pairs)
     if corr is None:
         return None
     faces, corners, mirrored = corr
-    return faces, corners, mirrored, pairs
+    return faces, corners, mirrored, np.stack([va[pairs[:, 0]], vb[pairs[:, 1]]], axis=1)
 
 
 def copy_pieces(pieces, copy: PartCopy, original_faces: np.ndarray):

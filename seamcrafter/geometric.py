@@ -132,8 +132,9 @@ class GeometricOptions:
     # parts of at least copies_min_faces faces that are copies of an earlier part (moved, turned,
     # mirrored or scaled; seamcrafter.copies) are not searched: they get that part's seams and
     # islands, so copies look alike in the texture. Only for meshes predicted in parts. Below
-    # 20 faces a part costs little to search, and a ship's hundreds of rigging bits, alike in
-    # size but not in shape, cost more to match (the dutch ship: 2.1 s of matching at 1, 0.5 s at 20)
+    # 20 faces a part costs little to search, and a ship's hundreds of rigging bits cost about
+    # as much to match as they save (the dutch ship: at 1, 0.68 s of matching copies 38% of its
+    # faces; at 20, 0.23 s copies 30%)
     copies: bool = True
     copies_min_faces: int = 20
     parts_budget: float = 2.0  # a chunk's work budgets: this x its share of the mesh's
