@@ -215,12 +215,16 @@ def _match_by_seed_face(A, B, FA, FB, eps=TOL.copy_rel):
     cand = np.flatnonzero((np.abs(sb - sa[seed]) <= tol).all(axis=1))[:SEED_TRIES]
     tree = cKDTree(B)
     a = A[FA[seed]] - ca
+    probe = np.unique(np.linspace(0, len(A) - 1, 32).astype(np.int64))  # a few vertices first
     for j in cand:
         for order in _CORNER_ORDERS:
             if not (np.abs(lengths(B, FB[j:j + 1], rb, order)[0] - la[seed]) <= tol).all():
                 continue
             U, _, Vt = np.linalg.svd(a.T @ (B[FB[j, order]] - cb))  # the orthogonal map (mirrors allowed)
-            d, k = tree.query((A - ca) @ (U @ Vt) * (rb / ra) + cb)
+            R = U @ Vt * (rb / ra)
+            if tree.query((A[probe] - ca) @ R + cb)[0].max() > NEAR * rb:
+                continue  # a wrong turn: most tries end here, after 32 vertices, not all
+            d, k = tree.query((A - ca) @ R + cb)
             if d.max() > NEAR * rb or len(np.unique(k)) != len(k):
                 continue
             if _similarity_residual(A, B[k]) <= eps and _same_faces(FA, FB, k):
