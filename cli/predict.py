@@ -102,6 +102,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
       seamcraft predict chair.obj -o out/ --checkpoint runs/small -k 8
       seamcraft predict library/ -o out/ --workers 4 --limit-s 300
     """
+    if stack_copies and not copies:
+        fail("--stack-copies lays copies on their originals: it needs --copies (the default)", 2)
     paths = find_meshes(inputs)
     stems = [p.stem for p in paths]
     if len(set(stems)) != len(stems):

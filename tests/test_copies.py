@@ -224,6 +224,9 @@ def test_predict_cli_says_how_many_parts_were_copies(cli, shapes, tmp_path):
     out = cli("predict", mesh, "-o", tmp_path / "off", "--no-preview", "--no-copies")
     assert out.exit_code == 0, out.output
     assert "copies of them" not in out.output and "in 4 chunks" in out.output
+    out = cli("predict", mesh, "-o", tmp_path / "both", "--no-copies", "--stack-copies")
+    assert out.exit_code == 2 and "--stack-copies" in out.output and "Traceback" not in out.output
+    assert not (tmp_path / "both").exists()
 
 
 def test_stacked_copies_share_their_originals_uvs(shapes):
