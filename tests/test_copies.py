@@ -88,6 +88,28 @@ def test_a_copy_listed_in_another_order_is_found_by_its_shape(shapes):
     _check_correspondence(V2, F2, originals[0], copies[0], make)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_any_similarity_and_any_listing_order_is_found(shapes, seed):
+    # property: a random turn (or mirror), scale and move, the vertices and faces shuffled,
+    # each face's corners rolled (and all reversed with a mirror, as tools write mirrored
+    # parts): always one copy, whose correspondence takes every face onto its original
+    rng = np.random.default_rng(seed)
+    V, F = _blob(shapes, level=rng.integers(1, 3))
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))  # any orthogonal map: det +1 or -1
+    s, t = np.exp(rng.uniform(-2, 2)), rng.uniform(-50, 50, size=3)
+    perm = rng.permutation(len(V))
+    Fc = np.argsort(perm)[F][rng.permutation(len(F))]
+    Fc = np.stack([np.roll(f, int(rng.integers(3))) for f in Fc])
+    mirror = np.linalg.det(Q) < 0
+    if mirror:
+        Fc = Fc[:, ::-1]
+    make = lambda P: s * P @ Q.T + t  # noqa: E731
+    V2, F2 = _join((V, F), (make(V)[perm], Fc))
+    originals, copies = find_copies(V2, F2)
+    assert len(copies) == 1 and copies[0].mirrored == mirror
+    _check_correspondence(V2, F2, originals[0], copies[0], make)
+
+
 def test_a_round_part_listed_in_another_order_is_found_from_a_seed_face(shapes):
     # a tube is round about its axis: its principal frame turns freely, so the copy is found by
     # laying one face of the original on each face of the copy of its shape until all fit
