@@ -140,7 +140,7 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         again = " (done before: resumed)" if r.get("resumed") else ""
         gen = r.get("generator") or {}
         chunks, copied = gen.get("parts_chunks"), gen.get("parts_copied")
-        parts = f", its parts in {chunks} chunks" if chunks else ""
+        parts = f", its parts in {chunks} {'chunk' if chunks == 1 else 'chunks'}" if chunks else ""
         if copied:
             parts += f" and {copied} {'copy' if copied == 1 else 'copies'} of them"
         fill = f", filling {r['packing_fill']:.0%} of its square" if r.get("packing_fill") is not None else ""

@@ -273,3 +273,20 @@ def test_stacked_copies_share_their_originals_uvs(shapes):
     assert side(uv) > 1.3 * side(apart)
     assert info["unwrap"]["islands"] == s.islands
     assert any("overlapping by design" in n for n in info["unwrap"]["notes"])
+
+
+def test_a_gltf_mesh_instanced_three_times_is_searched_once(cli, shapes, tmp_path):
+    # glTF scenes place one mesh at several nodes; loaded, the instances are copies
+    import trimesh
+
+    V, F = _blob(shapes, level=3)
+    scene = trimesh.Scene()
+    for k in range(3):
+        T = trimesh.transformations.rotation_matrix(0.7 * k, [0, 0, 1])
+        T[:3, 3] = [6.0 * k, 0, 0]
+        scene.add_geometry(trimesh.Trimesh(V, F, process=False), node_name=f"n{k}", geom_name="blob", transform=T)
+    scene.export(tmp_path / "instanced.glb")
+    out = cli("predict", tmp_path / "instanced.glb", "-o", tmp_path / "out", "--no-preview")
+    assert out.exit_code == 0, out.output
+    assert "its parts in 1 chunk and 2 copies of them" in out.output
+
