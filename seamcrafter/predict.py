@@ -223,27 +223,23 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | No
 
     leave_out (m,) bool: faces of whole parts left out of every chunk (copies, laid out from
     their originals); the chunks of the rest are then returned even if there is one."""
-    from .topology import _components
+    from .copies import mesh_parts
 
     F = np.asarray(F, dtype=np.int64)
     m = len(F)
     if not opt.parts_above or m <= opt.parts_above or opt.max_islands is not None:
         return None
-    n = int(F.max()) + 1
-    k, lab = _components(n, np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]]))
+    k, part = mesh_parts(F)  # numbered in the order of their first face
     if k < 2:
         return None
-    part = lab[F[:, 0]]
-    first = np.full(k, m, dtype=np.int64)
-    np.minimum.at(first, part, np.arange(m))
     size = np.bincount(part, minlength=k)
     if leave_out is not None:
         size[np.unique(part[leave_out])] = 0
     chunk_faces = opt.parts_faces if m > 2 * opt.parts_faces else max(1, opt.parts_faces // 2)
     groups, current, faces = [], [], 0
-    for c in np.argsort(first, kind="stable"):
+    for c in range(k):
         if not size[c]:
-            continue  # a vertex no face uses
+            continue  # a part left out
         current.append(int(c))
         faces += int(size[c])
         if faces >= chunk_faces:
