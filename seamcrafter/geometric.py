@@ -315,13 +315,14 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
     return (edges, info, flat) if return_flat else (edges, info)
 
 
-def search_creases(V: np.ndarray, F: np.ndarray, opt: GeometricOptions, proxy=None):
+def search_creases(V: np.ndarray, F: np.ndarray, opt: GeometricOptions, proxy=None, on_mesh=None):
     """The vertices (n,) bool on the design creases the search of this mesh starts from, as
     :func:`geometric_seams` judges them (the noise rule included) -- on ``proxy`` (keep, Fp),
     when given, among the edges whose ends lie on a crease of the mesh itself -- and the number
     of crease edges the noise rule dropped. For a mesh searched in parts (``creases=``): the
-    rule judges the whole surface, as it was tuned to."""
-    on, noise = _crease_vertices(V, F, edge_topology(F), opt)
+    rule judges the whole surface, as it was tuned to. on_mesh: :func:`mesh_creases` of the
+    mesh, when the caller has it (it needs no proxy: predict judges it while decimating)."""
+    on, noise = mesh_creases(V, F, opt) if on_mesh is None else on_mesh
     if proxy is None:
         return on, noise
     keep, Fp = proxy
@@ -330,6 +331,11 @@ def search_creases(V: np.ndarray, F: np.ndarray, opt: GeometricOptions, proxy=No
     on = np.zeros(len(V), dtype=bool)
     on[keep[on_p]] = True
     return on, noise
+
+
+def mesh_creases(V: np.ndarray, F: np.ndarray, opt: GeometricOptions):
+    """The first half of :func:`search_creases`, on the mesh itself: (on (n,) bool, noise)."""
+    return _crease_vertices(V, F, edge_topology(F), opt)
 
 
 def _crease_vertices(V, F, topo, opt: GeometricOptions, allowed=None):

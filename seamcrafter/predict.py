@@ -21,6 +21,7 @@ from .geometric import (
     geometric_seams,
     lscm_first,
     merge_islands,
+    mesh_creases,
     random_seams,
     search_creases,
     search_flattening,
@@ -292,36 +293,59 @@ def _chunk_proxy(proxy, verts):
     return used, Fc.reshape(-1, 3)
 
 
-def parts_proxy(V, F, chunks, opt: GeometricOptions, workers: int = 1):
+def parts_proxy(V, F, chunks, opt: GeometricOptions, workers: int = 1, side=None):
     """:func:`search_proxy` of a mesh predicted in ``chunks``, decimated in two halves at once
     (``workers`` >= 2): each half a run of whole chunks holding about half the faces,
     decimated to its share of ``proxy_faces``. Decimation is serial, and on the big scenes and
     props it was a sixth of predict's time with one CPU idle. Always the same two halves, so
     the proxy doesn't depend on ``workers``; the whole mesh's proxy when a half fails.
-    Returns (keep (p,) indices into V, Fp (q, 3)) or None."""
+    Returns (keep (p,) indices into V, Fp (q, 3)) or None.
+
+    side: a function of no arguments run alongside, by whichever process is free first (the
+    halves seldom take the same time: the helmet's 0.29 and 0.14 s); then returns (proxy,
+    side())."""
     from .isolate import fork_map
 
     F = np.asarray(F, dtype=np.int64)
-    if not wants_proxy(F, opt):
-        return None
     m = len(F)
-    cum = np.cumsum([len(c) for c in chunks])
-    cut = int(np.searchsorted(cum, m / 2)) + 1  # the first half ends with the chunk that reaches m/2
-    halves = [np.concatenate(chunks[:cut]), np.concatenate(chunks[cut:])] if cut < len(chunks) else []
-    if not halves:
-        return search_proxy(V, F, opt)
+    jobs: list = []  # ("half", 0 or 1), ("whole", None), ("side", None)
+    halves: list = []
+    if wants_proxy(F, opt):
+        cum = np.cumsum([len(c) for c in chunks])
+        cut = int(np.searchsorted(cum, m / 2)) + 1  # the first half ends with the chunk that reaches m/2
+        if cut < len(chunks):
+            halves = [np.concatenate(chunks[:cut]), np.concatenate(chunks[cut:])]
+            jobs += [("half", 0), ("half", 1)]
+        else:
+            jobs.append(("whole", None))
+    if side is not None:
+        jobs.append(("side", None))
 
-    def job(h):
+    def job(i):
+        kind, h = jobs[i]
+        if kind == "side":
+            return side()
+        if kind == "whole":
+            return search_proxy(V, F, opt)
         verts, Fl = np.unique(F[halves[h]], return_inverse=True)
         target = max(1, int(round(opt.proxy_faces * len(halves[h]) / m)))
         p = decimate_to(V[verts], Fl.reshape(-1, 3), target)
         return None if p is None else (verts[p[0]], p[1])
 
-    got = fork_map(job, 2, workers, cost=[len(h) for h in halves])
-    if any(p is None for p in got):
-        return search_proxy(V, F, opt)
-    (k0, F0), (k1, F1) = got
-    return np.concatenate([k0, k1]), np.concatenate([F0, F1 + len(k0)])
+    # the side job last: the queue is taken longest first
+    cost = [m if k == "whole" else (len(halves[h]) if k == "half" else 0) for k, h in jobs]
+    got = fork_map(job, len(jobs), workers, cost=cost)
+    extra = got.pop() if side is not None else None
+    if not got:
+        proxy = None
+    elif len(got) == 1:
+        proxy = got[0]
+    elif any(p is None for p in got):
+        proxy = search_proxy(V, F, opt)
+    else:
+        (k0, F0), (k1, F1) = got
+        proxy = np.concatenate([k0, k1]), np.concatenate([F0, F1 + len(k0)])
+    return proxy if side is None else (proxy, extra)
 
 
 def _predict_parts(mesh, chunks, opt: PredictOptions):
@@ -343,20 +367,23 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     # set's 0.050 -> 0.058; with them 0.101 and 0.054, in the same time: docs/predict.md)
     t = time.perf_counter()
     workers = opt.workers if opt.workers is not None else cpu_count()
-    proxy = parts_proxy(V, F, chunks, opt.geometric, workers)
-    creases, noise = search_creases(V, F, opt.geometric, proxy)
+
+    def side():
+        # what needs no proxy, done while the halves decimate: the copies (parts that copy
+        # earlier ones are left out of the chunks: they get their originals' islands), and the
+        # mesh's own creases
+        t = time.perf_counter()
+        found = find_copies(V, F, min_faces=opt.geometric.copies_min_faces) if opt.geometric.copies else ([], [])
+        return found, mesh_creases(V, F, opt.geometric), time.perf_counter() - t
+
+    proxy, ((originals, copies), on_mesh, t_copies) = parts_proxy(V, F, chunks, opt.geometric, workers, side=side)
+    creases, noise = search_creases(V, F, opt.geometric, proxy, on_mesh=on_mesh)
+    if copies:
+        leave = np.zeros(m, dtype=bool)
+        for c in copies:
+            leave[c.faces] = True
+        chunks = part_chunks(F, opt.geometric, leave_out=leave)
     t_proxy = time.perf_counter() - t
-    t = time.perf_counter()
-    originals, copies = [], []
-    if opt.geometric.copies:
-        # parts that copy earlier ones are left out of the chunks: they get their originals' islands
-        originals, copies = find_copies(V, F, min_faces=opt.geometric.copies_min_faces)
-        if copies:
-            leave = np.zeros(m, dtype=bool)
-            for c in copies:
-                leave[c.faces] = True
-            chunks = part_chunks(F, opt.geometric, leave_out=leave)
-    t_copies = time.perf_counter() - t
 
     def job(k):
         faces = chunks[k]

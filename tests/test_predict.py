@@ -1106,6 +1106,14 @@ def test_a_mesh_in_parts_is_decimated_in_two_halves_each_to_its_share(shapes):
     one = parts_proxy(V, F, [np.arange(len(F))], g)
     assert np.array_equal(one[0], whole[0]) and np.array_equal(one[1], whole[1])
     assert parts_proxy(V, F, chunks, replace(g, proxy_above=len(F))) is None
+    # a side job runs alongside (in whichever process is free) and changes nothing: the same proxy, its result
+    # back through the pipe, also where there is no proxy to make
+    for w in (1, 2):
+        (keep3, Fp3), got = parts_proxy(V, F, chunks, g, workers=w, side=lambda: ("side", np.arange(3)))
+        assert np.array_equal(keep3, keep) and np.array_equal(Fp3, Fp)
+        assert got[0] == "side" and np.array_equal(got[1], np.arange(3))
+    none, got = parts_proxy(V, F, chunks, replace(g, proxy_above=len(F)), workers=2, side=lambda: 7)
+    assert none is None and got == 7
 
 
 def test_chunk_options_share_the_budget_but_not_the_noise_rule():
