@@ -129,6 +129,11 @@ class GeometricOptions:
     # layout's scores the same (at 150 for every mesh, those over 1,000 faces took 9-15% longer)
     parts_above: int = 300
     parts_faces: int = 300
+    # ... and in at most this many chunks (0: any number): a scene of hundreds of parts in
+    # chunks of 300 spent much of its time on each chunk's set-up (scene_179f5b 148 chunks,
+    # the dutch ship 119); chunks of a 32nd of its faces then. Meshes of up to 32 x 300 faces
+    # are never affected (measured: docs/predict.md, session 29)
+    parts_max_chunks: int = 32
     # parts of at least copies_min_faces faces that are copies of an earlier part (moved, turned,
     # mirrored or scaled; seamcrafter.copies) are not searched: they get that part's seams and
     # islands, so copies look alike in the texture. Only for meshes predicted in parts. Below

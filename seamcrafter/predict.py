@@ -219,8 +219,9 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | No
     each a run of whole parts (faces joined through shared vertices), parts in the order of
     their first face, a chunk closed once it has ``parts_faces`` faces -- half as many on a mesh
     of at most twice that, which would otherwise make one chunk -- (a last, smaller run joins
-    the chunk before it). None when the mesh is predicted whole: at most ``parts_above`` faces,
-    one chunk, or ``max_islands`` set (a limit on the whole mesh).
+    the chunk before it); where that makes more than ``parts_max_chunks`` chunks, chunks of that
+    many-th of the faces instead. None when the mesh is predicted whole: at most
+    ``parts_above`` faces, one chunk, or ``max_islands`` set (a limit on the whole mesh).
 
     leave_out (m,) bool: faces of whole parts left out of every chunk (copies, laid out from
     their originals); the chunks of the rest are then returned even if there is one."""
@@ -237,11 +238,27 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | No
     if leave_out is not None:
         size[np.unique(part[leave_out])] = 0
     chunk_faces = opt.parts_faces if m > 2 * opt.parts_faces else max(1, opt.parts_faces // 2)
+    groups = _runs_of_parts(size, chunk_faces)
+    if opt.parts_max_chunks and len(groups) > opt.parts_max_chunks:
+        # too many: chunks of a parts_max_chunks-th of the faces to predict (at most that many)
+        groups = _runs_of_parts(size, -(-int(size.sum()) // opt.parts_max_chunks))
+    if len(groups) < (1 if leave_out is not None else 2):
+        return None
+    chunk_of = np.full(k, len(groups), dtype=np.int64)  # parts left out: past the last chunk
+    for i, g in enumerate(groups):
+        chunk_of[g] = i
+    c = chunk_of[part]
+    order = np.argsort(c, kind="stable")
+    return np.split(order, np.cumsum(np.bincount(c, minlength=len(groups) + 1))[:-1])[:len(groups)]
+
+
+def _runs_of_parts(size: np.ndarray, chunk_faces: int) -> list[list[int]]:
+    """part_chunks' grouping: runs of the parts with faces (``size`` (k,), 0 for a part left
+    out), in order, a run closed once it has ``chunk_faces`` faces; a last, smaller run joins
+    the one before it."""
     groups, current, faces = [], [], 0
-    for c in range(k):
-        if not size[c]:
-            continue  # a part left out
-        current.append(int(c))
+    for c in np.flatnonzero(size).tolist():
+        current.append(c)
         faces += int(size[c])
         if faces >= chunk_faces:
             groups.append(current)
@@ -251,14 +268,7 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | No
             groups[-1] += current
         else:
             groups.append(current)
-    if len(groups) < (1 if leave_out is not None else 2):
-        return None
-    chunk_of = np.full(k, len(groups), dtype=np.int64)  # parts left out: past the last chunk
-    for i, g in enumerate(groups):
-        chunk_of[g] = i
-    c = chunk_of[part]
-    order = np.argsort(c, kind="stable")
-    return np.split(order, np.cumsum(np.bincount(c, minlength=len(groups) + 1))[:-1])[:len(groups)]
+    return groups
 
 
 def chunk_options(g: GeometricOptions, share: float, whole_faces: int | None = None) -> GeometricOptions:

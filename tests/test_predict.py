@@ -956,6 +956,18 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
     V2, F2 = _parts(shapes, [3, 3], spacing=0.0)
     F2 = F2.copy()
     F2[F2 == len(V2) // 2] = 0  # the second sphere's first vertex welded onto the first's
+    # at most parts_max_chunks chunks: twelve parts of 80 faces at parts_faces 80 would be
+    # twelve chunks; capped at 5, chunks close at ceil(960 / 5) = 192 faces: three parts each
+    many = GeometricOptions(parts_above=100, parts_faces=80, parts_max_chunks=5)
+    F12 = _parts(shapes, [1] * 12)[1]
+    assert [len(c) for c in part_chunks(F12, replace(many, parts_max_chunks=0))] == [80] * 12
+    capped = part_chunks(F12, many)
+    assert [len(c) for c in capped] == [240] * 4
+    assert np.array_equal(np.concatenate(capped), np.arange(960))
+    # ... counted on the parts predicted: with eight parts left out, four chunks stay four
+    leave = np.zeros(960, dtype=bool)
+    leave[:640] = True
+    assert [len(c) for c in part_chunks(F12, many, leave_out=leave)] == [80] * 4
     assert part_chunks(F2, GeometricOptions(parts_above=100, parts_faces=100)) is None
 
 
