@@ -129,10 +129,10 @@ class GeometricOptions:
     # layout's scores the same (at 150 for every mesh, those over 1,000 faces took 9-15% longer)
     parts_above: int = 300
     parts_faces: int = 300
-    # ... and in at most this many chunks (0: any number): a scene of hundreds of parts in
-    # chunks of 300 spent much of its time on each chunk's set-up (scene_179f5b 148 chunks,
-    # the dutch ship 119); chunks of a 32nd of its faces then. Meshes of up to 32 x 300 faces
-    # are never affected (measured: docs/predict.md, session 29)
+    # ... and in at most this many chunks (0: any number), of a 32nd of its faces then: a scene
+    # of hundreds of parts in chunks of 300 (scene_179f5b 148, the dutch ship 119) took 12-16%
+    # longer and came out more distorted (0.037 against 0.040, 0.027 against 0.031) than in 32.
+    # Meshes of up to 32 x parts_faces faces are never affected (docs/predict.md, session 29)
     parts_max_chunks: int = 32
     # parts of at least copies_min_faces faces that are copies of an earlier part (moved, turned,
     # mirrored or scaled; seamcrafter.copies) are not searched: they get that part's seams and
