@@ -956,6 +956,7 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
     V2, F2 = _parts(shapes, [3, 3], spacing=0.0)
     F2 = F2.copy()
     F2[F2 == len(V2) // 2] = 0  # the second sphere's first vertex welded onto the first's
+    assert part_chunks(F2, GeometricOptions(parts_above=100, parts_faces=100)) is None
     # at most parts_max_chunks chunks: twelve parts of 80 faces at parts_faces 80 would be
     # twelve chunks; capped at 5, chunks close at ceil(960 / 5) = 192 faces: three parts each
     many = GeometricOptions(parts_above=100, parts_faces=80, parts_max_chunks=5)
@@ -964,11 +965,11 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
     capped = part_chunks(F12, many)
     assert [len(c) for c in capped] == [240] * 4
     assert np.array_equal(np.concatenate(capped), np.arange(960))
-    # ... counted on the parts predicted: with eight parts left out, four chunks stay four
+    # ... the faces counted those predicted: two parts left out, ten would be ten chunks; capped,
+    # chunks of ceil(800 / 5) = 160 faces (counting all 960 would give runs of three: 3 chunks)
     leave = np.zeros(960, dtype=bool)
-    leave[:640] = True
-    assert [len(c) for c in part_chunks(F12, many, leave_out=leave)] == [80] * 4
-    assert part_chunks(F2, GeometricOptions(parts_above=100, parts_faces=100)) is None
+    leave[:160] = True
+    assert [len(c) for c in part_chunks(F12, many, leave_out=leave)] == [160] * 5
 
 
 def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(shapes):
@@ -1118,8 +1119,8 @@ def test_a_mesh_in_parts_is_decimated_in_two_halves_each_to_its_share(shapes):
     one = parts_proxy(V, F, [np.arange(len(F))], g)
     assert np.array_equal(one[0], whole[0]) and np.array_equal(one[1], whole[1])
     assert parts_proxy(V, F, chunks, replace(g, proxy_above=len(F))) is None
-    # a side job runs alongside (in whichever process is free) and changes nothing: the same proxy, its result
-    # back through the pipe, also where there is no proxy to make
+    # a side job runs alongside (in whichever process is free) and changes nothing: the same
+    # proxy, and its result back, whichever process ran it; also with no proxy to make
     for w in (1, 2):
         (keep3, Fp3), got = parts_proxy(V, F, chunks, g, workers=w, side=lambda: ("side", np.arange(3)))
         assert np.array_equal(keep3, keep) and np.array_equal(Fp3, Fp)
