@@ -116,12 +116,6 @@ class GeometricOptions:
     # The search flattens the mesh hundreds of times; on a proxy that costs a fraction.
     proxy_above: int = 12000
     proxy_faces: int = 6000
-    # the proxy's search makes this many relief cuts per flattening (cuts_per_round elsewhere;
-    # 0: the same): its budget, counted in faces flattened, then makes more cuts. On the 13
-    # corpus meshes over 12k faces against 3: distortion x0.88 (geometric mean), islands x0.99,
-    # wall time x1.00 (docs/predict.md, session 29). On every mesh, not only proxies, it moved
-    # 208 of 222 corpus meshes both ways (a sword 0.014 -> 0.042, a mug 0.19 -> 0.029)
-    proxy_cuts_per_round: int = 6
     # Meshes with more faces than parts_above that are made of several parts (connected
     # components) are predicted part by part: whole parts, in the order of their first face,
     # lumped into chunks of at least parts_faces faces, each chunk searched, unwrapped and
@@ -293,9 +287,8 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         # a proxy's layout folds where the decimated shape does, not where the mesh's will:
         # islands are not split for it (measured: scifihelmet 7.9 -> 10.8 s, the tea set 11.5
         # -> 13.1 s, more cuts traced back and more for unwrap to repair)
-        # ... and cut proxy_cuts_per_round at a time (the whole mesh's size decides the ranking)
         popt = replace(opt, split_overlapping_after=None, search_method=search_flattening(opt, len(F)),
-                       search_arap_below=0, cuts_per_round=opt.proxy_cuts_per_round or opt.cuts_per_round)
+                       search_arap_below=0)  # the whole mesh's size decides
         if creases is None:
             on_crease, _ = _crease_vertices(V, F, topo, opt)
             edges_p, info, _ = _search(V[keep], Fp, popt, unwrap_options, crease_vertices=on_crease[keep])

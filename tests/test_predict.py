@@ -564,30 +564,6 @@ def test_big_meshes_are_searched_on_a_proxy_and_unwrap_cleanly(shapes):
     assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
 
 
-
-def test_the_proxy_is_searched_with_its_own_cuts_per_round(shapes, monkeypatch):
-    import seamcrafter.geometric as G
-
-    seen = []
-    search = G._search
-
-    def spy(V, F, opt, *a, **k):
-        seen.append((len(F), opt.cuts_per_round))
-        return search(V, F, opt, *a, **k)
-
-    monkeypatch.setattr(G, "_search", spy)
-    V, F = shapes.icosphere(4)  # 5,120 faces: searched on a proxy of about 600
-    for per_round, expect in ((5, 5), (0, 3)):
-        seen.clear()
-        g = GeometricOptions(proxy_above=2000, proxy_faces=600, cuts_per_round=3, proxy_cuts_per_round=per_round)
-        G.geometric_seams(V, F, g)
-        assert len(seen) == 1 and seen[0][0] <= 610 and seen[0][1] == expect
-    # a mesh searched itself (no proxy) keeps cuts_per_round
-    seen.clear()
-    V2, F2 = shapes.icosphere(2)
-    G.geometric_seams(V2, F2, GeometricOptions(cuts_per_round=3, proxy_cuts_per_round=5))
-    assert seen == [(len(F2), 3)]
-
 def test_small_parts_the_proxy_misjudged_get_relief_cuts_on_the_mesh(shapes):
     # a sphere and five small ones, searched on a 600-face proxy: the small spheres are judged
     # there at a fraction of their faces, and come back over the target; being small (320 faces
