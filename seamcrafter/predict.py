@@ -384,7 +384,8 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         # mesh's own creases
         t = time.perf_counter()
         found = find_copies(V, F, min_faces=opt.geometric.copies_min_faces) if opt.geometric.copies else ([], [])
-        return found, mesh_creases(V, F, opt.geometric), time.perf_counter() - t
+        t_found = time.perf_counter() - t  # (seconds["copies"]: inside seconds["proxy"], on its own CPU)
+        return found, mesh_creases(V, F, opt.geometric), t_found
 
     proxy, ((originals, copies), on_mesh, t_copies) = parts_proxy(V, F, chunks, opt.geometric, workers, side=side)
     creases, noise = search_creases(V, F, opt.geometric, proxy, on_mesh=on_mesh)
