@@ -71,7 +71,7 @@ def _shelf(sizes: np.ndarray, width: float, gap: float):
 
 
 def pack_islands(islands, gap: float = 0.004, rotate: bool = True, rotations: dict | None = None,
-                 method: str = "shelf"):
+                 method: str = "shelf", texel: float | None = None, masks: list | None = None):
     """Lay out islands in [0, 1]^2.
 
     islands: list of (uv (k, 2), F (f, 3) local faces, area3d (f,)) -- a flattened island, its
@@ -81,36 +81,20 @@ def pack_islands(islands, gap: float = 0.004, rotate: bool = True, rotations: di
     ``rotations``: a dict kept between calls that pack many of the same islands again; each
     island's rotation is remembered by its uv array (the array is held, so it stays the same).
     ``method``: ``shelf`` or ``nest`` (see the module's docstring).
+    ``texel``: the nest grid's texel side, in 3D units (default :func:`nest_texel` of the islands'
+    area); ``masks``: per island, its texels on that grid as :func:`island_masks` gives them, or
+    None (rastered here) -- masks made beforehand, elsewhere (a mesh's chunks, in parallel).
     """
     if method not in PACKINGS:
         raise ValueError(f"unknown packing {method!r} (one of {', '.join(PACKINGS)})")
     if not islands:
         return []
     placed, areas = [], []
-    sizes = []
     for uv, F, area3 in islands:
-        a = uv[F[:, 1]] - uv[F[:, 0]]
-        b = uv[F[:, 2]] - uv[F[:, 0]]
-        area_uv = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()
-        a3 = float(np.sum(area3))
-        s = np.sqrt(a3 / area_uv) if area_uv > 0 and a3 > 0 else 1.0
-        p = (uv - np.nanmean(uv, axis=0)) * s
-        if rotate:
-            hit = rotations.get(id(uv)) if rotations is not None else None
-            if hit is not None and hit[0] is uv:
-                R = hit[1]
-            else:
-                R = min_area_rotation(p)  # of the rescaled points: the same as of uv's
-                if rotations is not None:
-                    rotations[id(uv)] = (uv, R)
-            p = p @ R.T
-        p = np.nan_to_num(p)
-        lo = p.min(axis=0)
-        p = p - lo
+        p, a = _laid_flat(uv, F, area3, rotate, rotations)
         placed.append(p)
-        sizes.append(p.max(axis=0))
-        areas.append(area_uv * s * s if np.isfinite(area_uv) else 0.0)
-    sizes = np.asarray(sizes, dtype=np.float64)
+        areas.append(a)
+    sizes = np.asarray([p.max(axis=0) for p in placed], dtype=np.float64)
     # islands that are lines or points still need a little room
     scale_ref = float(np.sqrt(np.sum(sizes[:, 0] * sizes[:, 1]))) or float(sizes.max()) or 1.0
     sizes = np.maximum(sizes, 1e-9 * scale_ref)
@@ -125,7 +109,7 @@ def pack_islands(islands, gap: float = 0.004, rotate: bool = True, rotations: di
             best = (side, pos)
     side, pos = best
     if method == "nest" and 1 < len(placed) <= NEST_MAX_ISLANDS:
-        nested = _nest(placed, [F for _, F, _ in islands], float(np.sum(areas)), gap)
+        nested = _nest(placed, [F for _, F, _ in islands], float(np.sum(areas)), gap, texel, masks)
         if nested is not None and nested[0] < side:
             return nested[1]
     return [np.clip((p + o) / side, 0.0, 1.0) for p, o in zip(placed, pos)]
@@ -143,13 +127,55 @@ NEST_BIG_TEXELS = 2000  # islands of more texels rest on the skyline by their sh
 _TURNS = (np.eye(2), np.array([[0.0, -1.0], [1.0, 0.0]]), -np.eye(2), np.array([[0.0, 1.0], [-1.0, 0.0]]))
 
 
-def _nest(points, faces, total_area: float, gap: float):
+def nest_texel(total_area: float) -> float:
+    """The side of a texel of the nest grid for islands of ``total_area`` (in 3D units): about
+    NEST_TEXELS across the layout, as if they filled NEST_FILL of it."""
+    return float(np.sqrt(total_area / NEST_FILL) / NEST_TEXELS)
+
+
+def _laid_flat(uv, F, area3, rotate: bool = True, rotations: dict | None = None):
+    """An island (uv (k, 2), F (f, 3), area3 (f,)) as pack_islands lays it out before placing
+    it: (points (k, 2) scaled to its 3D area, turned (``rotate``: its minimum-area rectangle
+    lying flat; ``rotations`` as pack_islands'), lower-left at 0; its area at that scale)."""
+    a = uv[F[:, 1]] - uv[F[:, 0]]
+    b = uv[F[:, 2]] - uv[F[:, 0]]
+    area_uv = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()
+    a3 = float(np.sum(area3))
+    s = np.sqrt(a3 / area_uv) if area_uv > 0 and a3 > 0 else 1.0
+    p = (uv - np.nanmean(uv, axis=0)) * s
+    if rotate:
+        hit = rotations.get(id(uv)) if rotations is not None else None
+        if hit is not None and hit[0] is uv:
+            R = hit[1]
+        else:
+            R = min_area_rotation(p)  # of the rescaled points: the same as of uv's
+            if rotations is not None:
+                rotations[id(uv)] = (uv, R)
+        p = p @ R.T
+    p = np.nan_to_num(p)
+    p = p - p.min(axis=0)
+    return p, (area_uv * s * s if np.isfinite(area_uv) else 0.0)
+
+
+def island_masks(islands, texel: float, rotations: dict | None = None) -> list:
+    """The texels of each island (uv, F, area3) on the nest grid of side ``texel``, laid out and
+    turned as :func:`pack_islands` (``rotate``, the same ``rotations``) will lay it: masks to
+    hand to pack_islands(masks=, texel=), made where the islands are (each chunk of a mesh, in
+    parallel) rather than where they are packed. [(mask, texel index)] as ``_texel_masks``."""
+    if not islands:
+        return []
+    points = [_laid_flat(uv, F, area3, True, rotations)[0] for uv, F, area3 in islands]
+    return [(M, lo) for M, lo in _texel_masks(points, [F for _, F, _ in islands], texel)]
+
+
+def _nest(points, faces, total_area: float, gap: float, texel: float | None = None, masks: list | None = None):
     """The islands ``points`` (each (k, 2), at its rotation, lower-left at 0) with ``faces`` nested
     (module docstring): (side, [uv (k, 2) in [0, 1]^2]) -- side in the points' units, to
-    compare with the shelf layout's -- or None (nothing to pack)."""
+    compare with the shelf layout's -- or None (nothing to pack). texel, masks: as
+    :func:`pack_islands`' (a mask given is not rastered again)."""
     if not total_area > 0:
         return None
-    h = float(np.sqrt(total_area / NEST_FILL) / NEST_TEXELS)  # a texel's side
+    h = nest_texel(total_area) if texel is None else float(texel)  # a texel's side
     # islands whose boxes are far bigger than their areas (nearly collapsed ones: a zigzag
     # strip's spanned 1e10 texels) would need a grid too big to hold: shelves take them
     box = np.array([p.max(axis=0) for p in points]) / h
@@ -157,7 +183,11 @@ def _nest(points, faces, total_area: float, gap: float):
             and (box[:, 0] * box[:, 1]).sum() <= 16 * NEST_TEXELS ** 2):
         return None
     g = max(1, int(round(gap * NEST_TEXELS)))
-    masks = [_turned_masks(M, lo) for M, lo in _texel_masks(points, faces, h)]
+    given = [None] * len(points) if masks is None else list(masks)
+    todo = [i for i, x in enumerate(given) if x is None]
+    for i, x in zip(todo, _texel_masks([points[i] for i in todo], [faces[i] for i in todo], h) if todo else []):
+        given[i] = x
+    masks = [_turned_masks(M, lo) for M, lo in given]
     areas = np.array([m[0][0].sum() for m in masks], dtype=np.float64)
     narrow = max(min(m[0][0].shape) for m in masks) + 2 * g
     order = np.argsort(-areas, kind="stable")

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .copies import copy_pieces, find_copies
+from .copies import copy_pieces, find_copies, mesh_parts
 from .geometric import (
     GeometricOptions,
     decimate_to,
@@ -29,7 +29,7 @@ from .geometric import (
     wants_proxy,
 )
 from .metrics import Scores, dominates, evaluate, face_geometry
-from .pack import pack_islands
+from .pack import NEST_MAX_ISLANDS, island_masks, nest_texel, pack_islands
 from .topology import edge_topology
 from .unwrap import UnwrapOptions, UnwrapReport, snap_degenerate_islands, unwrap
 
@@ -225,7 +225,6 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | No
 
     leave_out (m,) bool: faces of whole parts left out of every chunk (copies, laid out from
     their originals); the chunks of the rest are then returned even if there is one."""
-    from .copies import mesh_parts
 
     F = np.asarray(F, dtype=np.int64)
     m = len(F)
@@ -385,9 +384,10 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         t = time.perf_counter()
         found = find_copies(V, F, min_faces=opt.geometric.copies_min_faces) if opt.geometric.copies else ([], [])
         t_found = time.perf_counter() - t  # (seconds["copies"]: inside seconds["proxy"], on its own CPU)
-        return found, mesh_creases(V, F, opt.geometric), t_found
+        return found, mesh_creases(V, F, opt.geometric), t_found, mesh_parts(F)[0]
 
-    proxy, ((originals, copies), on_mesh, t_copies) = parts_proxy(V, F, chunks, opt.geometric, workers, side=side)
+    proxy, ((originals, copies), on_mesh, t_copies, n_parts) = parts_proxy(V, F, chunks, opt.geometric, workers,
+                                                                            side=side)
     creases, noise = search_creases(V, F, opt.geometric, proxy, on_mesh=on_mesh)
     if copies:
         leave = np.zeros(m, dtype=bool)
@@ -416,20 +416,35 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         # alone), and the minimum-area rectangle of every island isn't searched for twice
         turned = {id(uv): R for uv, R in rotations.values()}
         pieces = [(faces[x[0]], x[1], x[2], turned.get(id(x[2]))) for x in islands.pieces]
-        return {"edges": verts[edges], "pieces": pieces, "generator": gen, "unwrap": rep, "seams": t_gen}
+        # each island's texels on the final packing's grid, made here, in parallel, not by the
+        # one process that packs them all (where it was 40% of the packing on the helmet)
+        masks = None
+        if texel is not None:
+            masks = island_masks([(uv_l, Fl, area[fc]) for fc, Fl, uv_l, _ in pieces], texel,
+                                 rotations={id(uv_l): (uv_l, R) for _, _, uv_l, R in pieces if R is not None})
+        return {"edges": verts[edges], "pieces": pieces, "masks": masks, "generator": gen, "unwrap": rep,
+                "seams": t_gen}
 
+    area = face_geometry(V, F).area
+    # the nest grid's texel, from the whole mesh's area (every face is in an island), so the
+    # chunks can raster their islands on it; not where the layout will be shelf-packed anyway
+    texel = None
+    if opt.unwrap.packing == "nest" and not opt.stack_copies and n_parts <= NEST_MAX_ISLANDS:
+        texel = nest_texel(float(np.sum(area)))
     t = time.perf_counter()
     results = fork_map(job, len(chunks), workers, cost=[len(c) for c in chunks])
     t_parts = time.perf_counter() - t
     t = time.perf_counter()
-    area = face_geometry(V, F).area
     pieces = [p for r in results for p in r["pieces"]]
+    masks = [x for r in results for x in (r["masks"] or [None] * len(r["pieces"]))]
     copied = _copied_pieces(pieces, originals, copies, m)
     if not opt.stack_copies:
         pieces += copied
+        masks += [None] * len(copied)  # (rastered when packed: a mirrored copy's texels are its own)
     rotations = {id(uv_l): (uv_l, R) for _, _, uv_l, R in pieces if R is not None}
     placed = pack_islands([(uv_l, Fl, area[faces]) for faces, Fl, uv_l, _ in pieces], gap=opt.unwrap.gap,
-                          rotations=rotations, method=opt.unwrap.packing)
+                          rotations=rotations, method=opt.unwrap.packing, texel=texel,
+                          masks=masks if texel is not None else None)
     uv = np.full((m, 3, 2), np.nan)
     for (faces, Fl, _, _), uv_p in zip(pieces, placed):
         uv[faces] = uv_p[Fl]

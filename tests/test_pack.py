@@ -128,3 +128,24 @@ def test_nearly_collapsed_islands_are_shelved_not_rastered():
     islands = [_squares([(0, 0), (1, 0), (0, 1)]), needle, _squares([(0, 0), (1, 0), (0, 1)])]
     got, shelf = pack_islands(islands, method="nest"), pack_islands(islands, method="shelf")
     assert all(np.array_equal(a, b) for a, b in zip(got, shelf))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_masks_made_beforehand_give_the_same_nest_as_masks_made_while_packing(seed):
+    # predict's chunks raster their islands (island_masks) on the texel of the whole mesh's
+    # area, in parallel; packed with those, or with only some of them (a copy's are made when
+    # packed), the layout is the one pack_islands makes on that texel itself
+    rng = np.random.default_rng(seed)
+    islands = [_star(rng, int(rng.integers(4, 24)), float(rng.uniform(0.05, 1.0))) for _ in range(int(rng.integers(5, 40)))]
+    texel = pack.nest_texel(1.1 * sum(float(a.sum()) for _, _, a in islands))
+    alone = pack_islands(islands, method="nest", texel=texel)
+    masks = pack.island_masks(islands, texel, rotations={})
+    assert len(masks) == len(islands)
+    some = [m if i % 3 else None for i, m in enumerate(masks)]
+    for given in (masks, some):
+        placed = pack_islands(islands, method="nest", texel=texel, masks=given)
+        assert all(np.array_equal(a, b) for a, b in zip(alone, placed))
+    # and they are masks of the texels: a wrong one changes the layout
+    wrong = [(np.ones((M.shape[0] + 4, M.shape[1] + 4), dtype=bool), lo) for M, lo in masks]
+    assert not all(np.array_equal(a, b) for a, b in
+                   zip(alone, pack_islands(islands, method="nest", texel=texel, masks=wrong)))

@@ -1039,6 +1039,34 @@ def test_the_chunks_islands_are_packed_together_turned_as_their_chunks_turned_th
     assert np.array_equal(uv, uv_fresh)
 
 
+def test_the_chunks_raster_their_islands_for_the_final_packing(shapes, monkeypatch):
+    import seamcrafter.pack as pack
+    import seamcrafter.predict as predict
+
+    V, F = _parts(shapes, [2, 2, 2, 2])
+    opt = PredictOptions(geometric=GeometricOptions(parts_above=500, parts_faces=300), workers=1)
+    rastered, in_parent = [], []
+    real_masks, real_pack = pack._texel_masks, pack.pack_islands
+    monkeypatch.setattr(pack, "_texel_masks", lambda pts, *a: rastered.append((bool(in_parent), len(pts))) or real_masks(pts, *a))
+
+    def parent_pack(islands, **kw):
+        in_parent.append(1)
+        try:
+            return real_pack(islands, **kw)
+        finally:
+            in_parent.pop()
+
+    monkeypatch.setattr(predict, "pack_islands", parent_pack)
+    uv, info = predict_uv(Mesh(V, F), opt)
+    # every island rastered in its chunk (4 chunks), none when all are packed
+    assert [p for p, _ in rastered] == [False] * 4
+    assert sum(n for _, n in rastered) == info["unwrap"]["islands"]
+    # ... and the layout is the one the packing makes rastering them itself, on that texel
+    monkeypatch.setattr(predict, "pack_islands", lambda islands, masks=None, **kw: real_pack(islands, **kw))
+    uv_here, _ = predict_uv(Mesh(V, F), opt)
+    assert np.array_equal(uv, uv_here)
+
+
 def test_small_meshes_are_searched_with_arap_whatever_the_search_method(shapes):
     from seamcrafter.geometric import search_flattening
     from seamcrafter.predict import chunk_options
