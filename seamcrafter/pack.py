@@ -159,9 +159,10 @@ def _laid_flat(uv, F, area3, rotate: bool = True, rotations: dict | None = None)
 
 def island_masks(islands, texel: float, rotations: dict | None = None) -> list:
     """The texels of each island (uv, F, area3) on the nest grid of side ``texel``, laid out and
-    turned as :func:`pack_islands` (``rotate``, the same ``rotations``) will lay it: masks to
-    hand to pack_islands(masks=, texel=), made where the islands are (each chunk of a mesh, in
-    parallel) rather than where they are packed. [(mask, texel index)] as ``_texel_masks``."""
+    turned as :func:`pack_islands` will lay it (with ``rotate``, its default, and the same
+    ``rotations``): masks to hand to pack_islands(masks=, texel=), made where the islands are
+    (each chunk of a mesh, in parallel) rather than where they are packed. [(mask, texel index
+    of its [0, 0])], as ``_texel_masks`` gives them."""
     if not islands:
         return []
     points = [_laid_flat(uv, F, area3, True, rotations)[0] for uv, F, area3 in islands]
