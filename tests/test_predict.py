@@ -1338,3 +1338,24 @@ def test_crease_merges_glue_a_cube_cut_along_its_edges_into_one_flat_net(shapes)
     seam = crease.copy()
     assert _merge_across_creases(V, F, topo, seam, crease, edge_costs(V, F, topo, opt), opt, uopt, _Budget(0)) == 0
     assert seam.sum() == 12
+
+
+def test_the_timeline_benchmark_logs_every_task_of_a_chunked_prediction(shapes, tmp_path):
+    # benchmarks/timeline.py: where predict's wall time goes with every CPU
+    import importlib.util
+
+    from seamcrafter.mesh import write_mesh
+
+    spec = importlib.util.spec_from_file_location("timeline", Path(__file__).resolve().parents[1] / "benchmarks" / "timeline.py")
+    timeline = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(timeline)
+    V, F = _parts(shapes, [3, 3, 2])
+    path = tmp_path / "three.obj"
+    write_mesh(Mesh(V, F), path)
+    r = timeline.timeline(str(path), 2)
+    chunks = [t for t in r["tasks"] if t["call"] == r["phases"][-1]["call"]]
+    assert len(chunks) == 3  # one chunk per part (each over 300 faces)
+    assert all(0 <= t["start"] < t["end"] <= r["wall_s"] for t in r["tasks"])
+    assert {t["cost"] for t in chunks} == {float(len(f)) for f in np.split(F, [1280, 2560])}
+    assert len({t["pid"] for t in r["tasks"]}) <= 2
+    assert "| chunks | 3 |" in timeline.report({"three": r})
