@@ -166,7 +166,20 @@ def island_masks(islands, texel: float, rotations: dict | None = None) -> list:
     if not islands:
         return []
     points = [_laid_flat(uv, F, area3, True, rotations)[0] for uv, F, area3 in islands]
+    if not _grid_holds(points, texel):
+        # no grid holds these (a nearly collapsed island's box), so none holds all the islands
+        # they are packed with: those are shelf-packed, and nothing is rastered here
+        return [None] * len(islands)
     return [(M, lo) for M, lo in _texel_masks(points, [F for _, F, _ in islands], texel)]
+
+
+def _grid_holds(points, h: float) -> bool:
+    """Whether the nest grid of texel side h can hold the islands ``points``: islands whose
+    boxes are far bigger than their areas (nearly collapsed ones: a zigzag strip's spanned 1e10
+    texels) would need a grid too big to hold. (True for some islands if true for all of them.)"""
+    box = np.array([p.max(axis=0) for p in points]) / h
+    return bool(np.isfinite(box).all() and box.max() <= 8 * NEST_TEXELS
+                and (box[:, 0] * box[:, 1]).sum() <= 16 * NEST_TEXELS ** 2)
 
 
 def _nest(points, faces, total_area: float, gap: float, texel: float | None = None, masks: list | None = None):
@@ -177,11 +190,7 @@ def _nest(points, faces, total_area: float, gap: float, texel: float | None = No
     if not total_area > 0:
         return None
     h = nest_texel(total_area) if texel is None else float(texel)  # a texel's side
-    # islands whose boxes are far bigger than their areas (nearly collapsed ones: a zigzag
-    # strip's spanned 1e10 texels) would need a grid too big to hold: shelves take them
-    box = np.array([p.max(axis=0) for p in points]) / h
-    if not (np.isfinite(box).all() and box.max() <= 8 * NEST_TEXELS
-            and (box[:, 0] * box[:, 1]).sum() <= 16 * NEST_TEXELS ** 2):
+    if not _grid_holds(points, h):  # shelves take them
         return None
     g = max(1, int(round(gap * NEST_TEXELS)))
     given = [None] * len(points) if masks is None else list(masks)

@@ -149,3 +149,17 @@ def test_masks_made_beforehand_give_the_same_nest_as_masks_made_while_packing(se
     wrong = [(np.ones((M.shape[0] + 4, M.shape[1] + 4), dtype=bool), lo) for M, lo in masks]
     assert not all(np.array_equal(a, b) for a, b in
                    zip(alone, pack_islands(islands, method="nest", texel=texel, masks=wrong)))
+
+
+def test_chunks_raster_nothing_for_islands_no_grid_holds(monkeypatch):
+    # the needle above, in a chunk: its box would fill a grid of ~1e9 texels, so the chunk
+    # rasters none of its islands (the packing of all of them goes to shelves anyway)
+    needle = (np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 1e-9]]), np.array([[0, 1, 2]]), np.array([1.0]))
+    islands = [_squares([(0, 0), (1, 0), (0, 1)]), needle]
+    rastered = []
+    real = pack._texel_masks
+    monkeypatch.setattr(pack, "_texel_masks", lambda *a: rastered.append(1) or real(*a))
+    texel = pack.nest_texel(4.0)
+    assert pack.island_masks(islands, texel, rotations={}) == [None, None]
+    assert not rastered
+    assert len(pack.island_masks(islands[:1], texel, rotations={})) == 1 and rastered
