@@ -1011,6 +1011,23 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
     assert total == info["unwrap"]["islands"]
 
 
+def _pack_marked(monkeypatch, in_parent):
+    """predict's packing of all the chunks' islands, marking ``in_parent`` (a list) while it runs."""
+    import seamcrafter.pack as pack
+    import seamcrafter.predict as predict
+
+    real_pack = pack.pack_islands
+
+    def parent_pack(islands, **kw):
+        in_parent.append(1)
+        try:
+            return real_pack(islands, **kw)
+        finally:
+            in_parent.pop()
+
+    monkeypatch.setattr(predict, "pack_islands", parent_pack)
+
+
 def test_the_chunks_islands_are_packed_together_turned_as_their_chunks_turned_them(shapes, monkeypatch):
     import seamcrafter.pack as pack
     import seamcrafter.predict as predict
@@ -1021,14 +1038,7 @@ def test_the_chunks_islands_are_packed_together_turned_as_their_chunks_turned_th
     real_rotation, real_pack = pack.min_area_rotation, pack.pack_islands
     monkeypatch.setattr(pack, "min_area_rotation", lambda p: searched.append(bool(in_parent)) or real_rotation(p))
 
-    def parent_pack(islands, **kw):
-        in_parent.append(1)
-        try:
-            return real_pack(islands, **kw)
-        finally:
-            in_parent.pop()
-
-    monkeypatch.setattr(predict, "pack_islands", parent_pack)
+    _pack_marked(monkeypatch, in_parent)
     uv, info = predict_uv(Mesh(V, F), opt)
     assert info["generator"]["parts_chunks"] == 4
     # every island's rotation was found once, in its chunk; none again when all are packed
@@ -1049,14 +1059,7 @@ def test_the_chunks_raster_their_islands_for_the_final_packing(shapes, monkeypat
     real_masks, real_pack = pack._texel_masks, pack.pack_islands
     monkeypatch.setattr(pack, "_texel_masks", lambda pts, *a: rastered.append((bool(in_parent), len(pts))) or real_masks(pts, *a))
 
-    def parent_pack(islands, **kw):
-        in_parent.append(1)
-        try:
-            return real_pack(islands, **kw)
-        finally:
-            in_parent.pop()
-
-    monkeypatch.setattr(predict, "pack_islands", parent_pack)
+    _pack_marked(monkeypatch, in_parent)
     uv, info = predict_uv(Mesh(V, F), opt)
     # every island rastered in its chunk (4 chunks), none when all are packed
     assert [p for p, _ in rastered] == [False] * 4
