@@ -25,7 +25,8 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e '.[test,baseline]'
+	$(BIN)/pip install -q -e '.[test,baseline,fast]' || { echo 'meshoptimizer did not build (no C++ compiler?): big meshes are decimated by MeshLab alone'; \
+		$(BIN)/pip install -q -e '.[test,baseline]'; }
 	@touch $@
 
 test: install

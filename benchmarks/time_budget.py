@@ -30,7 +30,8 @@ from seamcrafter.isolate import run_isolated  # noqa: E402
 from seamcrafter.mesh import load_mesh  # noqa: E402
 
 STAGES = {  # (module, function) -> stage name
-    ("geometric", "decimate_in_place"): "decimate",
+    ("decimate", "meshlab_collapse"): "decimate",
+    ("decimate", "fast_collapse"): "decimate",
     ("geometric", "_search"): "search",
     ("geometric", "split_collapsed"): "collapse",
     ("predict", "unwrap"): "unwrap",
@@ -46,12 +47,12 @@ def budget(path: str) -> dict:
 
     import igl
 
-    from seamcrafter import geometric, predict, unwrap
+    from seamcrafter import decimate, geometric, predict, unwrap
     from seamcrafter.metrics import evaluate
 
     mesh = load_mesh(path)
     seconds: dict[str, float] = {}
-    modules = {"geometric": geometric, "predict": predict, "unwrap": unwrap}
+    modules = {"decimate": decimate, "geometric": geometric, "predict": predict, "unwrap": unwrap}
     def timing(f, stage):
         @functools.wraps(f)
         def timed(*a, **k):

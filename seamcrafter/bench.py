@@ -316,10 +316,15 @@ def _module_available(name, what):
     return check
 
 
-def _importer(*names):
+def _importer(*names, optional=()):
     def prepare():
         for name in names:
             importlib.import_module(name)
+        for name in optional:
+            try:
+                importlib.import_module(name)
+            except ImportError:
+                pass
 
     return prepare
 
@@ -330,7 +335,8 @@ _METHODS: dict[str, Method] = {
     "geometric": Method("geometric", _geometric, available=_module_available("seamcrafter.predict", "the geometric method"),
                         # ... and the native libraries it loads on first use (MeshLab's plugins
                         # take 0.08 s to load: xatlas's import is not timed either)
-                        prepare=_importer("seamcrafter.predict", "pymeshlab", "igl")),
+                        prepare=_importer("seamcrafter.predict", "pymeshlab", "igl",
+                                          optional=("meshoptimizer._loader",))),
     "blender": Method("blender", _blender),
 }
 _BUILTIN = frozenset(_METHODS)
@@ -1064,6 +1070,7 @@ def run_metadata(config: BenchConfig, started: str) -> dict:
         "seamcraft": __version__, "seamcraft_commit": _git_commit(),
         "python": platform.python_version(), "numpy": np.__version__, "xatlas": version("xatlas"),
         "trimesh": version("trimesh"), "libigl": version("libigl"), "torch": version("torch"),
+        "pymeshlab": version("pymeshlab"), "meshoptimizer": version("meshoptimizer"),
         "matplotlib": version("matplotlib"),
         "machine": f"{platform.machine()} {platform.system()} {platform.release()}",
         "processor": platform.processor() or None, "cpu_count": os.cpu_count(),

@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
+from .decimate import decimate_to
 from .metrics import face_geometry, normalised_jacobians
 from .tolerances import TOL
 from .topology import (
@@ -228,7 +229,7 @@ def edge_costs(V: np.ndarray, F: np.ndarray, topo, opt: GeometricOptions | None 
 
 def search_proxy(V: np.ndarray, F: np.ndarray, opt: GeometricOptions):
     """The decimated proxy a big mesh is searched on (more than ``proxy_above`` faces): (keep
-    (p,) indices into V, Fp (q, 3) faces over them) as :func:`decimate_in_place` gives it, or
+    (p,) indices into V, Fp (q, 3) faces over them) as :func:`seamcrafter.decimate.decimate_to` gives it, or
     None for a mesh searched as it is (small enough, or the decimation failed)."""
     if not wants_proxy(F, opt):
         return None
@@ -238,20 +239,6 @@ def search_proxy(V: np.ndarray, F: np.ndarray, opt: GeometricOptions):
 def wants_proxy(F: np.ndarray, opt: GeometricOptions) -> bool:
     """Whether a mesh of faces F is searched on a proxy (more than ``proxy_above`` faces)."""
     return bool(opt.proxy_above and len(F) > opt.proxy_above and opt.proxy_faces < len(F))
-
-
-def decimate_to(V: np.ndarray, F: np.ndarray, faces: int):
-    """:func:`decimate_in_place` to ``faces`` faces, again with more when that was out of reach
-    (below): (keep, Fp) or None."""
-    proxy = decimate_in_place(V, F, faces)
-    if proxy is not None and len(proxy[1]) > 1.5 * faces and len(proxy[1]) + faces < len(F):
-        # the target was out of reach: many small parts that can't lose a face (the topology
-        # is kept) hold most of the budget, and the collapse took it all from the smooth
-        # large parts -- a dome of 500 faces left as 20 nearly flat ones, which the search
-        # never cuts (scene_179f5b: four such islands at 0.37-0.96). Again, with the
-        # budget those parts would have had: faces beyond what couldn't go
-        proxy = decimate_in_place(V, F, len(proxy[1]) + faces) or proxy
-    return proxy
 
 
 def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | None = None,
@@ -372,40 +359,6 @@ def random_seams(V: np.ndarray, F: np.ndarray, n_edges: int, seed: int = 0,
         if len(edges) >= n_edges:
             break
     return edges
-
-
-def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
-    """A coarser copy of the mesh whose vertices are a subset of V: (keep (p,) indices into V,
-    Fp (q, 3) faces over them), or None when decimation fails or changes the topology.
-
-    Quadric edge collapse (pymeshlab) with the collapsed edge's surviving vertex kept where it
-    was, the topology (genus, components) and the boundary preserved.
-    """
-    import pymeshlab
-    from scipy.spatial import cKDTree
-
-    # decimated at unit size: MeshLab's collapse has thresholds of its own in absolute units
-    # (measured: the same mesh at 16x its size decimated differently), and the same mesh in
-    # other units should get the same proxy
-    size = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
-    V = V / size if size > 0 else V
-    try:
-        ms = pymeshlab.MeshSet()
-        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F.astype(np.int32)))
-        ms.meshing_decimation_quadric_edge_collapse(
-            targetfacenum=int(faces), preserveboundary=True, boundaryweight=2.0, preservenormal=True,
-            preservetopology=True, optimalplacement=False, planarquadric=True, autoclean=True)
-        pm = ms.current_mesh()
-        Vp, Fp = np.asarray(pm.vertex_matrix(), dtype=np.float64), np.asarray(pm.face_matrix(), dtype=np.int64)
-    except Exception:
-        return None
-    if len(Fp) == 0:
-        return None
-    dist, keep = cKDTree(V).query(Vp)
-    scale = float(np.ptp(V, axis=0).max()) or 1.0
-    if dist.max() > 1e-9 * scale or len(np.unique(keep)) != len(keep):
-        return None
-    return keep.astype(np.int64), Fp
 
 
 def trace_edges(V: np.ndarray, F: np.ndarray, topo, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:

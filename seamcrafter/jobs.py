@@ -358,7 +358,8 @@ def warm_up(predict: bool = False) -> None:
     names = ["trimesh", "trimesh.exchange.load", "PIL.Image", "PIL.ImageDraw", "PIL.ImageFont", "scipy.ndimage",
              "scipy.optimize", "scipy.spatial", "seamcrafter.preview", "seamcrafter.raster"]
     if predict:
-        names += ["igl", "pymeshlab", "seamcrafter.predict", "seamcrafter.geometric", "seamcrafter.pack"]
+        names += ["igl", "pymeshlab", "meshoptimizer._loader", "seamcrafter.predict", "seamcrafter.geometric",
+                  "seamcrafter.pack"]
     for name in names:
         try:
             importlib.import_module(name)

@@ -522,7 +522,7 @@ def test_preview_names_stay_distinct_for_same_stem_in_two_formats(tmp_path):
 
 
 def test_decimated_proxy_keeps_vertices_topology_and_size(shapes):
-    from seamcrafter.geometric import decimate_in_place
+    from seamcrafter.decimate import decimate_in_place
     from seamcrafter.topology import edge_topology
 
     V, F = shapes.icosphere(4)  # 5,120 faces, closed, genus 0
@@ -892,10 +892,19 @@ def test_arap_unwrap_is_unit_free(shapes):
         assert np.array_equal(uv, uv0), k
 
 
-def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes):
+@pytest.mark.parametrize("fast", [False, True])
+def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes, monkeypatch, fast):
     # 300 tetrahedra (4 faces each: closed, they can't lose a face with the topology kept) and
-    # a sphere of 1280 faces, searched on a proxy of 200 faces: the first decimation can only
-    # take faces from the sphere, and would leave it a handful; the second keeps it ~200
+    # a sphere of 1280 faces, searched on a proxy of 200 faces. MeshLab's first decimation can
+    # only take faces from the sphere, and would leave it a handful; its second keeps it ~200.
+    # meshoptimizer (fast) collapses the tetrahedra away, which MeshLab then keeps whole, and
+    # leaves the sphere ~200 in one pass
+    from seamcrafter import decimate
+
+    if fast:
+        pytest.importorskip("meshoptimizer")
+    else:
+        monkeypatch.setattr(decimate, "meshopt_simplify", lambda *a: None)
     Vs, Fs = shapes.icosphere(3)
     tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=np.float64) * 0.05
     tF = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
@@ -906,10 +915,10 @@ def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes):
         Fs_all.append(tF + n)
         n += 4
     V, F = np.concatenate(Vs_all), np.concatenate(Fs_all)
-    from seamcrafter.geometric import decimate_in_place
-
-    keep, Fp = decimate_in_place(V, F, 200)
-    assert len(Fp) <= 1200 + 20  # one pass: the tetrahedra whole, the sphere crushed
+    keep, Fp = decimate.decimate_in_place(V, F, 200)
+    on_sphere = (keep[Fp] < len(Vs)).all(axis=1).sum()
+    assert len(Fp) - on_sphere == 1200  # the tetrahedra whole
+    assert (150 <= on_sphere <= 250) if fast else (on_sphere <= 20)  # the sphere its share, or crushed
     edges, info = geometric_seams(V, F, GeometricOptions(proxy_above=1000, proxy_faces=200))
     assert 1200 + 150 <= info["proxy_faces"] <= 1200 + 250, info["proxy_faces"]
 
