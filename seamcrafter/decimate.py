@@ -33,9 +33,18 @@ LOCK_ROUNDS = 8
 
 
 def decimate_to(V: np.ndarray, F: np.ndarray, faces: int):
-    """The search proxy: :func:`decimate_in_place`, MeshLab's collapses again with more faces
-    when the target was out of reach (below): (keep, Fp) or None."""
-    return _decimate(V, F, faces, _meshlab_in_reach)
+    """The search proxy: :func:`decimate_in_place` to ``faces`` faces, again with more when that
+    was out of reach (below): (keep, Fp) or None."""
+    proxy = decimate_in_place(V, F, faces)
+    if proxy is not None and len(proxy[1]) > 1.5 * faces and len(proxy[1]) + faces < len(F):
+        # the target was out of reach: many small parts that can't lose a face (the topology
+        # is kept) or a long boundary (kept too) hold most of the budget, and the collapse took
+        # it all from the smooth large parts -- a dome of 500 faces left as 20 nearly flat
+        # ones, which the search never cuts (scene_179f5b: four such islands at 0.37-0.96;
+        # with meshoptimizer's collapse the scene went 0.027 -> 0.131 without this). Again,
+        # with the budget those parts would have had: faces beyond what couldn't go
+        proxy = decimate_in_place(V, F, len(proxy[1]) + faces) or proxy
+    return proxy
 
 
 def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
@@ -47,36 +56,19 @@ def decimate_in_place(V: np.ndarray, F: np.ndarray, faces: int):
     the boundary preserved; by meshoptimizer instead where it is installed and keeps the
     topology of a part (module docstring).
     """
-    return _decimate(V, F, faces, meshlab_collapse)
-
-
-def _decimate(V, F, faces, meshlab):
     F = np.asarray(F, dtype=np.int64)
     fast = fast_collapse(V, F, faces) if len(F) > faces else None
     if fast is None:
-        return meshlab(V, F, faces)
+        return meshlab_collapse(V, F, faces)
     kept, restored, share = fast
     if len(restored):
         vr, Fr = np.unique(restored, return_inverse=True)
-        rest = meshlab(V[vr], Fr.reshape(-1, 3), share)
+        rest = meshlab_collapse(V[vr], Fr.reshape(-1, 3), share)
         if rest is None:
-            return meshlab(V, F, faces)
+            return meshlab_collapse(V, F, faces)
         kept = np.concatenate([kept, vr[rest[0]][rest[1]]])
     used, Fl = np.unique(kept, return_inverse=True)
     return used, Fl.reshape(-1, 3)
-
-
-def _meshlab_in_reach(V, F, faces):
-    proxy = meshlab_collapse(V, F, faces)
-    if proxy is not None and len(proxy[1]) > 1.5 * faces and len(proxy[1]) + faces < len(F):
-        # the target was out of reach: many small parts that can't lose a face (the topology
-        # is kept) hold most of the budget, and the collapse took it all from the smooth
-        # large parts -- a dome of 500 faces left as 20 nearly flat ones, which the search
-        # never cuts (scene_179f5b: four such islands at 0.37-0.96). Again, with the
-        # budget those parts would have had: faces beyond what couldn't go. (meshoptimizer
-        # leaves the parts it decimates their share, and MeshLab the ones it broke.)
-        proxy = meshlab_collapse(V, F, len(proxy[1]) + faces) or proxy
-    return proxy
 
 
 def meshlab_collapse(V: np.ndarray, F: np.ndarray, faces: int):

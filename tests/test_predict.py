@@ -898,7 +898,7 @@ def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes, m
     # a sphere of 1280 faces, searched on a proxy of 200 faces. MeshLab's first decimation can
     # only take faces from the sphere, and would leave it a handful; its second keeps it ~200.
     # meshoptimizer (fast) collapses the tetrahedra away, which MeshLab then keeps whole, and
-    # leaves the sphere ~200 in one pass
+    # leaves the sphere ~200 in one pass; the second pass then gives it ~400
     from seamcrafter import decimate
 
     if fast:
@@ -920,7 +920,8 @@ def test_a_proxy_out_of_reach_leaves_the_decimatable_parts_their_share(shapes, m
     assert len(Fp) - on_sphere == 1200  # the tetrahedra whole
     assert (150 <= on_sphere <= 250) if fast else (on_sphere <= 20)  # the sphere its share, or crushed
     edges, info = geometric_seams(V, F, GeometricOptions(proxy_above=1000, proxy_faces=200))
-    assert 1200 + 150 <= info["proxy_faces"] <= 1200 + 250, info["proxy_faces"]
+    lo, hi = (1200 + 350, 1200 + 450) if fast else (1200 + 150, 1200 + 250)
+    assert lo <= info["proxy_faces"] <= hi, info["proxy_faces"]
 
 
 # -- big meshes of many parts: predicted chunk by chunk ---------------------------------------
