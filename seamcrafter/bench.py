@@ -890,7 +890,8 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
     ref = summary["reference"]
     L = [f"# seamcraft bench: {summary['meshes']} meshes x {len(methods)} methods", ""]
     L += [f"seamcraft {metadata['seamcraft']} ({metadata.get('seamcraft_commit') or 'no git'}), "
-          f"python {metadata['python']}, numpy {metadata['numpy']}, xatlas {metadata['xatlas'] or 'n/a'}; "
+          f"python {metadata['python']}, numpy {metadata['numpy']}, xatlas {metadata['xatlas'] or 'n/a'}, "
+          f"meshoptimizer {metadata.get('meshoptimizer') or 'n/a (MeshLab decimates alone)'}; "
           f"{metadata['machine']}, {metadata['cpu_count']} cpus; {metadata['date']}; "
           f"limit {config.limit_s:g} s per method and mesh, seed {config.seed}, workers {config.workers}.", ""]
     rec = metadata.get("rows_recorded") or {}
