@@ -323,7 +323,7 @@ def _importer(*names, optional=()):
         for name in optional:
             try:
                 importlib.import_module(name)
-            except ImportError:
+            except Exception:  # missing, or its native library won't load: the method does without
                 pass
 
     return prepare

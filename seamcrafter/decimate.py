@@ -1,8 +1,9 @@
 """The search proxy's decimation: a coarser copy of a mesh whose vertices are a subset of its own.
 
-:func:`decimate_to` is MeshLab's quadric edge collapse (pymeshlab), which keeps the
-topology, the boundary and the normals, at 20-40 us a collapse: 0.7 s of CPU for the tea set's
-40k faces (a sixth of predict's work there), 13.6 s for a 327k-face scan (half of it).
+:func:`decimate_to` makes it. Until session 31 it was MeshLab's quadric edge collapse alone
+(pymeshlab, :func:`meshlab_collapse`), which keeps the topology, the boundary and the normals, at
+20-40 us a collapse: 0.7 s of CPU for the tea set's 40k faces (a sixth of predict's work there),
+13.6 s for a 327k-face scan (half of it).
 
 meshoptimizer's simplifier (the optional ``fast`` extra, ``pip install 'seamcraft[fast]'``) also
 collapses edges onto vertices of the mesh, 30-60x faster, but checks no link condition: it can
@@ -145,10 +146,12 @@ def meshopt_simplify(Vn: np.ndarray, F: np.ndarray, target: int, lock: np.ndarra
     try:
         import meshoptimizer
         from meshoptimizer._loader import lib
-    except Exception:  # not installed, or a build without the library: MeshLab alone
+
+        fn = lib.meshopt_simplifyWithAttributes
+        lock_border = int(meshoptimizer.SIMPLIFY_LOCK_BORDER)
+    except Exception:  # not installed, or a build without the library or the function: MeshLab alone
         return None
     P = ctypes.POINTER
-    fn = lib.meshopt_simplifyWithAttributes
     fn.argtypes = [P(ctypes.c_uint), P(ctypes.c_uint), ctypes.c_size_t, P(ctypes.c_float), ctypes.c_size_t,
                    ctypes.c_size_t, P(ctypes.c_float), ctypes.c_size_t, P(ctypes.c_float), ctypes.c_size_t,
                    P(ctypes.c_ubyte), ctypes.c_size_t, ctypes.c_float, ctypes.c_uint, P(ctypes.c_float)]
@@ -159,7 +162,7 @@ def meshopt_simplify(Vn: np.ndarray, F: np.ndarray, target: int, lock: np.ndarra
     Vn = np.ascontiguousarray(Vn, dtype=np.float32)
     count = fn(dst.ctypes.data_as(P(ctypes.c_uint)), idx.ctypes.data_as(P(ctypes.c_uint)), len(idx),
                Vn.ctypes.data_as(P(ctypes.c_float)), len(Vn), 12, P(ctypes.c_float)(), 0, P(ctypes.c_float)(), 0,
-               lk.ctypes.data_as(P(ctypes.c_ubyte)), 3 * int(target), 1.0, int(meshoptimizer.SIMPLIFY_LOCK_BORDER),
+               lk.ctypes.data_as(P(ctypes.c_ubyte)), 3 * int(target), 1.0, lock_border,
                P(ctypes.c_float)())
     return dst[:count].reshape(-1, 3).astype(np.int64)
 

@@ -363,7 +363,7 @@ def warm_up(predict: bool = False) -> None:
     for name in names:
         try:
             importlib.import_module(name)
-        except ImportError:  # an optional one missing: the child will say so if it needs it
+        except (ImportError, OSError):  # an optional one missing (or its native library): the child will say so if it needs it
             continue
 
 

@@ -104,3 +104,19 @@ def test_meshoptimizer_proxy_keeps_vertices_topology_and_size(shapes, level, tar
     assert abs(len(Fp) - target) <= 4 and len(np.unique(keep)) == len(keep) and keep.max() < len(V)
     assert _topology(Fp) == (2, 0, 0)
     assert np.array_equal(keep[Fp], kept)  # the proxy is meshoptimizer's, no MeshLab pass after it
+
+
+def test_a_broken_meshoptimizer_is_no_meshoptimizer(monkeypatch):
+    # a package that imports but whose library lacks the function (another build, another
+    # version): the simplifier says None, and predict decimates with MeshLab
+    import sys
+    import types
+
+    fake = types.ModuleType("meshoptimizer")
+    loader = types.ModuleType("meshoptimizer._loader")
+    loader.lib = object()
+    fake._loader = loader
+    monkeypatch.setitem(sys.modules, "meshoptimizer", fake)
+    monkeypatch.setitem(sys.modules, "meshoptimizer._loader", loader)
+    Vn = np.zeros((3, 3), dtype=np.float32)
+    assert D.meshopt_simplify(Vn, np.array([[0, 1, 2]]), 1, np.zeros(3, dtype=bool)) is None
