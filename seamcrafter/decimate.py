@@ -16,7 +16,8 @@ it is installed (:func:`fast_collapse`):
 3. every part (connected component) whose topology still differs from the mesh's -- Euler
    characteristic, components, boundary edges, non-manifold edges -- is put back as it was
    (the sci-fi helmet's parts with handles close them cleanly), and MeshLab collapses those
-   parts to the faces meshoptimizer had left them.
+   parts to the faces meshoptimizer had left them -- or the whole mesh, as before, where those
+   parts hold most of its faces (``MOSTLY_RESTORED``).
 
 Without meshoptimizer, or where it fails, MeshLab collapses the whole mesh. meshoptimizer to
 twice the target and MeshLab the rest was measured too, and not kept: on a noisy sphere the
@@ -31,6 +32,8 @@ from .topology import _components, edge_topology
 
 # rounds of locking the vertices meshoptimizer pinched and collapsing again
 LOCK_ROUNDS = 8
+# a mesh whose parts meshoptimizer broke hold more than this share of its faces is MeshLab's alone
+MOSTLY_RESTORED = 0.5
 
 
 def decimate_to(V: np.ndarray, F: np.ndarray, faces: int):
@@ -107,7 +110,9 @@ def fast_collapse(V: np.ndarray, F: np.ndarray, faces: int):
     docstring: (kept (q, 3): the collapsed faces of the parts whose topology it kept, restored
     (r, 3): F's faces of the others, share: the faces it had left those others, at least one
     each), faces over V's own vertex ids. None when meshoptimizer is not installed or fails, or
-    no part kept its topology."""
+    the parts it broke hold more than ``MOSTLY_RESTORED`` of the faces: MeshLab would do most of
+    the work anyway, after the rounds spent here (the helmet's first half, 63% of its faces in
+    parts with handles, took 0.27 s so against MeshLab's 0.23 s for the whole half)."""
     F = np.asarray(F, dtype=np.int64)
     n = len(V)
     if len(F) == 0:
@@ -115,20 +120,27 @@ def fast_collapse(V: np.ndarray, F: np.ndarray, faces: int):
     size = float(np.ptp(V, axis=0).max())
     Vn = np.ascontiguousarray(V / size if size > 0 else V, dtype=np.float32)
     E = edge_topology(F).E
+    k, part = _components(n, np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]]))
+    part_f = part[F[:, 0]].astype(np.int64)
+    before = part_topology(n, F, part_f, k)
+    size_of = np.bincount(part_f, minlength=k)
     lock = np.zeros(n, dtype=bool)
     for _ in range(LOCK_ROUNDS):
         Fp = meshopt_simplify(Vn, F, faces, lock)
         if Fp is None:
             return None
+        part_p = part[Fp[:, 0]].astype(np.int64)
+        changed = (before != part_topology(n, Fp, part_p, k)).any(axis=1)
         pinched = pinched_vertices(n, Fp)
+        # a part changed with no pinch left in it closed a handle: no lock will bring it back
+        lost = changed & (np.bincount(part[pinched], minlength=k) == 0)
+        if size_of[lost].sum() > MOSTLY_RESTORED * len(F):
+            return None
         if not pinched.any():
             break
         near = pinched[E[:, 0]] | pinched[E[:, 1]]
         lock[E[near].reshape(-1)] = True
-    k, part = _components(n, np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]]))
-    part_f, part_p = part[F[:, 0]].astype(np.int64), part[Fp[:, 0]].astype(np.int64)
-    changed = (part_topology(n, F, part_f, k) != part_topology(n, Fp, part_p, k)).any(axis=1)
-    if changed.all():
+    if size_of[changed].sum() > MOSTLY_RESTORED * len(F):
         return None
     share = int(np.maximum(np.bincount(part_p, minlength=k)[changed], 1).sum())
     return Fp[~changed[part_p]], F[changed[part_f]], share
