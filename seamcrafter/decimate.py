@@ -119,10 +119,11 @@ def fast_collapse(V: np.ndarray, F: np.ndarray, faces: int):
         return None
     size = float(np.ptp(V, axis=0).max())
     Vn = np.ascontiguousarray(V / size if size > 0 else V, dtype=np.float32)
-    E = edge_topology(F).E
+    topo = edge_topology(F)
+    E = topo.E
     k, part = _components(n, np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]]))
     part_f = part[F[:, 0]].astype(np.int64)
-    before = part_topology(n, F, part_f, k)
+    before = part_topology(n, F, part_f, k, topo=topo, comp=part)
     size_of = np.bincount(part_f, minlength=k)
     lock = np.zeros(n, dtype=bool)
     for _ in range(LOCK_ROUNDS):
@@ -198,25 +199,28 @@ def pinched_vertices(n: int, F: np.ndarray) -> np.ndarray:
     e_next, e_prev = t.EMAP[f, k], t.EMAP[f, (k + 2) % 3]
     end_next = 3 * m + 2 * e_next + (t.E[e_next, 0] == v)
     end_prev = 3 * m + 2 * e_prev + (t.E[e_prev, 0] == v)
-    _, lab = _components(3 * m + 2 * len(t.E), np.concatenate([c, c]), np.concatenate([end_next, end_prev]))
-    fans = np.unique(v * (3 * m + 2 * len(t.E)) + lab[c])
-    out |= np.bincount(fans // (3 * m + 2 * len(t.E)), minlength=n) > 1
+    nodes = 3 * m + 2 * len(t.E)
+    _, lab = _components(nodes, np.concatenate([c, c]), np.concatenate([end_next, end_prev]))
+    fans = np.unique(v * nodes + lab[c])
+    out |= np.bincount(fans // nodes, minlength=n) > 1
     return out
 
 
-def part_topology(n: int, F: np.ndarray, part: np.ndarray, k: int) -> np.ndarray:
+def part_topology(n: int, F: np.ndarray, part: np.ndarray, k: int, topo=None, comp=None) -> np.ndarray:
     """(k, 4) per part label: Euler characteristic, connected components, boundary edges and
-    non-manifold edges of the faces F (m, 3) labelled ``part`` (m,) in [0, k), over n vertices."""
+    non-manifold edges of the faces F (m, 3) labelled ``part`` (m,) in [0, k), over n vertices.
+    topo: F's edge topology and comp (n,): its vertices' components, when already known."""
     F = np.asarray(F, dtype=np.int64)
     if len(F) == 0:
         return np.zeros((k, 4), dtype=np.int64)
-    t = edge_topology(F)
+    t = topo if topo is not None else edge_topology(F)
     e_part = part[t.order[t.start[:-1]] // 3]
     v_part = np.full(n, -1, dtype=np.int64)
     v_part[F.reshape(-1)] = np.repeat(part, 3)
     used = v_part >= 0
     chi = np.bincount(v_part[used], minlength=k) - np.bincount(e_part, minlength=k) + np.bincount(part, minlength=k)
-    _, comp = _components(n, np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]]))
+    if comp is None:
+        _, comp = _components(n, np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]]))
     pairs = np.unique(part * n + comp[F[:, 0]])
     comps = np.bincount(pairs // n, minlength=k)
     boundary = np.bincount(e_part[t.face_count == 1], minlength=k)
