@@ -1,13 +1,14 @@
-"""Where `predict`'s wall time goes with every CPU: each task of each `fork_map` (the two decimated
-halves and the side job, then the chunks) with the process that ran it and when it started and
-ended, and predict's own stage times.
+"""Where `predict`'s wall time goes with every CPU: each task of its `TaskPool` (the two decimated
+halves, the copies and the mesh's creases, then the chunks) with the process that ran it and
+when it started and ended, and predict's own stage times.
 
     python benchmarks/timeline.py MESH... [--workers 2] [--out bench-out/timeline]
 
 Per mesh, in a fresh child process: `predict_uv` with `PredictOptions(workers=N)`, every task
 logged from inside the process that runs it (perf_counter is the system's monotonic clock, the
-same in forked children). Writes results.json and results.md: per mesh the phases (decimation,
-chunks, packing) with their wall and CPU seconds and how busy the CPUs were, then every task.
+same in forked children). Writes results.json and results.md: per mesh the phases (decimation
+and side jobs, chunks -- they overlap: a chunk starts once its half is decimated -- packing)
+with their wall and CPU seconds and how busy the CPUs were, then every task.
 A mesh predicted whole (one part) has no tasks: its row says so.
 """
 
@@ -28,55 +29,60 @@ from seamcrafter.isolate import run_isolated  # noqa: E402
 
 def timeline(path: str, workers: int) -> dict:
     import seamcrafter.isolate as isolate
+    from seamcrafter.jobs import warm_up
     from seamcrafter.mesh import load_mesh
     from seamcrafter.predict import PredictOptions, predict_uv
 
+    warm_up(predict=True)  # as bench's children are: imports done before the clock
     mesh = load_mesh(path)
     log = tempfile.NamedTemporaryFile("w", suffix=".jsonl", delete=False)
     log.close()
-    real = isolate.fork_map
-    calls = [0]
+    real = isolate.TaskPool
 
-    def logged(fn, n_tasks, workers, cost=None):
-        call = calls[0]
-        calls[0] += 1
+    class Logged(real):
+        """predict's TaskPool, each task logged by the process that runs it."""
 
-        def task(i):
-            t0 = time.perf_counter()
-            out = fn(i)
-            t1 = time.perf_counter()
-            # one short append per task: whole lines, whichever process writes
-            with open(log.name, "a") as fh:
-                fh.write(json.dumps({"call": call, "task": i, "pid": os.getpid(), "start": t0, "end": t1,
-                                     "cost": None if cost is None else float(cost[i])}) + "\n")
-            return out
+        def __init__(self, fn, workers):
+            def task(wrapped):
+                key, cost, payload = wrapped
+                t0 = time.perf_counter()
+                out = fn(payload)
+                t1 = time.perf_counter()
+                # one short append per task: whole lines, whichever process writes
+                with open(log.name, "a") as fh:
+                    fh.write(json.dumps({"kind": key[0], "task": key[1] if len(key) > 1 else None, "pid": os.getpid(),
+                                         "start": t0, "end": t1, "cost": cost}) + "\n")
+                return out
 
-        return real(task, n_tasks, workers, cost)
+            super().__init__(task, workers)
 
-    isolate.fork_map = logged
+        def submit(self, key, payload, cost=0.0):
+            super().submit(key, (key, float(cost), payload), cost)
+
+    isolate.TaskPool = Logged
     try:
         t0 = time.perf_counter()
         _, info = predict_uv(mesh, PredictOptions(workers=workers))
         wall = time.perf_counter() - t0
     finally:
-        isolate.fork_map = real
+        isolate.TaskPool = real
     tasks = [json.loads(line) for line in open(log.name)]
     os.unlink(log.name)
     for t in tasks:
         t["start"] -= t0
         t["end"] -= t0
+        t["phase"] = "chunks" if t["kind"] == "chunk" else "decimation and side jobs"
     phases = []
-    for call in sorted({t["call"] for t in tasks}):
-        mine = [t for t in tasks if t["call"] == call]
+    for name in ("decimation and side jobs", "chunks"):
+        mine = [t for t in tasks if t["phase"] == name]
+        if not mine:
+            continue
         start, end = min(t["start"] for t in mine), max(t["end"] for t in mine)
         busy = sum(t["end"] - t["start"] for t in mine)
-        phases.append({"call": call, "tasks": len(mine), "start": start, "end": end, "task_seconds": busy,
+        phases.append({"phase": name, "tasks": len(mine), "start": start, "end": end, "task_seconds": busy,
                        "busy_share": busy / max((end - start) * workers, 1e-12)})
     return {"faces": len(mesh.F), "workers": workers, "wall_s": wall, "seconds": info["seconds"],
-            "phases": phases, "tasks": sorted(tasks, key=lambda t: (t["call"], t["start"]))}
-
-
-PHASE_NAMES = {0: "decimation (halves + side job)", 1: "chunks"}
+            "phases": phases, "tasks": sorted(tasks, key=lambda t: t["start"])}
 
 
 def report(results: dict) -> str:
@@ -95,13 +101,13 @@ def report(results: dict) -> str:
             continue
         lines += ["| phase | tasks | from s | to s | task seconds | CPUs busy |", "|---|---:|---:|---:|---:|---:|"]
         for p in r["phases"]:
-            lines.append(f"| {PHASE_NAMES.get(p['call'], p['call'])} | {p['tasks']} | {p['start']:.3f} | {p['end']:.3f} "
+            lines.append(f"| {p['phase']} | {p['tasks']} | {p['start']:.3f} | {p['end']:.3f} "
                          f"| {p['task_seconds']:.3f} | {p['busy_share']:.0%} |")
-        lines.append(f"| after the last task (packing) | | {r['phases'][-1]['end']:.3f} | {r['wall_s']:.3f} | | |")
-        lines += ["", "| phase | task | process | from s | to s | seconds | cost (faces) |", "|---|---:|---:|---:|---:|---:|---:|"]
+        lines.append(f"| after the last task (packing) | | {max(p['end'] for p in r['phases']):.3f} | {r['wall_s']:.3f} | | |")
+        lines += ["", "| task | index | process | from s | to s | seconds | cost (faces) |", "|---|---:|---:|---:|---:|---:|---:|"]
         for t in r["tasks"]:
-            cost = "" if t["cost"] is None else f"{t['cost']:,.0f}"
-            lines.append(f"| {PHASE_NAMES.get(t['call'], t['call'])} | {t['task']} | {t['pid']} | {t['start']:.3f} "
+            cost = f"{t['cost']:,.0f}" if t["kind"] in ("half", "chunk") else ""
+            lines.append(f"| {t['kind']} | {'' if t['task'] is None else t['task']} | {t['pid']} | {t['start']:.3f} "
                          f"| {t['end']:.3f} | {t['end'] - t['start']:.3f} | {cost} |")
         lines.append("")
     return "\n".join(lines) + "\n"

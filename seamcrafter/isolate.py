@@ -7,6 +7,7 @@ records the failure and goes on. Used by the corpus checks and benchmarks.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import threading
 import time
 import traceback
@@ -119,8 +120,6 @@ def failure_reason(outcome: Outcome, limit_s: float | None = None) -> str:
 
 def cpu_count() -> int:
     """CPUs this process may run on."""
-    import os
-
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
@@ -131,7 +130,6 @@ def _die_with_parent(parent: int) -> None:
     """In a forked child: be killed when ``parent`` dies, however it dies (Linux; elsewhere the
     child finishes its task and its write to the closed pipe ends it). A predict killed at its
     time limit (``run_isolated``'s SIGKILL) must not leave its workers computing on."""
-    import os
     import sys
 
     if sys.platform.startswith("linux"):
@@ -148,103 +146,204 @@ def _die_with_parent(parent: int) -> None:
 
 
 def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
-    """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` processes: this one and
-    forked children (which see everything this process holds, so nothing is pickled on the
-    way in; only the results come back, through pipes).
+    """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` forked processes (which
+    see everything this process holds: only the task ids go in and the results come back,
+    through pipes): a :class:`TaskPool` given every task at once.
 
     The tasks wait in a queue, longest first by ``cost`` (n_tasks,), e.g. faces; each process
     takes the next as it becomes free. Which process computes a task never changes its
     result, so the output is the same for any ``workers``. Without fork, or with one worker or
     task, it is a plain loop. Raises RuntimeError if a child dies or raises (its error in the
     message).
-
-    Uses os.fork directly, not multiprocessing: it also works inside a daemonic process (each
-    ``run_isolated`` child), where multiprocessing refuses to start children.
     """
-    import os
-    import pickle
-    import signal
-
     workers = max(1, min(int(workers), n_tasks))
     if workers <= 1 or not can_fork():
         return [fn(i) for i in range(n_tasks)]
     cost = [1.0] * n_tasks if cost is None else [float(c) for c in cost]
-    order = sorted(range(n_tasks), key=lambda i: (-cost[i], i))
-    queue_r, queue_w = os.pipe()  # task ids, 4 bytes each: a read of 4 bytes takes one whole
+    out = {}
+    with TaskPool(fn, workers) as pool:
+        for i in range(n_tasks):
+            pool.submit(i, i, cost[i])
+        while (done := pool.next()) is not None:
+            out[done[0]] = done[1]
+    return [out[i] for i in range(n_tasks)]
 
-    def drain():
-        out = {}
-        while True:
-            b = os.read(queue_r, 4)
-            if len(b) < 4:
-                return out
-            i = int.from_bytes(b, "little")
-            out[i] = fn(i)
 
-    children = []
-    try:
-        for _ in range(workers - 1):
-            r, w = os.pipe()
-            parent = os.getpid()
-            pid = os.fork()
-            if pid == 0:  # the child: compute, send, and leave without running any cleanup
-                code = 0
-                try:
-                    _die_with_parent(parent)
-                    # nothing from here to the terminal: another thread of the parent (a
-                    # progress bar) may have held a stream's lock at the fork, and a warning
-                    # written to that stream would wait for it forever
-                    import warnings
+def _send(fd: int, data: bytes) -> None:
+    """One message on a pipe: its length (8 bytes), then the bytes, all of them."""
+    view = memoryview(len(data).to_bytes(8, "little") + data)
+    while len(view):
+        view = view[os.write(fd, view):]
 
-                    warnings.simplefilter("ignore")
+
+def _receive(fd: int) -> bytes | None:
+    """The next message :func:`_send` put on a pipe, or None at its end (the writer is gone)."""
+    head = _read_exactly(fd, 8)
+    if head is None:
+        return None
+    body = _read_exactly(fd, int.from_bytes(head, "little"))
+    return body
+
+
+def _read_exactly(fd: int, n: int) -> bytes | None:
+    chunks, got = [], 0
+    while got < n:
+        b = os.read(fd, min(n - got, 1 << 20))
+        if not b:
+            return None
+        chunks.append(b)
+        got += len(b)
+    return b"".join(chunks)
+
+
+class TaskPool:
+    """``fn(payload)`` for payloads submitted while earlier tasks run, by up to ``workers``
+    forked processes: each payload is pickled to the process that takes it, each result
+    pickled back as soon as it is done, so a task can wait for what earlier ones found (predict:
+    a chunk of a mesh starts once its half of the mesh is decimated, not the whole mesh)::
+
+        with TaskPool(fn, workers) as pool:
+            pool.submit(key, payload, cost)
+            while (done := pool.next()) is not None:
+                key, value = done  # (submit more here)
+
+    Queued tasks are taken highest ``cost`` first (then in the order submitted) by whichever
+    process is free. The processes are forked when the pool opens: ``fn`` and what it reads
+    are those of that moment; this process only hands out tasks and waits. Which process runs
+    a task never changes its result. Without fork, or with one worker, ``next`` runs the task
+    here, in the same queue order. Raises RuntimeError from ``next`` if a worker raises or dies
+    (its error in the message); the other workers are killed when the pool closes.
+
+    Uses os.fork directly, not multiprocessing: it also works inside a daemonic process (each
+    ``run_isolated`` child), where multiprocessing refuses to start children.
+    """
+
+    def __init__(self, fn, workers: int):
+        self.fn = fn
+        self.workers = max(1, int(workers))
+        self._queue: list = []  # heap of (-cost, order submitted, key, payload)
+        self._submitted = 0
+        self._idle: list = []  # workers (pid, task pipe's write end, result pipe's read end)
+        self._busy: dict = {}  # result fd -> (worker, key)
+        self._children: list = []
+
+    def __enter__(self):
+        if self.workers > 1 and can_fork():
+            try:
+                for _ in range(self.workers):
+                    self._fork()
+            except BaseException:
+                self._close(kill=True)
+                raise
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self._close(kill=exc_type is not None or bool(self._busy))
+        return False
+
+    def submit(self, key, payload, cost: float = 0.0) -> None:
+        """Queue ``fn(payload)``; :meth:`next` returns (key, its result) once it is done."""
+        import heapq
+
+        heapq.heappush(self._queue, (-float(cost), self._submitted, key, payload))
+        self._submitted += 1
+
+    def next(self):
+        """(key, result) of the next task to finish -- the free processes given queued tasks
+        first -- or None when no task is queued or running."""
+        import heapq
+        import pickle
+        import select
+
+        if not self._children:  # here, one at a time
+            if not self._queue:
+                return None
+            _, _, key, payload = heapq.heappop(self._queue)
+            return key, self.fn(payload)
+        while self._idle and self._queue:
+            _, _, key, payload = heapq.heappop(self._queue)
+            worker = self._idle.pop()
+            _send(worker[1], pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
+            self._busy[worker[2]] = (worker, key)
+        if not self._busy:
+            return None
+        ready, _, _ = select.select(sorted(self._busy), [], [])
+        fd = ready[0]
+        worker, key = self._busy.pop(fd)
+        data = _receive(fd)
+        if data is None:
+            status = 0
+            try:
+                _, status = os.waitpid(worker[0], 0)
+            except ChildProcessError:
+                pass
+            self._children.remove(worker)
+            for end in worker[1:]:
+                os.close(end)
+            sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
+            raise RuntimeError(f"a worker process died ({'signal ' + str(sig) if sig else 'exit code ' + str(os.WEXITSTATUS(status))})")
+        kind, value = pickle.loads(data)
+        if kind != "ok":
+            raise RuntimeError(f"a worker process failed: {value}")
+        self._idle.append(worker)
+        return key, value
+
+    def _fork(self) -> None:
+        import pickle
+
+        task_r, task_w = os.pipe()
+        result_r, result_w = os.pipe()
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # the child: take tasks until the pipe closes, and leave without any cleanup
+            code = 0
+            try:
+                _die_with_parent(parent)
+                # nothing from here to the terminal: another thread of the parent (a progress
+                # bar) may have held a stream's lock at the fork, and a warning written to that
+                # stream would wait for it forever
+                import warnings
+
+                warnings.simplefilter("ignore")
+                os.close(task_w)
+                os.close(result_r)
+                for _, w, r in self._children:  # the other workers' pipes: theirs alone
+                    os.close(w)
                     os.close(r)
-                    os.close(queue_w)
+                while (msg := _receive(task_r)) is not None:
                     try:
-                        data = pickle.dumps(("ok", drain()), protocol=pickle.HIGHEST_PROTOCOL)
+                        out = ("ok", self.fn(pickle.loads(msg)))
+                        data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
                     except BaseException as exc:
                         data = pickle.dumps(("error", f"{type(exc).__name__}: {exc}"))
-                    with os.fdopen(w, "wb") as fh:
-                        fh.write(data)
-                except BaseException:
-                    code = 1
-                finally:
-                    os._exit(code)
-            os.close(w)
-            children.append((pid, r))
-        ids = b"".join(i.to_bytes(4, "little") for i in order)
-        for k in range(0, len(ids), 4096):  # in writes of at most PIPE_BUF: whole records only
-            os.write(queue_w, ids[k:k + 4096])
-        os.close(queue_w)
-        queue_w = -1
-        out = drain()
-        while children:
-            pid, r = children[0]
-            with os.fdopen(r, "rb") as fh:
-                data = fh.read()
-            _, status = os.waitpid(pid, 0)
-            children.pop(0)
-            if not data:
-                sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
-                raise RuntimeError(f"a worker process died ({'signal ' + str(sig) if sig else 'exit code ' + str(os.WEXITSTATUS(status))})")
-            kind, value = pickle.loads(data)
-            if kind != "ok":
-                raise RuntimeError(f"a worker process failed: {value}")
-            out.update(value)
-    finally:
-        for fd in (queue_r, queue_w):
-            if fd >= 0:
+                    _send(result_w, data)
+            except BaseException:
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(task_r)
+        os.close(result_w)
+        worker = (pid, task_w, result_r)
+        self._children.append(worker)
+        self._idle.append(worker)
+
+    def _close(self, kill: bool) -> None:
+        import signal
+
+        for pid, w, r in self._children:
+            if kill:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+            for fd in (w, r):  # an idle worker's task pipe closing ends it
                 try:
                     os.close(fd)
                 except OSError:
                     pass
-        for pid, r in children:  # on an error: don't leave children behind
+        for pid, _, _ in self._children:
             try:
-                os.kill(pid, signal.SIGKILL)
                 os.waitpid(pid, 0)
             except OSError:
                 pass
-            try:
-                os.close(r)
-            except OSError:
-                pass
-    return [out[i] for i in range(n_tasks)]
+        self._children, self._idle, self._busy = [], [], {}

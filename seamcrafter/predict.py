@@ -25,7 +25,6 @@ from .geometric import (
     random_seams,
     search_creases,
     search_flattening,
-    search_proxy,
     wants_proxy,
 )
 from .metrics import Scores, dominates, evaluate, face_geometry
@@ -302,110 +301,104 @@ def _chunk_proxy(proxy, verts):
     return used, Fc.reshape(-1, 3)
 
 
-def parts_proxy(V, F, chunks, opt: GeometricOptions, workers: int = 1, side=None):
-    """:func:`search_proxy` of a mesh predicted in ``chunks``, decimated in two halves at once
-    (``workers`` >= 2): each half a run of whole chunks holding about half the faces,
-    decimated to its share of ``proxy_faces``. Decimation is serial, and on the big scenes and
-    props it was a sixth of predict's time with one CPU idle. Always the same two halves, so
-    the proxy doesn't depend on ``workers``; the whole mesh's proxy when a half fails.
-    Returns (keep (p,) indices into V, Fp (q, 3)) or None.
-
-    side: a function of no arguments run alongside, by whichever process is free first (the
-    halves seldom take the same time: the helmet's 0.29 and 0.14 s); then returns (proxy,
-    side())."""
-    from .isolate import fork_map
-
-    F = np.asarray(F, dtype=np.int64)
+def proxy_halves(F: np.ndarray, chunks, opt: GeometricOptions) -> list[np.ndarray]:
+    """The face sets a mesh predicted in ``chunks`` is decimated in for its search proxy, each
+    on its own: two runs of whole chunks holding about half the faces each (the first ends with
+    the chunk that reaches half), so both CPUs decimate at once and a chunk's search can start
+    once its half is done; all the faces, where one chunk holds more than half; none for a mesh
+    searched as it is (:func:`wants_proxy`). Always the same halves, so the proxy doesn't
+    depend on the workers. Decimation is serial, and on the big scenes and props it was a sixth
+    of predict's time with one CPU idle."""
+    F = np.asarray(F)
+    if not wants_proxy(F, opt):
+        return []
     m = len(F)
-    jobs: list = []  # ("half", 0 or 1), ("whole", None), ("side", None)
-    halves: list = []
-    if wants_proxy(F, opt):
-        cum = np.cumsum([len(c) for c in chunks])
-        cut = int(np.searchsorted(cum, m / 2)) + 1  # the first half ends with the chunk that reaches m/2
-        if cut < len(chunks):
-            halves = [np.concatenate(chunks[:cut]), np.concatenate(chunks[cut:])]
-            jobs += [("half", 0), ("half", 1)]
-        else:
-            jobs.append(("whole", None))
-    if side is not None:
-        jobs.append(("side", None))
+    cum = np.cumsum([len(c) for c in chunks])
+    cut = int(np.searchsorted(cum, m / 2)) + 1
+    if cut >= len(chunks):
+        return [np.arange(m)]
+    return [np.concatenate(chunks[:cut]), np.concatenate(chunks[cut:])]
 
-    def job(i):
-        kind, h = jobs[i]
-        if kind == "side":
-            return side()
-        if kind == "whole":
-            return search_proxy(V, F, opt)
-        verts, Fl = np.unique(F[halves[h]], return_inverse=True)
-        target = max(1, int(round(opt.proxy_faces * len(halves[h]) / m)))
-        p = decimate_to(V[verts], Fl.reshape(-1, 3), target)
-        return None if p is None else (verts[p[0]], p[1])
 
-    # the side job last: the queue is taken longest first
-    cost = [m if k == "whole" else (len(halves[h]) if k == "half" else 0) for k, h in jobs]
-    got = fork_map(job, len(jobs), workers, cost=cost)
-    extra = got.pop() if side is not None else None
-    if not got:
-        proxy = None
-    elif len(got) == 1:
-        proxy = got[0]
-    elif any(p is None for p in got):
-        proxy = search_proxy(V, F, opt)
-    else:
-        (k0, F0), (k1, F1) = got
-        proxy = np.concatenate([k0, k1]), np.concatenate([F0, F1 + len(k0)])
-    return proxy if side is None else (proxy, extra)
+def half_proxy(V: np.ndarray, F: np.ndarray, faces: np.ndarray, opt: GeometricOptions):
+    """The search proxy of the faces ``faces`` of F (a :func:`proxy_halves` set), decimated to
+    their share of ``proxy_faces``: (keep (p,) indices into V, Fp (q, 3) faces over them), or
+    None where decimation failed. Within the set the collapse spends its faces where the surface
+    needs them, not in proportion to the parts' sizes."""
+    verts, Fl = np.unique(F[faces], return_inverse=True)
+    target = max(1, int(round(opt.proxy_faces * len(faces) / len(F))))
+    p = decimate_to(V[verts], Fl.reshape(-1, 3), target)
+    return None if p is None else (verts[p[0]], p[1])
+
+
+def _joined_proxies(proxies):
+    """One proxy (keep, Fp) of several on distinct vertices, or None for none."""
+    proxies = [p for p in proxies if p is not None]
+    if not proxies:
+        return None
+    keep = np.concatenate([k for k, _ in proxies])
+    shift = np.cumsum([0] + [len(k) for k, _ in proxies])[:-1]
+    return keep, np.concatenate([Fp + s for (_, Fp), s in zip(proxies, shift)])
 
 
 def _predict_parts(mesh, chunks, opt: PredictOptions):
     """predict_uv's geometric candidate, chunk by chunk (``part_chunks``), the chunks spread over
-    ``opt.workers`` processes, their islands packed together: (uv, info) as predict_uv's."""
-    from .isolate import cpu_count, fork_map
+    ``opt.workers`` processes, their islands packed together: (uv, info) as predict_uv's.
+
+    The tasks, in one :class:`TaskPool`: the two halves' proxies (:func:`proxy_halves`), the
+    copies (parts that copy earlier ones are left out of the chunks: they get their originals'
+    islands), the mesh's own creases; then each chunk once the copies, the creases and the
+    proxy of every half it lies in are known -- on the sci-fi helmet, whose first half takes
+    MeshLab's collapse (parts with handles), the other CPU starts on the second half's chunks
+    instead of waiting."""
+    from .isolate import TaskPool, cpu_count
     from .mesh import Mesh
 
     V, F = mesh.V, mesh.F
     m = len(F)
-
-    # a big mesh is decimated in two halves at once, not chunk by chunk: within each half the
-    # collapse spends its faces where the surface needs them, not in proportion to the parts'
-    # sizes (parts_proxy) ... and its creases are judged whole (the noise rule was tuned on
-    # whole surfaces: judged chunk by chunk, scifihelmet lost 90 of its 139 creases and went
-    # 0.104 -> 0.121)
-    # ... copies included: the proxy of the parts searched is then the one they would have had
-    # alone (decimated without the copies, the helmet's seams went 0.100 -> 0.116, the tea
-    # set's 0.050 -> 0.058; with them 0.101 and 0.054, in the same time: docs/predict.md)
-    t = time.perf_counter()
+    g = opt.geometric
+    t0 = time.perf_counter()
     workers = opt.workers if opt.workers is not None else cpu_count()
+    # a big mesh is decimated in two halves at once, not chunk by chunk: within each half the
+    # collapse spends its faces where the surface needs them (proxy_halves) ... copies
+    # included: the proxy of the parts searched is then the one they would have had alone
+    # (decimated without the copies, the helmet's seams went 0.100 -> 0.116, the tea set's
+    # 0.050 -> 0.058; with them 0.101 and 0.054, in the same time: docs/predict.md)
+    halves = proxy_halves(F, chunks, g)
+    half_of = np.full(m, -1, dtype=np.int64)
+    for h, faces in enumerate(halves):
+        half_of[faces] = h
 
-    def side():
-        # what needs no proxy, done while the halves decimate: the copies (parts that copy
-        # earlier ones are left out of the chunks: they get their originals' islands), and the
-        # mesh's own creases
-        t = time.perf_counter()
-        found = find_copies(V, F, min_faces=opt.geometric.copies_min_faces) if opt.geometric.copies else ([], [])
-        t_found = time.perf_counter() - t  # (seconds["copies"]: inside seconds["proxy"], on its own CPU)
-        return found, mesh_creases(V, F, opt.geometric), t_found, mesh_parts(F)[0]
+    area = face_geometry(V, F).area
+    n_parts = mesh_parts(F)[0]
+    # the nest grid's texel, from the whole mesh's area (every face is in an island), so the
+    # chunks can raster their islands on it; not where the layout will be shelf-packed anyway
+    texel = None
+    if opt.unwrap.packing == "nest" and not opt.stack_copies and n_parts <= NEST_MAX_ISLANDS:
+        texel = nest_texel(float(np.sum(area)))
 
-    proxy, ((originals, copies), on_mesh, t_copies, n_parts) = parts_proxy(V, F, chunks, opt.geometric, workers,
-                                                                            side=side)
-    creases, noise = search_creases(V, F, opt.geometric, proxy, on_mesh=on_mesh)
-    if copies:
-        leave = np.zeros(m, dtype=bool)
-        for c in copies:
-            leave[c.faces] = True
-        chunks = part_chunks(F, opt.geometric, leave_out=leave)
-    t_proxy = time.perf_counter() - t
+    def task(payload):
+        kind = payload[0]
+        if kind == "half":
+            return half_proxy(V, F, halves[payload[1]], g)
+        if kind == "copies":
+            t = time.perf_counter()
+            found = find_copies(V, F, min_faces=g.copies_min_faces) if g.copies else ([], [])
+            return found, time.perf_counter() - t
+        if kind == "creases":
+            return mesh_creases(V, F, g)
+        return chunk(*payload[1:])
 
-    def job(k):
-        faces = chunks[k]
+    def chunk(faces, proxy, creases):
         verts, Fl = np.unique(F[faces], return_inverse=True)
         sub = Mesh(V=V[verts], F=Fl.reshape(-1, 3))
         # (its layout is packed again with every chunk's: the quick way here)
-        sopt = replace(opt, geometric=chunk_options(opt.geometric, len(faces) / m, m),
+        sopt = replace(opt, geometric=chunk_options(g, len(faces) / m, m),
                        unwrap=replace(opt.unwrap, packing="shelf"))
         t = time.perf_counter()
-        edges, gen, flat = geometric_seams(sub.V, sub.F, sopt.geometric, return_flat=True,
-                                           proxy=_chunk_proxy(proxy, verts), creases=creases[verts])
+        # proxy "decimate": its half's decimation failed, the chunk is searched on its own
+        edges, gen, flat = geometric_seams(sub.V, sub.F, sopt.geometric, return_flat=True, proxy=proxy,
+                                           creases=creases)
         t_gen = time.perf_counter() - t
         rotations = {}
         _, rep, edges, merges, islands = _unwrap_merged(sub, edges, flat, sopt, rotations=rotations)
@@ -425,15 +418,69 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
         return {"edges": verts[edges], "pieces": pieces, "masks": masks, "generator": gen, "unwrap": rep,
                 "seams": t_gen}
 
-    area = face_geometry(V, F).area
-    # the nest grid's texel, from the whole mesh's area (every face is in an island), so the
-    # chunks can raster their islands on it; not where the layout will be shelf-packed anyway
-    texel = None
-    if opt.unwrap.packing == "nest" and not opt.stack_copies and n_parts <= NEST_MAX_ISLANDS:
-        texel = nest_texel(float(np.sum(area)))
-    t = time.perf_counter()
-    results = fork_map(job, len(chunks), workers, cost=[len(c) for c in chunks])
-    t_parts = time.perf_counter() - t
+    proxies: dict = {}  # half -> its proxy (None: its decimation failed)
+    found = on_mesh = None
+    half_creases: dict = {}  # half -> (creases (n,) bool, noise)
+    todo: list = []  # the chunks not yet given out (indices into chunks)
+    results: dict = {}
+    t_proxy = t_copies = 0.0
+    t_chunks = None
+    with TaskPool(task, workers) as pool:
+        # the halves first (the longest first), then what every chunk waits for
+        for h, faces in enumerate(halves):
+            pool.submit(("half", h), ("half", h), cost=len(faces))
+        pool.submit(("copies",), ("copies",), cost=0.5)
+        pool.submit(("creases",), ("creases",), cost=0.25)
+        while (done := pool.next()) is not None:
+            key, value = done
+            if key[0] == "half":
+                proxies[key[1]] = value
+                if len(proxies) == len(halves):
+                    t_proxy = time.perf_counter() - t0
+            elif key[0] == "copies":
+                found, t_copies = value
+                if found[1]:  # the copies' parts are left out of the chunks
+                    leave = np.zeros(m, dtype=bool)
+                    for c in found[1]:
+                        leave[c.faces] = True
+                    chunks = part_chunks(F, g, leave_out=leave)
+                todo = list(range(len(chunks)))
+            elif key[0] == "creases":
+                on_mesh = value
+            else:
+                results[key[1]] = value
+            if found is None or on_mesh is None:
+                continue
+            for h in proxies:
+                if h not in half_creases:
+                    # judged on each half: the noise rule was tuned on whole surfaces (judged
+                    # chunk by chunk, scifihelmet lost 90 of its 139 creases and went 0.104 ->
+                    # 0.121); on the 13 corpus meshes over 12k faces a half judges as the whole
+                    # proxy did, but for 12 vertices of makehuman's base (docs/predict.md)
+                    half_creases[h] = (search_creases(V, F, g, proxies[h], on_mesh=on_mesh) if proxies[h] is not None
+                                       else (on_mesh[0], 0))
+            if not halves and not half_creases:
+                half_creases[-1] = on_mesh  # no proxy: the mesh's own creases
+            for k in list(todo):
+                faces = chunks[k]
+                mine = np.unique(half_of[faces]).tolist()
+                if not all(h in half_creases for h in mine):
+                    continue
+                todo.remove(k)
+                verts = np.unique(F[faces])
+                creases = np.zeros(len(V), dtype=bool)
+                for h in mine:
+                    creases |= half_creases[h][0]
+                proxy = _chunk_proxy(_joined_proxies([proxies[h] for h in mine if h >= 0]), verts)
+                if any(h >= 0 and proxies[h] is None for h in mine):
+                    proxy = "decimate"
+                pool.submit(("chunk", k), ("chunk", faces, proxy, creases[verts]), cost=len(faces))
+                if t_chunks is None:
+                    t_chunks = time.perf_counter()
+    results = [results[k] for k in range(len(chunks))]
+    originals, copies = found
+    noise = sum(n for _, n in half_creases.values())
+    t_parts = time.perf_counter() - (t_chunks or t0)
     t = time.perf_counter()
     pieces = [p for r in results for p in r["pieces"]]
     masks = [x for r in results for x in (r["masks"] or [None] * len(r["pieces"]))]

@@ -983,8 +983,8 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
 
 
 def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(shapes):
-    from seamcrafter.geometric import search_creases
-    from seamcrafter.predict import _chunk_proxy, chunk_options, part_chunks, parts_proxy
+    from seamcrafter.geometric import mesh_creases, search_creases
+    from seamcrafter.predict import _chunk_proxy, chunk_options, half_proxy, part_chunks, proxy_halves
     from seamcrafter.topology import edge_lookup
 
     V, F = _parts(shapes, [3, 2, 3, 2, 3])
@@ -1000,15 +1000,19 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
     assert s.islands >= 5 and s.distortion < 0.1
     assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
     # each chunk got exactly the seams the generator and the merge give it alone, with its
-    # share of the budget, its part of the whole mesh's proxy and of its creases
+    # share of the budget, its part of its half's proxy and of the creases judged on that half
     from seamcrafter.predict import _unwrap_merged
 
     chunks = part_chunks(F, g)
-    proxy = parts_proxy(V, F, chunks, g)
-    creases, _ = search_creases(V, F, g, proxy)
+    halves = proxy_halves(F, chunks, g)
+    assert len(halves) == 2
     seams = {tuple(e) for e in np.sort(info["seam_edges"], axis=1).tolist()}
     total = 0
     for faces in chunks:
+        half = [h for h in halves if np.isin(faces, h).all()]
+        assert len(half) == 1  # the halves are runs of whole chunks
+        proxy = half_proxy(V, F, half[0], g)
+        creases, _ = search_creases(V, F, g, proxy, on_mesh=mesh_creases(V, F, g))
         verts, Fl = np.unique(F[faces], return_inverse=True)
         sub = Mesh(V[verts], Fl.reshape(-1, 3))
         opt = PredictOptions(geometric=chunk_options(g, len(faces) / len(F), len(F)))
@@ -1136,38 +1140,59 @@ def test_mid_sized_meshes_are_relieved_by_the_lscm_ranking_first_then_by_arap(sh
 
 
 def test_a_mesh_in_parts_is_decimated_in_two_halves_each_to_its_share(shapes):
-    from seamcrafter.geometric import decimate_to, search_proxy
-    from seamcrafter.predict import part_chunks, parts_proxy
+    from seamcrafter.geometric import decimate_to
+    from seamcrafter.predict import half_proxy, part_chunks, proxy_halves
 
     # parts of 1280, 320, 1280, 320, 1280 faces in chunks [1280], [1600], [1600]: the first half
     # ends with the chunk that reaches half the faces (2,240): chunks 0-1 (2,880), then chunk 2
     V, F = _parts(shapes, [3, 2, 3, 2, 3])
     g = GeometricOptions(parts_above=2000, parts_faces=1000, proxy_above=3000, proxy_faces=1500)
     chunks = part_chunks(F, g)
-    keep, Fp = parts_proxy(V, F, chunks, g, workers=1)
-    keep2, Fp2 = parts_proxy(V, F, chunks, g, workers=2)
-    assert np.array_equal(keep, keep2) and np.array_equal(Fp, Fp2)  # the same whatever the workers
+    halves = proxy_halves(F, chunks, g)
+    assert [len(h) for h in halves] == [2880, 1600]
+    assert np.array_equal(np.concatenate(halves), np.concatenate(chunks))
+    keep, Fp = half_proxy(V, F, halves[0], g)
     assert len(np.unique(keep)) == len(keep) and Fp.max() < len(keep)  # a subset of the vertices
-    # each half decimated on its own, to its share of proxy_faces
-    first = np.unique(F[np.concatenate(chunks[:2])])
-    in_first = np.isin(keep[Fp], first)
-    assert (in_first.all(axis=1) | ~in_first.any(axis=1)).all()  # no face spans the halves
-    k0, F0 = decimate_to(V[first], np.searchsorted(first, F[np.concatenate(chunks[:2])]), round(1500 * 2880 / 4480))
-    assert np.array_equal(np.sort(first[k0]), np.sort(keep[np.unique(Fp[in_first.all(axis=1)])]))
-    assert len(F0) == in_first.all(axis=1).sum()
-    # one chunk: no halves, the whole mesh's proxy; small: none
-    whole = search_proxy(V, F, g)
-    one = parts_proxy(V, F, [np.arange(len(F))], g)
-    assert np.array_equal(one[0], whole[0]) and np.array_equal(one[1], whole[1])
-    assert parts_proxy(V, F, chunks, replace(g, proxy_above=len(F))) is None
-    # a side job runs alongside (in whichever process is free) and changes nothing: the same
-    # proxy, and its result back, whichever process ran it; also with no proxy to make
-    for w in (1, 2):
-        (keep3, Fp3), got = parts_proxy(V, F, chunks, g, workers=w, side=lambda: ("side", np.arange(3)))
-        assert np.array_equal(keep3, keep) and np.array_equal(Fp3, Fp)
-        assert got[0] == "side" and np.array_equal(got[1], np.arange(3))
-    none, got = parts_proxy(V, F, chunks, replace(g, proxy_above=len(F)), workers=2, side=lambda: 7)
-    assert none is None and got == 7
+    assert np.isin(keep, F[halves[0]]).all()  # of its half's own
+    # decimated on its own, to its share of proxy_faces
+    first = np.unique(F[halves[0]])
+    k0, F0 = decimate_to(V[first], np.searchsorted(first, F[halves[0]]), round(1500 * 2880 / 4480))
+    assert np.array_equal(first[k0], keep) and np.array_equal(F0, Fp)
+    # one chunk holding more than half: the whole mesh, decimated to proxy_faces; small: none
+    assert [len(h) for h in proxy_halves(F, [np.arange(len(F))], g)] == [len(F)]
+    assert proxy_halves(F, chunks, replace(g, proxy_above=len(F))) == []
+
+
+def test_a_chunk_starts_once_its_own_half_is_decimated(shapes, monkeypatch, tmp_path):
+    # the first half (chunks 0-1) decimates slowly, the second (chunk 2) in a moment: chunk 2
+    # is searched meanwhile, by the other process; and the result is one process's
+    import time
+
+    import seamcrafter.predict as predict
+
+    V, F = _parts(shapes, [3, 2, 3, 2, 3])
+    g = GeometricOptions(parts_above=2000, parts_faces=1000, proxy_above=3000, proxy_faces=1500)
+    real_proxy, real_seams = predict.half_proxy, predict.geometric_seams
+    log = tmp_path / "starts"
+
+    def slow_first(V_, F_, faces, opt):
+        if len(faces) == 2880:
+            time.sleep(2.0)
+        return real_proxy(V_, F_, faces, opt)
+
+    def logged(*a, **k):
+        with open(log, "a") as fh:  # one short line from whichever process runs the chunk
+            fh.write(f"{time.perf_counter()}\n")
+        return real_seams(*a, **k)
+
+    monkeypatch.setattr(predict, "half_proxy", slow_first)
+    monkeypatch.setattr(predict, "geometric_seams", logged)
+    t0 = time.perf_counter()
+    uv2, info2 = predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=2))
+    started = sorted(float(t) - t0 for t in log.read_text().split())
+    assert len(started) == 3 and started[0] < 1.5 and started[1] > 2.0
+    uv1, info1 = predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=1))
+    assert np.array_equal(uv1, uv2) and np.array_equal(info1["seam_edges"], info2["seam_edges"])
 
 
 def test_chunk_options_share_the_budget_but_not_the_noise_rule():
@@ -1366,8 +1391,9 @@ def test_the_timeline_benchmark_logs_every_task_of_a_chunked_prediction(shapes, 
     path = tmp_path / "three.obj"
     write_mesh(Mesh(V, F), path)
     r = timeline.timeline(str(path), 2)
-    chunks = [t for t in r["tasks"] if t["call"] == r["phases"][-1]["call"]]
+    chunks = [t for t in r["tasks"] if t["phase"] == "chunks"]
     assert len(chunks) == 3  # one chunk per part (each over 300 faces)
+    assert {t["kind"] for t in r["tasks"]} == {"chunk", "copies", "creases"}  # no proxy: 3,200 faces
     assert all(0 <= t["start"] < t["end"] <= r["wall_s"] for t in r["tasks"])
     assert {t["cost"] for t in chunks} == {float(len(f)) for f in np.split(F, [1280, 2560])}
     assert len({t["pid"] for t in r["tasks"]}) <= 2
