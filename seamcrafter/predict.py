@@ -213,7 +213,8 @@ def _unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True, r
     return uv, rep, edges, 0, islands
 
 
-def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | None = None) -> list[np.ndarray] | None:
+def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | None = None,
+                parts: tuple[int, np.ndarray] | None = None) -> list[np.ndarray] | None:
     """The chunks a mesh is predicted in (``GeometricOptions.parts_above``): face index arrays,
     each a run of whole parts (faces joined through shared vertices), parts in the order of
     their first face, a chunk closed once it has ``parts_faces`` faces -- half as many on a mesh
@@ -223,13 +224,14 @@ def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | No
     ``parts_above`` faces, one chunk, or ``max_islands`` set (a limit on the whole mesh).
 
     leave_out (m,) bool: faces of whole parts left out of every chunk (copies, laid out from
-    their originals); the chunks of the rest are then returned even if there is one."""
+    their originals); the chunks of the rest are then returned even if there is one. parts:
+    ``mesh_parts(F)``, when the caller has it."""
 
     F = np.asarray(F, dtype=np.int64)
     m = len(F)
     if not opt.parts_above or m <= opt.parts_above or opt.max_islands is not None:
         return None
-    k, part = mesh_parts(F)  # numbered in the order of their first face
+    k, part = mesh_parts(F) if parts is None else parts  # numbered in the order of their first face
     if k < 2:
         return None
     size = np.bincount(part, minlength=k)
@@ -369,8 +371,10 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     for h, faces in enumerate(halves):
         half_of[faces] = h
 
-    area = face_geometry(V, F).area
-    n_parts = mesh_parts(F)[0]
+    geo = face_geometry(V, F)
+    area = geo.area
+    parts = mesh_parts(F)
+    n_parts = parts[0]
     # the nest grid's texel, from the whole mesh's area (every face is in an island), so the
     # chunks can raster their islands on it; not where the layout will be shelf-packed anyway
     texel = None
@@ -443,13 +447,13 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
                     leave = np.zeros(m, dtype=bool)
                     for c in found[1]:
                         leave[c.faces] = True
-                    chunks = part_chunks(F, g, leave_out=leave)
+                    chunks = part_chunks(F, g, leave_out=leave, parts=parts)
                 todo = list(range(len(chunks)))
             elif key[0] == "creases":
                 on_mesh = value
             else:
                 results[key[1]] = value
-            if found is None or on_mesh is None:
+            if on_mesh is None:
                 continue
             for h in proxies:
                 if h not in half_creases:
@@ -461,6 +465,8 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
                                        else (on_mesh[0], 0))
             if not halves and not half_creases:
                 half_creases[-1] = on_mesh  # no proxy: the mesh's own creases
+            if found is None:
+                continue
             for k in list(todo):
                 faces = chunks[k]
                 mine = np.unique(half_of[faces]).tolist()
@@ -498,7 +504,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     if opt.stack_copies:  # each copy's corners take its original's corners' UVs
         for c in copies:
             uv[c.faces] = np.take_along_axis(uv[originals[c.original]], c.corners[:, :, None], axis=1)
-    snapped = snap_degenerate_islands(V, F, uv)
+    snapped = snap_degenerate_islands(V, F, uv, degenerate=geo.degenerate)
     t_pack = time.perf_counter() - t
     gen: dict = {"parts_chunks": len(chunks)}
     if copies:

@@ -425,7 +425,7 @@ def _repair_round(V, F, flat, bad, round_no, links, joined, degenerate, opt, rep
 # ----------------------------------------------------------------------------------------------
 
 
-def snap_degenerate_islands(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> int:
+def snap_degenerate_islands(V: np.ndarray, F: np.ndarray, uv: np.ndarray, degenerate: np.ndarray | None = None) -> int:
     """Lay each UV island made only of faces degenerate in 3D onto a neighbour's edge, in
     place; returns how many islands went.
 
@@ -436,10 +436,11 @@ def snap_degenerate_islands(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> int
     there, the third goes on the segment between them (where it lies in 3D): the face then
     joins that island (islands join across non-manifold edges whose corners agree), with zero
     area, so it can neither flip nor overlap anything. A few rounds, for chains of them.
+    degenerate (m,) bool: ``face_geometry(V, F).degenerate``, when the caller has it.
     """
     from .topology import uv_islands
 
-    degenerate = face_geometry(V, F).degenerate
+    degenerate = face_geometry(V, F).degenerate if degenerate is None else degenerate
     if not degenerate.any():
         return 0
     n, lab = uv_islands(F, uv)

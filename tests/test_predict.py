@@ -1195,6 +1195,25 @@ def test_a_chunk_starts_once_its_own_half_is_decimated(shapes, monkeypatch, tmp_
     assert np.array_equal(uv1, uv2) and np.array_equal(info1["seam_edges"], info2["seam_edges"])
 
 
+def test_a_half_whose_decimation_fails_leaves_its_chunks_to_decimate_themselves(shapes, monkeypatch):
+    # MeshLab failing on the first half: its chunks are searched as a mesh that size is (here:
+    # whole, under proxy_above), the second half's on its proxy; a valid layout either way,
+    # the same with any number of workers
+    import seamcrafter.predict as predict
+
+    V, F = _parts(shapes, [3, 2, 3, 2, 3])
+    g = GeometricOptions(parts_above=2000, parts_faces=1000, proxy_above=3000, proxy_faces=1500)
+    real = predict.half_proxy
+    monkeypatch.setattr(predict, "half_proxy", lambda V_, F_, faces, opt: None if len(faces) == 2880 else real(V_, F_, faces, opt))
+    runs = [predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=w)) for w in (1, 2)]
+    (uv, info), (uv2, info2) = runs
+    assert np.array_equal(uv, uv2) and np.array_equal(info["seam_edges"], info2["seam_edges"])
+    s = evaluate(V, F, uv).scores
+    assert np.isfinite(uv).all() and s.flipped_fraction == 0 and s.overlap_fraction == 0
+    # only chunk 2 (1,600 faces, the second half) was searched on a proxy: that half's
+    assert info["generator"]["proxy_faces"] == len(real(V, F, np.arange(2880, 4480), g)[1])
+
+
 def test_chunk_options_share_the_budget_but_not_the_noise_rule():
     from seamcrafter.predict import chunk_options
 
