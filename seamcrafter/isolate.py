@@ -196,6 +196,18 @@ def _read_exactly(fd: int, n: int) -> bytes | None:
     return b"".join(chunks)
 
 
+def _widen(fd: int) -> None:
+    """A pipe's buffer made 1 MiB where the system allows (Linux; 64 KiB by default): a chunk's
+    payload (its faces, proxy and creases, a few hundred KiB) is then written at once, not in
+    turns with the process reading it while the other CPU is busy."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+    except (ImportError, OSError):
+        pass
+
+
 class TaskPool:
     """``fn(payload)`` for payloads submitted while earlier tasks run, by up to ``workers``
     forked processes: each payload is pickled to the process that takes it, each result
@@ -293,6 +305,8 @@ class TaskPool:
 
         task_r, task_w = os.pipe()
         result_r, result_w = os.pipe()
+        for fd in (task_w, result_w):
+            _widen(fd)
         parent = os.getpid()
         pid = os.fork()
         if pid == 0:  # the child: take tasks until the pipe closes, and leave without any cleanup
