@@ -1,6 +1,7 @@
 """Where `predict`'s wall time goes with every CPU: each task of its `TaskPool` (the two decimated
-halves, the copies and the mesh's creases, then the chunks) with the process that ran it and
-when it started and ended, and predict's own stage times.
+halves, the copies and the mesh's creases, then the chunks; for a mesh with no proxy, the
+chunks of its `fork_map`) with the process that ran it and when it started and ended, and
+predict's own stage times.
 
     python benchmarks/timeline.py MESH... [--workers 2] [--out bench-out/timeline]
 
@@ -59,13 +60,28 @@ def timeline(path: str, workers: int) -> dict:
         def submit(self, key, payload, cost=0.0):
             super().submit(key, (key, float(cost), payload), cost)
 
-    isolate.TaskPool = Logged
+    real_map = isolate.fork_map
+
+    def logged_map(fn, n_tasks, workers, cost=None):
+        # (predict's chunks of a mesh with no proxy: nothing to wait for, one fork_map)
+        def task(i):
+            t0 = time.perf_counter()
+            out = fn(i)
+            t1 = time.perf_counter()
+            with open(log.name, "a") as fh:
+                fh.write(json.dumps({"kind": "chunk", "task": i, "pid": os.getpid(), "start": t0, "end": t1,
+                                     "cost": None if cost is None else float(cost[i])}) + "\n")
+            return out
+
+        return real_map(task, n_tasks, workers, cost)
+
+    isolate.TaskPool, isolate.fork_map = Logged, logged_map
     try:
         t0 = time.perf_counter()
         _, info = predict_uv(mesh, PredictOptions(workers=workers))
         wall = time.perf_counter() - t0
     finally:
-        isolate.TaskPool = real
+        isolate.TaskPool, isolate.fork_map = real, real_map
     tasks = [json.loads(line) for line in open(log.name)]
     os.unlink(log.name)
     for t in tasks:

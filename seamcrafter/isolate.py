@@ -146,26 +146,105 @@ def _die_with_parent(parent: int) -> None:
 
 
 def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
-    """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` forked processes (which
-    see everything this process holds: only the task ids go in and the results come back,
-    through pipes): a :class:`TaskPool` given every task at once.
+    """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` processes: this one and
+    forked children (which see everything this process holds, so nothing is pickled on the
+    way in; only the results come back, through pipes).
 
     The tasks wait in a queue, longest first by ``cost`` (n_tasks,), e.g. faces; each process
     takes the next as it becomes free. Which process computes a task never changes its
     result, so the output is the same for any ``workers``. Without fork, or with one worker or
     task, it is a plain loop. Raises RuntimeError if a child dies or raises (its error in the
     message).
+
+    Uses os.fork directly, not multiprocessing: it also works inside a daemonic process (each
+    ``run_isolated`` child), where multiprocessing refuses to start children. For tasks that
+    depend on others' results: :class:`TaskPool`.
     """
+    import pickle
+    import signal
+
     workers = max(1, min(int(workers), n_tasks))
     if workers <= 1 or not can_fork():
         return [fn(i) for i in range(n_tasks)]
     cost = [1.0] * n_tasks if cost is None else [float(c) for c in cost]
-    out = {}
-    with TaskPool(fn, workers) as pool:
-        for i in range(n_tasks):
-            pool.submit(i, i, cost[i])
-        while (done := pool.next()) is not None:
-            out[done[0]] = done[1]
+    order = sorted(range(n_tasks), key=lambda i: (-cost[i], i))
+    queue_r, queue_w = os.pipe()  # task ids, 4 bytes each: a read of 4 bytes takes one whole
+
+    def drain():
+        out = {}
+        while True:
+            b = os.read(queue_r, 4)
+            if len(b) < 4:
+                return out
+            i = int.from_bytes(b, "little")
+            out[i] = fn(i)
+
+    children = []
+    try:
+        for _ in range(workers - 1):
+            r, w = os.pipe()
+            parent = os.getpid()
+            pid = os.fork()
+            if pid == 0:  # the child: compute, send, and leave without running any cleanup
+                code = 0
+                try:
+                    _die_with_parent(parent)
+                    # nothing from here to the terminal: another thread of the parent (a
+                    # progress bar) may have held a stream's lock at the fork, and a warning
+                    # written to that stream would wait for it forever
+                    import warnings
+
+                    warnings.simplefilter("ignore")
+                    os.close(r)
+                    os.close(queue_w)
+                    try:
+                        data = pickle.dumps(("ok", drain()), protocol=pickle.HIGHEST_PROTOCOL)
+                    except BaseException as exc:
+                        data = pickle.dumps(("error", f"{type(exc).__name__}: {exc}"))
+                    with os.fdopen(w, "wb") as fh:
+                        fh.write(data)
+                except BaseException:
+                    code = 1
+                finally:
+                    os._exit(code)
+            os.close(w)
+            children.append((pid, r))
+        ids = b"".join(i.to_bytes(4, "little") for i in order)
+        for k in range(0, len(ids), 4096):  # in writes of at most PIPE_BUF: whole records only
+            os.write(queue_w, ids[k:k + 4096])
+        os.close(queue_w)
+        queue_w = -1
+        out = drain()
+        while children:
+            pid, r = children[0]
+            with os.fdopen(r, "rb") as fh:
+                data = fh.read()
+            _, status = os.waitpid(pid, 0)
+            children.pop(0)
+            if not data:
+                sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
+                raise RuntimeError(f"a worker process died ({'signal ' + str(sig) if sig else 'exit code ' + str(os.WEXITSTATUS(status))})")
+            kind, value = pickle.loads(data)
+            if kind != "ok":
+                raise RuntimeError(f"a worker process failed: {value}")
+            out.update(value)
+    finally:
+        for fd in (queue_r, queue_w):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        for pid, r in children:  # on an error: don't leave children behind
+            try:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+            except OSError:
+                pass
+            try:
+                os.close(r)
+            except OSError:
+                pass
     return [out[i] for i in range(n_tasks)]
 
 
@@ -196,16 +275,18 @@ def _read_exactly(fd: int, n: int) -> bytes | None:
     return b"".join(chunks)
 
 
-def _widen(fd: int) -> None:
+def _widen(fd: int) -> int:
     """A pipe's buffer made 1 MiB where the system allows (Linux; 64 KiB by default): a chunk's
     payload (its faces, proxy and creases, a few hundred KiB) is then written at once, not in
-    turns with the process reading it while the other CPU is busy."""
+    turns with the process reading it while the other CPU is busy. Returns the bytes it now
+    holds for certain (16 KiB where the system doesn't say)."""
     try:
         import fcntl
 
         fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        return int(fcntl.fcntl(fd, getattr(fcntl, "F_GETPIPE_SZ", 1032)))
     except (ImportError, OSError):
-        pass
+        return 16 * 1024
 
 
 class TaskPool:
@@ -238,6 +319,7 @@ class TaskPool:
         self._idle: list = []  # workers (pid, task pipe's write end, result pipe's read end)
         self._busy: dict = {}  # result fd -> (worker, key)
         self._children: list = []
+        self._room: dict = {}  # task pipe -> the bytes it holds for certain
 
     def __enter__(self):
         if self.workers > 1 and can_fork():
@@ -273,17 +355,23 @@ class TaskPool:
             _, _, key, payload = heapq.heappop(self._queue)
             return key, self.fn(payload)
         while self._idle and self._queue:
-            _, _, key, payload = heapq.heappop(self._queue)
             worker = self._idle.pop()
-            _send(worker[1], pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
-            self._busy[worker[2]] = (worker, key)
+            self._busy[worker[2]] = (worker, [])
+            self._give(worker)
         if not self._busy:
             return None
         ready, _, _ = select.select(sorted(self._busy), [], [])
         fd = ready[0]
-        worker, key = self._busy.pop(fd)
+        worker, keys = self._busy[fd]
+        if len(keys) == 1 and self._queue:
+            # it is sending its result: its next task goes now, and waits in its pipe while
+            # this process reads and unpickles the result (a round trip less per task: on a
+            # mesh of 32 chunks, 10-20 ms) -- if it fits the pipe: the worker reads it only
+            # once its result is all written, and this process would wait for that forever
+            self._give(worker, ahead=True)
         data = _receive(fd)
         if data is None:
+            del self._busy[fd]
             status = 0
             try:
                 _, status = os.waitpid(worker[0], 0)
@@ -294,19 +382,39 @@ class TaskPool:
                 os.close(end)
             sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
             raise RuntimeError(f"a worker process died ({'signal ' + str(sig) if sig else 'exit code ' + str(os.WEXITSTATUS(status))})")
+        key = keys.pop(0)
+        if not keys:
+            del self._busy[fd]
+            self._idle.append(worker)
         kind, value = pickle.loads(data)
         if kind != "ok":
             raise RuntimeError(f"a worker process failed: {value}")
-        self._idle.append(worker)
         return key, value
+
+    def _give(self, worker, ahead: bool = False) -> None:
+        """The queued task of the highest cost sent to ``worker`` (busy, in ``_busy``); with
+        ``ahead`` (the worker is still on its task, its pipe empty) only if it fits the pipe."""
+        import heapq
+        import pickle
+
+        cost, order, key, payload = heapq.heappop(self._queue)
+        data = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
+        if ahead and len(data) + 8 > self._room[worker[1]]:
+            heapq.heappush(self._queue, (cost, order, key, payload))
+            return
+        try:
+            _send(worker[1], data)
+        except BrokenPipeError:  # it died while waiting for work (killed from outside)
+            raise RuntimeError("a worker process died (its task pipe closed)") from None
+        self._busy[worker[2]][1].append(key)
 
     def _fork(self) -> None:
         import pickle
 
         task_r, task_w = os.pipe()
         result_r, result_w = os.pipe()
-        for fd in (task_w, result_w):
-            _widen(fd)
+        room = _widen(task_w)
+        _widen(result_w)
         parent = os.getpid()
         pid = os.fork()
         if pid == 0:  # the child: take tasks until the pipe closes, and leave without any cleanup
@@ -338,6 +446,7 @@ class TaskPool:
         os.close(task_r)
         os.close(result_w)
         worker = (pid, task_w, result_r)
+        self._room[task_w] = room
         self._children.append(worker)
         self._idle.append(worker)
 

@@ -347,13 +347,14 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
     """predict_uv's geometric candidate, chunk by chunk (``part_chunks``), the chunks spread over
     ``opt.workers`` processes, their islands packed together: (uv, info) as predict_uv's.
 
-    The tasks, in one :class:`TaskPool`: the two halves' proxies (:func:`proxy_halves`), the
-    copies (parts that copy earlier ones are left out of the chunks: they get their originals'
-    islands), the mesh's own creases; then each chunk once the copies, the creases and the
-    proxy of every half it lies in are known -- on the sci-fi helmet, whose first half takes
-    MeshLab's collapse (parts with handles), the other CPU starts on the second half's chunks
-    instead of waiting."""
-    from .isolate import TaskPool, cpu_count
+    A big mesh's tasks go in one :class:`TaskPool`: the two halves' proxies
+    (:func:`proxy_halves`), the copies (parts that copy earlier ones are left out of the
+    chunks: they get their originals' islands), the mesh's own creases; then each chunk once
+    the copies, the creases and the proxy of every half it lies in are known -- on the sci-fi
+    helmet, whose first half takes MeshLab's collapse (parts with handles), the other CPU
+    starts on the second half's chunks instead of waiting. A mesh with no proxy finds its
+    copies and creases here, then its chunks go in one ``fork_map``."""
+    from .isolate import TaskPool, cpu_count, fork_map
     from .mesh import Mesh
 
     V, F = mesh.V, mesh.F
@@ -423,67 +424,91 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
                 "seams": t_gen}
 
     proxies: dict = {}  # half -> its proxy (None: its decimation failed)
-    found = on_mesh = None
-    half_creases: dict = {}  # half -> (creases (n,) bool, noise)
-    todo: list = []  # the chunks not yet given out (indices into chunks)
-    results: dict = {}
-    t_proxy = t_copies = 0.0
-    t_chunks = None
-    with TaskPool(task, workers) as pool:
-        # the halves first (the longest first), then what every chunk waits for
-        for h, faces in enumerate(halves):
-            pool.submit(("half", h), ("half", h), cost=len(faces))
-        pool.submit(("copies",), ("copies",), cost=0.5)
-        pool.submit(("creases",), ("creases",), cost=0.25)
-        while (done := pool.next()) is not None:
-            key, value = done
-            if key[0] == "half":
-                proxies[key[1]] = value
-                if len(proxies) == len(halves):
-                    t_proxy = time.perf_counter() - t0
-            elif key[0] == "copies":
-                found, t_copies = value
-                if found[1]:  # the copies' parts are left out of the chunks
-                    leave = np.zeros(m, dtype=bool)
-                    for c in found[1]:
-                        leave[c.faces] = True
-                    chunks = part_chunks(F, g, leave_out=leave, parts=parts)
-                todo = list(range(len(chunks)))
-            elif key[0] == "creases":
-                on_mesh = value
-            else:
-                results[key[1]] = value
-            if on_mesh is None:
-                continue
-            for h in proxies:
-                if h not in half_creases:
-                    # judged on each half: the noise rule was tuned on whole surfaces (judged
-                    # chunk by chunk, scifihelmet lost 90 of its 139 creases and went 0.104 ->
-                    # 0.121); on the 13 corpus meshes over 12k faces a half judges as the whole
-                    # proxy did, but for 12 vertices of makehuman's base (docs/predict.md)
-                    half_creases[h] = (search_creases(V, F, g, proxies[h], on_mesh=on_mesh) if proxies[h] is not None
-                                       else (on_mesh[0], 0))
-            if not halves and not half_creases:
-                half_creases[-1] = on_mesh  # no proxy: the mesh's own creases
-            if found is None:
-                continue
-            for k in list(todo):
-                faces = chunks[k]
-                mine = np.unique(half_of[faces]).tolist()
-                if not all(h in half_creases for h in mine):
+    half_creases: dict = {}  # half (-1: the mesh, with no proxy) -> (creases (n,) bool, noise)
+
+    def copies_left_out(found):
+        # the copies' parts are left out of the chunks
+        if not found[1]:
+            return chunks
+        leave = np.zeros(m, dtype=bool)
+        for c in found[1]:
+            leave[c.faces] = True
+        return part_chunks(F, g, leave_out=leave, parts=parts)
+
+    def payload(faces):
+        """A chunk's task, or None until the proxy and the creases of each half it lies in are
+        known: (faces, its proxy (or "decimate": its half's decimation failed), its creases)."""
+        mine = np.unique(half_of[faces]).tolist()
+        if not all(h in half_creases for h in mine):
+            return None
+        verts = np.unique(F[faces])
+        creases = np.zeros(len(V), dtype=bool)
+        for h in mine:
+            creases |= half_creases[h][0]
+        if any(h >= 0 and proxies[h] is None for h in mine):
+            proxy = "decimate"  # searched on a proxy of its own, if it is big enough
+        else:
+            proxy = _chunk_proxy(_joined_proxies([proxies[h] for h in mine if h >= 0]), verts)
+        return faces, proxy, creases[verts]
+
+    if not halves:
+        # nothing to wait for but the copies and the creases, a few ms here: the chunks then
+        # in one fork_map (this process takes its share; one child less to fork)
+        t = time.perf_counter()
+        found = find_copies(V, F, min_faces=g.copies_min_faces) if g.copies else ([], [])
+        t_copies = time.perf_counter() - t
+        half_creases[-1] = mesh_creases(V, F, g)
+        chunks = copies_left_out(found)
+        payloads = [payload(faces) for faces in chunks]
+        t_proxy = 0.0
+        t_chunks = time.perf_counter()
+        results = fork_map(lambda k: chunk(*payloads[k]), len(chunks), workers, cost=[len(c) for c in chunks])
+    else:
+        found = on_mesh = None
+        todo: list = []  # the chunks not yet given out (indices into chunks)
+        done: dict = {}
+        t_proxy = t_copies = 0.0
+        t_chunks = None
+        with TaskPool(task, workers) as pool:
+            # the halves first (the longest first), then what every chunk waits for
+            for h, faces in enumerate(halves):
+                pool.submit(("half", h), ("half", h), cost=len(faces))
+            pool.submit(("copies",), ("copies",), cost=0.5)
+            pool.submit(("creases",), ("creases",), cost=0.25)
+            while (got := pool.next()) is not None:
+                key, value = got
+                if key[0] == "half":
+                    proxies[key[1]] = value
+                    if len(proxies) == len(halves):
+                        t_proxy = time.perf_counter() - t0
+                elif key[0] == "copies":
+                    found, t_copies = value
+                    chunks = copies_left_out(found)
+                    todo = list(range(len(chunks)))
+                elif key[0] == "creases":
+                    on_mesh = value
+                else:
+                    done[key[1]] = value
+                if on_mesh is None:
                     continue
-                todo.remove(k)
-                verts = np.unique(F[faces])
-                creases = np.zeros(len(V), dtype=bool)
-                for h in mine:
-                    creases |= half_creases[h][0]
-                proxy = _chunk_proxy(_joined_proxies([proxies[h] for h in mine if h >= 0]), verts)
-                if any(h >= 0 and proxies[h] is None for h in mine):
-                    proxy = "decimate"
-                pool.submit(("chunk", k), ("chunk", faces, proxy, creases[verts]), cost=len(faces))
-                if t_chunks is None:
-                    t_chunks = time.perf_counter()
-    results = [results[k] for k in range(len(chunks))]
+                for h in proxies:
+                    if h not in half_creases:
+                        # judged on each half: the noise rule was tuned on whole surfaces
+                        # (judged chunk by chunk, scifihelmet lost 90 of its 139 creases and
+                        # went 0.104 -> 0.121); on the 13 corpus meshes over 12k faces a half
+                        # judges as the whole proxy did, but for 12 vertices of makehuman's
+                        # base (docs/predict.md)
+                        half_creases[h] = (search_creases(V, F, g, proxies[h], on_mesh=on_mesh)
+                                           if proxies[h] is not None else (on_mesh[0], 0))
+                if found is None:
+                    continue
+                for k in list(todo):
+                    task_k = payload(chunks[k])
+                    if task_k is not None:
+                        todo.remove(k)
+                        pool.submit(("chunk", k), ("chunk", *task_k), cost=len(chunks[k]))
+                        t_chunks = t_chunks or time.perf_counter()
+        results = [done[k] for k in range(len(chunks))]
     originals, copies = found
     noise = sum(n for _, n in half_creases.values())
     t_parts = time.perf_counter() - (t_chunks or t0)

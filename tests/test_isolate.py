@@ -176,3 +176,90 @@ def test_fork_map_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_
         time.sleep(0.1)
     os.kill(pid, signal.SIGKILL)
     raise AssertionError("the worker outlived its parent")
+
+
+# -- TaskPool: tasks submitted as earlier ones finish ----------------------------------------
+
+from seamcrafter.isolate import TaskPool  # noqa: E402
+
+
+def _square_or_fail(payload):
+    kind, x = payload
+    if kind == "fail" and os.getpid() != _PARENT:
+        raise ValueError(f"bad {x}")
+    if kind == "die" and os.getpid() != _PARENT:
+        import faulthandler
+
+        faulthandler.disable()
+        os.kill(os.getpid(), signal.SIGSEGV)
+    time.sleep(0.01)
+    return x * x, os.getpid()
+
+
+def _chain(workers):
+    """Tasks 0-3 at first; each result r < 100 submits r + 100 (a task that needs it)."""
+    got = {}
+    with TaskPool(_square_or_fail, workers) as pool:
+        for x in range(4):
+            pool.submit(x, ("ok", x), cost=x)
+        while (done := pool.next()) is not None:
+            key, (value, pid) = done
+            got[key] = (value, pid)
+            if key < 100:
+                pool.submit(key + 100, ("ok", value + 100), cost=0)
+    return got
+
+
+def test_a_task_pool_runs_tasks_submitted_from_earlier_results_for_any_number_of_workers():
+    for workers in (1, 2, 3):
+        got = _chain(workers)
+        assert {k: v for k, (v, _) in got.items()} == {**{x: x * x for x in range(4)},
+                                                     **{x + 100: (x * x + 100) ** 2 for x in range(4)}}
+        pids = {pid for _, pid in got.values()}
+        # one worker: here; else forked workers only (this process hands out the tasks)
+        assert pids == {_PARENT} if workers == 1 else (_PARENT not in pids and 1 <= len(pids) <= workers)
+
+
+def test_a_task_pool_gives_the_costliest_queued_task_first():
+    order = []
+    with TaskPool(_square_or_fail, 2) as pool:
+        for x, cost in [(1, 1), (2, 5), (3, 3), (4, 9), (5, 0)]:
+            pool.submit(x, ("ok", x), cost=cost)
+        while (done := pool.next()) is not None:
+            order.append(done[0])
+    # two at a time: 4 and 2 first (in either order), 5 last
+    assert set(order[:2]) == {4, 2} and order[-1] == 5
+
+
+def test_a_task_pool_worker_that_raises_or_dies_is_an_error_here_and_nothing_is_left_behind():
+    import pytest
+
+    for kind, match in (("fail", r"a worker process failed: ValueError: bad 3"), ("die", "died")):
+        pids = []
+        with pytest.raises(RuntimeError, match=match):
+            with TaskPool(_square_or_fail, 2) as pool:
+                pids = [w[0] for w in pool._children]
+                for x in range(6):
+                    pool.submit(x, (kind if x == 3 else "ok", x), cost=-x)
+                while pool.next() is not None:
+                    pass
+        for pid in pids:  # every worker reaped
+            with pytest.raises(ChildProcessError):
+                os.waitpid(pid, os.WNOHANG)
+    with pytest.raises(ValueError, match="bad 3"):  # one worker: here, the error as raised
+        with TaskPool(lambda p: (_ for _ in ()).throw(ValueError("bad 3")), 1) as pool:
+            pool.submit(0, 0)
+            pool.next()
+
+
+def test_a_task_pool_sends_payloads_bigger_than_a_pipe_both_ways():
+    import numpy as np
+
+    big = np.arange(3_000_000, dtype=np.int64)  # 24 MB: many times a pipe's buffer
+    with TaskPool(lambda a: a[::-1].copy(), 2) as pool:
+        for k in range(4):
+            pool.submit(k, big + k, cost=k)
+        out = {}
+        while (done := pool.next()) is not None:
+            out[done[0]] = done[1]
+    assert all(np.array_equal(out[k], (big + k)[::-1]) for k in range(4))

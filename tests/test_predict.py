@@ -1412,7 +1412,7 @@ def test_the_timeline_benchmark_logs_every_task_of_a_chunked_prediction(shapes, 
     r = timeline.timeline(str(path), 2)
     chunks = [t for t in r["tasks"] if t["phase"] == "chunks"]
     assert len(chunks) == 3  # one chunk per part (each over 300 faces)
-    assert {t["kind"] for t in r["tasks"]} == {"chunk", "copies", "creases"}  # no proxy: 3,200 faces
+    assert {t["kind"] for t in r["tasks"]} == {"chunk"}  # no proxy (3,200 faces): the chunks alone
     assert all(0 <= t["start"] < t["end"] <= r["wall_s"] for t in r["tasks"])
     assert {t["cost"] for t in chunks} == {float(len(f)) for f in np.split(F, [1280, 2560])}
     assert len({t["pid"] for t in r["tasks"]}) <= 2
