@@ -317,7 +317,7 @@ class TaskPool:
         self._queue: list = []  # heap of (-cost, order submitted, key, payload)
         self._submitted = 0
         self._idle: list = []  # workers (pid, task pipe's write end, result pipe's read end)
-        self._busy: dict = {}  # result fd -> (worker, key)
+        self._busy: dict = {}  # result fd -> (worker, keys of the tasks it was sent, in order)
         self._children: list = []
         self._room: dict = {}  # task pipe -> the bytes it holds for certain
 
