@@ -1061,6 +1061,8 @@ def runtime_png(rows: list[dict], methods: list[str]):
 
 
 def run_metadata(config: BenchConfig, started: str) -> dict:
+    from .decimate import meshopt_version
+
     def version(dist):
         try:
             return importlib.metadata.version(dist)
@@ -1071,7 +1073,7 @@ def run_metadata(config: BenchConfig, started: str) -> dict:
         "seamcraft": __version__, "seamcraft_commit": _git_commit(),
         "python": platform.python_version(), "numpy": np.__version__, "xatlas": version("xatlas"),
         "trimesh": version("trimesh"), "libigl": version("libigl"), "torch": version("torch"),
-        "pymeshlab": version("pymeshlab"), "meshoptimizer": version("meshoptimizer"),
+        "pymeshlab": version("pymeshlab"), "meshoptimizer": meshopt_version(),  # None: not usable, MeshLab alone
         "matplotlib": version("matplotlib"),
         "machine": f"{platform.machine()} {platform.system()} {platform.release()}",
         "processor": platform.processor() or None, "cpu_count": os.cpu_count(),

@@ -147,6 +147,31 @@ def fast_collapse(V: np.ndarray, F: np.ndarray, faces: int):
     return Fp[~changed[part_p]], F[changed[part_f]], share
 
 
+def _meshopt():
+    """(meshopt_simplifyWithAttributes, the lock-border flag) of the installed meshoptimizer, or
+    None: not installed, or a build without the library or the function (MeshLab alone then)."""
+    try:
+        import meshoptimizer
+        from meshoptimizer._loader import lib
+
+        return lib.meshopt_simplifyWithAttributes, int(meshoptimizer.SIMPLIFY_LOCK_BORDER)
+    except Exception:
+        return None
+
+
+def meshopt_version() -> str | None:
+    """The version of the meshoptimizer predict decimates with, or None where it can't use one
+    (MeshLab decimates alone): what the bench report names."""
+    if _meshopt() is None:
+        return None
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("meshoptimizer")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown version"
+
+
 def meshopt_simplify(Vn: np.ndarray, F: np.ndarray, target: int, lock: np.ndarray):
     """meshoptimizer's simplifier (meshopt_simplifyWithAttributes, no attributes): faces (q, 3)
     over the vertices Vn (n, 3) float32 collapsed towards ``target`` faces, the boundary and the
@@ -156,14 +181,10 @@ def meshopt_simplify(Vn: np.ndarray, F: np.ndarray, target: int, lock: np.ndarra
     none for this function, and its own wrapper can't pass the lock."""
     import ctypes
 
-    try:
-        import meshoptimizer
-        from meshoptimizer._loader import lib
-
-        fn = lib.meshopt_simplifyWithAttributes
-        lock_border = int(meshoptimizer.SIMPLIFY_LOCK_BORDER)
-    except Exception:  # not installed, or a build without the library or the function: MeshLab alone
+    got = _meshopt()
+    if got is None:
         return None
+    fn, lock_border = got
     P = ctypes.POINTER
     fn.argtypes = [P(ctypes.c_uint), P(ctypes.c_uint), ctypes.c_size_t, P(ctypes.c_float), ctypes.c_size_t,
                    ctypes.c_size_t, P(ctypes.c_float), ctypes.c_size_t, P(ctypes.c_float), ctypes.c_size_t,

@@ -120,3 +120,4 @@ def test_a_broken_meshoptimizer_is_no_meshoptimizer(monkeypatch):
     monkeypatch.setitem(sys.modules, "meshoptimizer._loader", loader)
     Vn = np.zeros((3, 3), dtype=np.float32)
     assert D.meshopt_simplify(Vn, np.array([[0, 1, 2]]), 1, np.zeros(3, dtype=bool)) is None
+    assert D.meshopt_version() is None  # and the bench report says MeshLab decimates alone
