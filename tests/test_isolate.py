@@ -263,3 +263,36 @@ def test_a_task_pool_sends_payloads_bigger_than_a_pipe_both_ways():
         while (done := pool.next()) is not None:
             out[done[0]] = done[1]
     assert all(np.array_equal(out[k], (big + k)[::-1]) for k in range(4))
+
+
+def _pool_worker_pid_then_hang(path):
+    def task(_):
+        with open(path, "w") as fh:
+            fh.write(str(os.getpid()))
+        time.sleep(60)
+
+    with TaskPool(task, 2) as pool:
+        pool.submit(0, 0)
+        pool.next()
+
+
+def test_task_pool_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_path):
+    # as fork_map's (above): a big mesh's pool inside a mesh's process killed at --limit-s
+    import sys
+
+    import pytest
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux's")
+    path = tmp_path / "pid"
+    out = run_isolated(_pool_worker_pid_then_hang, str(path), timeout=3)
+    assert out.status == "timeout"
+    pid = int(path.read_text())
+    for _ in range(50):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    os.kill(pid, signal.SIGKILL)
+    raise AssertionError("the worker outlived its parent")
