@@ -15,6 +15,11 @@ class SeamcraftError(Exception):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}" if self.path else problem)
 
+    def __reduce__(self):
+        # pickled as (path, problem), not as its one message: an error raised in a worker
+        # process comes back as itself
+        return self.__class__, (self.path, self.problem)
+
 
 class MeshError(SeamcraftError):
     """A mesh file is missing, unreadable, or not a usable triangle mesh."""

@@ -153,6 +153,11 @@ def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution
     return rec
 
 
+# predict_file writes the unwrapped mesh in a process of its own beside the scores and the
+# preview for meshes of more faces than this
+OUTPUTS_APART_ABOVE = 20_000
+
+
 def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, options=None, weld: float = 0.0) -> dict:
     """Seams + unwrapped mesh (+ preview) for one mesh, written into ``out_dir`` as
     ``<stem>.seams.json``, ``<stem>.<fmt>`` and ``<stem>.png``, all or nothing. ``weld``:
@@ -171,17 +176,47 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
     t0 = time.perf_counter()
     mesh = load_mesh(mesh_path, weld_distance=weld)
     uv, info = predict_uv(mesh, options)
-    ev = evaluate(mesh.V, mesh.F, uv)
     out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(paths["mesh"]))
-    header = f"written by seamcraft predict from {Path(mesh_path).name}: {ev.scores.islands} UV islands"
-    files = [
-        (paths["seams"], seams_text(SeamSet.for_mesh(mesh, edges=info["seam_edges"], source=info["method"])).encode("utf-8")),
-        (paths["mesh"], mesh_bytes(out, paths["mesh"], header=header)),
-    ]
-    if preview:
+
+    def outputs(k):
+        try:
+            return made(k)
+        except Exception as exc:  # raised here as it was there, whichever process made it
+            return exc
+
+    def made(k):
+        if k == 0:  # the unwrapped mesh (an OBJ's text: the repr of every coordinate)
+            from .topology import uv_islands
+
+            header = f"written by seamcraft predict from {Path(mesh_path).name}: {uv_islands(mesh.F, uv)[0]} UV islands"
+            return mesh_bytes(out, paths["mesh"], header=header)
+        ev = evaluate(mesh.V, mesh.F, uv)  # the scores, and the preview drawn from them
+        if not preview:
+            return ev, None
         from .preview import render_uv_preview
 
-        files.append((paths["preview"], render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))))
+        return ev, render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))
+
+    # on a big mesh the two take a CPU each (a 327k-face scan: 1.4 s for the OBJ beside 1.9 s
+    # for the scores and the preview); a small one's are done before a fork would pay off
+    workers = 1
+    if mesh.n_faces > OUTPUTS_APART_ABOVE:
+        from .isolate import cpu_count, fork_map
+
+        workers = options.workers if options is not None and options.workers is not None else cpu_count()
+    else:
+        from .isolate import fork_map
+    got = fork_map(outputs, 2, workers, cost=[1, 2])
+    for x in got:
+        if isinstance(x, Exception):
+            raise x
+    mesh_data, (ev, png) = got
+    files = [
+        (paths["seams"], seams_text(SeamSet.for_mesh(mesh, edges=info["seam_edges"], source=info["method"])).encode("utf-8")),
+        (paths["mesh"], mesh_data),
+    ]
+    if png is not None:
+        files.append((paths["preview"], png))
     atomic_write_all(files)
     gen = info["generator"]
     return {

@@ -365,6 +365,34 @@ def test_predict_writes_seams_mesh_and_preview(cli, cube_obj, tmp_path):
     assert load_mesh(tmp_path / "u.obj").has_uv()
 
 
+def test_a_big_meshs_outputs_are_made_side_by_side_and_are_the_same(shapes, tmp_path, monkeypatch):
+    # over OUTPUTS_APART_ABOVE faces the OBJ is written by another process while this one
+    # scores and draws the preview: byte for byte what one process writes
+    import seamcrafter.jobs as jobs
+
+    V, F = shapes.icosphere(3)
+    ball = shapes.write_obj(tmp_path / "ball.obj", V, F)
+    monkeypatch.setattr(jobs, "OUTPUTS_APART_ABOVE", 0)
+    recs = [predict_file(ball, tmp_path / f"w{w}", options=PredictOptions(workers=w)) for w in (1, 2)]
+    for name in ("ball.obj", "ball.png", "ball.seams.json"):
+        assert (tmp_path / "w1" / name).read_bytes() == (tmp_path / "w2" / name).read_bytes()
+    assert recs[0]["islands"] == recs[1]["islands"] >= 1
+    header = (tmp_path / "w2" / "ball.obj").read_text().splitlines()[0]
+    assert header == f"# written by seamcraft predict from ball.obj: {recs[1]['islands']} UV islands"
+    # an error in the other process is raised here as it was raised there, and nothing is written
+    import pytest
+
+    from seamcrafter.errors import MeshError
+
+    def refuse(*a, **k):
+        raise MeshError(tmp_path / "w3" / "ball.obj", "cannot write this")
+
+    monkeypatch.setattr(jobs, "mesh_bytes", refuse)
+    with pytest.raises(MeshError, match="cannot write this"):
+        predict_file(ball, tmp_path / "w3", options=PredictOptions(workers=2))
+    assert not (tmp_path / "w3").exists() or not any((tmp_path / "w3").iterdir())
+
+
 def test_predict_split_after_16_splits_a_sphere_that_split_after_0_cuts_to_the_cap(cli, shapes, tmp_path):
     V, F = shapes.icosphere(3)
     ball = shapes.write_obj(tmp_path / "ball.obj", V, F)
