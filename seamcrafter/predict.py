@@ -113,9 +113,11 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     """
     opt = options or PredictOptions()
     t = time.perf_counter()
-    chunks = part_chunks(mesh.F, opt.geometric)
+    g = opt.geometric
+    parts = mesh_parts(mesh.F) if g.parts_above and len(mesh.F) > g.parts_above and g.max_islands is None else None
+    chunks = part_chunks(mesh.F, g, parts=parts)
     if chunks is not None:
-        uv, info = _predict_parts(mesh, chunks, opt)
+        uv, info = _predict_parts(mesh, chunks, opt, parts)
     else:
         edges, gen, flat = geometric_seams(mesh.V, mesh.F, opt.geometric, return_flat=True)
         t_gen = time.perf_counter() - t
@@ -343,9 +345,10 @@ def _joined_proxies(proxies):
     return keep, np.concatenate([Fp + s for (_, Fp), s in zip(proxies, shift)])
 
 
-def _predict_parts(mesh, chunks, opt: PredictOptions):
+def _predict_parts(mesh, chunks, opt: PredictOptions, parts=None):
     """predict_uv's geometric candidate, chunk by chunk (``part_chunks``), the chunks spread over
     ``opt.workers`` processes, their islands packed together: (uv, info) as predict_uv's.
+    parts: ``mesh_parts(mesh.F)``, when the caller has it.
 
     A big mesh's tasks go in one :class:`TaskPool`: the two halves' proxies
     (:func:`proxy_halves`), the copies (parts that copy earlier ones are left out of the
@@ -374,7 +377,7 @@ def _predict_parts(mesh, chunks, opt: PredictOptions):
 
     geo = face_geometry(V, F)
     area = geo.area
-    parts = mesh_parts(F)
+    parts = mesh_parts(F) if parts is None else parts  # (part_chunks had them)
     n_parts = parts[0]
     # the nest grid's texel, from the whole mesh's area (every face is in an island), so the
     # chunks can raster their islands on it; not where the layout will be shelf-packed anyway
