@@ -40,6 +40,12 @@ def timeline(path: str, workers: int) -> dict:
     log.close()
     real = isolate.TaskPool
 
+    def record(kind, index, cost, t0, t1):
+        # one short append per task: whole lines, whichever process writes
+        with open(log.name, "a") as fh:
+            fh.write(json.dumps({"kind": kind, "task": index, "pid": os.getpid(), "start": t0, "end": t1,
+                                 "cost": cost}) + "\n")
+
     class Logged(real):
         """predict's TaskPool, each task logged by the process that runs it."""
 
@@ -48,11 +54,7 @@ def timeline(path: str, workers: int) -> dict:
                 key, cost, payload = wrapped
                 t0 = time.perf_counter()
                 out = fn(payload)
-                t1 = time.perf_counter()
-                # one short append per task: whole lines, whichever process writes
-                with open(log.name, "a") as fh:
-                    fh.write(json.dumps({"kind": key[0], "task": key[1] if len(key) > 1 else None, "pid": os.getpid(),
-                                         "start": t0, "end": t1, "cost": cost}) + "\n")
+                record(key[0], key[1] if len(key) > 1 else None, cost, t0, time.perf_counter())
                 return out
 
             super().__init__(task, workers)
@@ -67,10 +69,7 @@ def timeline(path: str, workers: int) -> dict:
         def task(i):
             t0 = time.perf_counter()
             out = fn(i)
-            t1 = time.perf_counter()
-            with open(log.name, "a") as fh:
-                fh.write(json.dumps({"kind": "chunk", "task": i, "pid": os.getpid(), "start": t0, "end": t1,
-                                     "cost": None if cost is None else float(cost[i])}) + "\n")
+            record("chunk", i, None if cost is None else float(cost[i]), t0, time.perf_counter())
             return out
 
         return real_map(task, n_tasks, workers, cost)

@@ -145,6 +145,16 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
+def _become_worker(parent: int) -> None:
+    """In a child just forked to compute: die with ``parent`` (:func:`_die_with_parent`), and
+    write nothing to the terminal -- another thread of the parent (a progress bar) may have held
+    a stream's lock at the fork, and a warning written to that stream would wait for it forever."""
+    import warnings
+
+    _die_with_parent(parent)
+    warnings.simplefilter("ignore")
+
+
 def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
     """``[fn(0), ..., fn(n_tasks - 1)]``, computed by up to ``workers`` processes: this one and
     forked children (which see everything this process holds, so nothing is pickled on the
@@ -188,13 +198,7 @@ def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:
             if pid == 0:  # the child: compute, send, and leave without running any cleanup
                 code = 0
                 try:
-                    _die_with_parent(parent)
-                    # nothing from here to the terminal: another thread of the parent (a
-                    # progress bar) may have held a stream's lock at the fork, and a warning
-                    # written to that stream would wait for it forever
-                    import warnings
-
-                    warnings.simplefilter("ignore")
+                    _become_worker(parent)
                     os.close(r)
                     os.close(queue_w)
                     try:
@@ -420,13 +424,7 @@ class TaskPool:
         if pid == 0:  # the child: take tasks until the pipe closes, and leave without any cleanup
             code = 0
             try:
-                _die_with_parent(parent)
-                # nothing from here to the terminal: another thread of the parent (a progress
-                # bar) may have held a stream's lock at the fork, and a warning written to that
-                # stream would wait for it forever
-                import warnings
-
-                warnings.simplefilter("ignore")
+                _become_worker(parent)
                 os.close(task_w)
                 os.close(result_r)
                 for _, w, r in self._children:  # the other workers' pipes: theirs alone

@@ -199,13 +199,11 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
 
     # on a big mesh the two take a CPU each (a 327k-face scan: 1.4 s for the OBJ beside 1.9 s
     # for the scores and the preview); a small one's are done before a fork would pay off
+    from .isolate import cpu_count, fork_map
+
     workers = 1
     if mesh.n_faces > OUTPUTS_APART_ABOVE:
-        from .isolate import cpu_count, fork_map
-
         workers = options.workers if options is not None and options.workers is not None else cpu_count()
-    else:
-        from .isolate import fork_map
     got = fork_map(outputs, 2, workers, cost=[1, 2])
     for x in got:
         if isinstance(x, Exception):

@@ -457,10 +457,8 @@ def _predict_parts(mesh, chunks, opt: PredictOptions, parts=None):
     if not halves:
         # nothing to wait for but the copies and the creases, a few ms here: the chunks then
         # in one fork_map (this process takes its share; one child less to fork)
-        t = time.perf_counter()
-        found = find_copies(V, F, min_faces=g.copies_min_faces) if g.copies else ([], [])
-        t_copies = time.perf_counter() - t
-        half_creases[-1] = mesh_creases(V, F, g)
+        found, t_copies = task(("copies",))
+        half_creases[-1] = task(("creases",))
         chunks = copies_left_out(found)
         payloads = [payload(faces) for faces in chunks]
         t_proxy = 0.0

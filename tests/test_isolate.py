@@ -155,9 +155,9 @@ def _grandchild_pid_then_hang(path):
     return fork_map(task, 2, 2, cost=[2, 1])
 
 
-def test_fork_map_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_path):
-    # predict's workers inside a mesh's process: killed at --limit-s, the process must not
-    # leave them computing on
+def _assert_the_worker_dies_with_its_killed_parent(hang, tmp_path):
+    """``hang(path)``, run in a run_isolated child with a 3 s limit, starts a worker that writes
+    its pid to path and hangs: once the child is killed at its limit, the worker must be gone."""
     import sys
 
     import pytest
@@ -165,7 +165,7 @@ def test_fork_map_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_
     if not sys.platform.startswith("linux"):
         pytest.skip("PR_SET_PDEATHSIG is Linux's")
     path = tmp_path / "pid"
-    out = run_isolated(_grandchild_pid_then_hang, str(path), timeout=3)
+    out = run_isolated(hang, str(path), timeout=3)
     assert out.status == "timeout"
     pid = int(path.read_text())
     for _ in range(50):
@@ -176,6 +176,12 @@ def test_fork_map_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_
         time.sleep(0.1)
     os.kill(pid, signal.SIGKILL)
     raise AssertionError("the worker outlived its parent")
+
+
+def test_fork_map_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_path):
+    # predict's workers inside a mesh's process: killed at --limit-s, the process must not
+    # leave them computing on
+    _assert_the_worker_dies_with_its_killed_parent(_grandchild_pid_then_hang, tmp_path)
 
 
 # -- TaskPool: tasks submitted as earlier ones finish ----------------------------------------
@@ -278,21 +284,4 @@ def _pool_worker_pid_then_hang(path):
 
 def test_task_pool_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_path):
     # as fork_map's (above): a big mesh's pool inside a mesh's process killed at --limit-s
-    import sys
-
-    import pytest
-
-    if not sys.platform.startswith("linux"):
-        pytest.skip("PR_SET_PDEATHSIG is Linux's")
-    path = tmp_path / "pid"
-    out = run_isolated(_pool_worker_pid_then_hang, str(path), timeout=3)
-    assert out.status == "timeout"
-    pid = int(path.read_text())
-    for _ in range(50):
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return
-        time.sleep(0.1)
-    os.kill(pid, signal.SIGKILL)
-    raise AssertionError("the worker outlived its parent")
+    _assert_the_worker_dies_with_its_killed_parent(_pool_worker_pid_then_hang, tmp_path)
