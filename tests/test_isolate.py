@@ -226,15 +226,29 @@ def test_a_task_pool_runs_tasks_submitted_from_earlier_results_for_any_number_of
         assert pids == {_PARENT} if workers == 1 else (_PARENT not in pids and 1 <= len(pids) <= workers)
 
 
-def test_a_task_pool_gives_the_costliest_queued_task_first():
-    order = []
+def test_a_task_pool_gives_the_costliest_queued_task_first(monkeypatch):
+    # the order tasks are handed out, read off the pipe writes of this process (a worker's
+    # writes are its results, in its own memory): which worker *finishes* first is a race
+    import pickle
+
+    import seamcrafter.isolate as isolate
+
+    handed_out, send = [], isolate._send
+
+    def record(fd, data):
+        handed_out.append(pickle.loads(data)[1])
+        send(fd, data)
+
+    monkeypatch.setattr(isolate, "_send", record)
+    finished = []
     with TaskPool(_square_or_fail, 2) as pool:
-        for x, cost in [(1, 1), (2, 5), (3, 3), (4, 9), (5, 0)]:
+        for x, cost in [(1, 1), (2, 5), (3, 3), (4, 9), (5, 0), (6, 3)]:
             pool.submit(x, ("ok", x), cost=cost)
         while (done := pool.next()) is not None:
-            order.append(done[0])
-    # two at a time: 4 and 2 first (in either order), 5 last
-    assert set(order[:2]) == {4, 2} and order[-1] == 5
+            finished.append(done[0])
+    # costliest first, equal costs in the order submitted
+    assert handed_out == [4, 2, 3, 6, 1, 5]
+    assert sorted(finished) == [1, 2, 3, 4, 5, 6]
 
 
 def test_a_task_pool_worker_that_raises_or_dies_is_an_error_here_and_nothing_is_left_behind():
