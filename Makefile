@@ -9,6 +9,8 @@ VENV   ?= .venv
 TORCH  ?= torch==2.13.0
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
+# the versions CI tested (make lock writes it anew); pyproject.toml keeps the ranges for library users
+LOCK   ?= constraints.txt
 DEMO    = demo-out
 # the paper's pipeline on the corpus: curate -> tokenize -> pretrain -> sample -> score
 CORPUS ?= ../shared/corpus
@@ -17,17 +19,30 @@ CONFIG ?= small
 CURATE_FLAGS ?=
 RUN     = runs/$(CONFIG)
 
-.PHONY: install test test-slow demo bench table1 corpus-check data pretrain samples pipeline clean
+.PHONY: install lock test test-slow demo bench table1 corpus-check data pretrain samples pipeline clean
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e '.[test,baseline,fast]' || { echo 'meshoptimizer did not build (no C++ compiler?): big meshes are decimated by MeshLab alone'; \
-		$(BIN)/pip install -q -e '.[test,baseline]'; }
+	$(BIN)/pip install -q --upgrade pip -c $(LOCK)
+	$(BIN)/pip install -q "$(TORCH)" -c $(LOCK)
+	$(BIN)/pip install -q -e '.[test,baseline,fast]' -c $(LOCK) || { echo 'meshoptimizer did not build (no C++ compiler?): big meshes are decimated by MeshLab alone'; \
+		$(BIN)/pip install -q -e '.[test,baseline]' -c $(LOCK); }
 	@touch $@
+
+# constraints.txt anew: the newest versions pyproject.toml allows, resolved in a scratch venv
+# (torch's local tag, +cpu, dropped so a CUDA build of the same version satisfies it)
+lock:
+	rm -rf .lock-venv
+	$(PYTHON) -m venv .lock-venv
+	.lock-venv/bin/pip install -q --upgrade pip
+	.lock-venv/bin/pip install -q "$(TORCH)"
+	.lock-venv/bin/pip install -q -e '.[test,baseline,fast]'
+	{ echo '# pinned versions for make install (pip -c); written by make lock'; \
+	  .lock-venv/bin/pip freeze --all --exclude-editable | grep -v '^seamcrafter' | sed -E 's/^(torch==[^+]*)\+.*/\1/'; } > $(LOCK).new
+	mv $(LOCK).new $(LOCK)
+	rm -rf .lock-venv
 
 test: install
 	$(BIN)/pytest -q
