@@ -5,11 +5,23 @@ is part of the shape, uv (m, 3, 2) per-corner UVs -- the form seamcrafter uses e
 
 The builders are handed to tests through the ``shapes`` fixture (a namespace of functions), so a
 test reads ``V, F = shapes.grid(4)``.
+
+Every builder gives the same bits on every machine: coordinates are made with IEEE-exact
+operations only (+ - * / and sqrt, elementwise), never through BLAS (``np.linalg.norm`` of a
+3-vector goes through OpenBLAS's dot kernel, which rounds differently under another
+``OPENBLAS_CORETYPE``), and trigonometry, whose last bit depends on the libm or SIMD kernel, is
+rounded to float32 (:func:`settled`) so that bit cannot reach the mesh.
+
+``SEAMCRAFT_TEST_ULP_SEED=N`` (an audit, not a setting of the suite) moves every builder's
+coordinates by -1, 0 or +1 ULP at random (seed N): what another machine's last bit does to the
+code under test. A test that fails under it asserts a knife edge (docs/testing.md).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 import types
 from pathlib import Path
 
@@ -20,6 +32,46 @@ from click.testing import CliRunner
 # ----------------------------------------------------------------------------------------------
 # builders
 # ----------------------------------------------------------------------------------------------
+
+
+def settled(x):
+    """``x`` rounded to float32 and back: a value whose last float64 bits came from a machine-
+    dependent kernel (libm, numpy's SIMD sin/cos) is the same on every machine, unless it lies
+    within an ULP of a float32 rounding boundary (odds about 2**-28 a value)."""
+    return np.asarray(x, dtype=np.float64).astype(np.float32).astype(np.float64)
+
+
+def unit_rows(P):
+    """Rows of ``P`` (n, 3) scaled to unit length with IEEE-exact elementwise operations only."""
+    P = np.asarray(P, dtype=np.float64)
+    length = np.sqrt(P[:, 0] * P[:, 0] + P[:, 1] * P[:, 1] + P[:, 2] * P[:, 2])
+    return P / length[:, None]
+
+
+def ulp_jitter(V, seed=None):
+    """``V`` moved by -1, 0 or +1 ULP per coordinate, at random from ``seed`` -- or, with no
+    seed given, only when the audit variable SEAMCRAFT_TEST_ULP_SEED is set (else ``V`` as is)."""
+    if seed is None:
+        env = os.environ.get("SEAMCRAFT_TEST_ULP_SEED")
+        if not env:
+            return V
+        seed = int(env)
+    V = np.asarray(V, dtype=np.float64)
+    step = np.random.default_rng(seed).integers(-1, 2, size=V.shape)
+    step[V == 0] = 0  # an exact zero (a plane's z) stays one: no kernel rounds 0 to a denormal
+    return np.where(step > 0, np.nextafter(V, np.inf), np.where(step < 0, np.nextafter(V, -np.inf), V))
+
+
+def _audited(builder):
+    """The builder with its vertex positions passed through :func:`ulp_jitter` (a no-op unless
+    the audit variable is set)."""
+
+    @functools.wraps(builder)
+    def build(*args, **kwargs):
+        out = builder(*args, **kwargs)
+        return (ulp_jitter(out[0]), *out[1:])
+
+    return build
 
 
 def grid_faces(nu: int, nv: int, wrap_u: bool = False, wrap_v: bool = False) -> np.ndarray:
@@ -123,7 +175,8 @@ def cylinder(nu: int = 32, nv: int = 8, radius: float = 1.0, height: float = 2.0
     """
     th = 2 * np.pi * np.arange(nu) / nu
     z = np.arange(nv + 1) / nv * height
-    V = np.array([[radius * np.cos(t), radius * np.sin(t), h] for h in z for t in th])
+    c, s = settled(np.cos(th)), settled(np.sin(th))
+    V = np.array([[radius * c[i], radius * s[i], h] for h in z for i in range(nu)])
     F = grid_faces(nu, nv, wrap_u=True)
     seam = np.array([[j * nu, (j + 1) * nu] for j in range(nv)], dtype=np.int64)
     return V, F, seam
@@ -131,10 +184,12 @@ def cylinder(nu: int = 32, nv: int = 8, radius: float = 1.0, height: float = 2.0
 
 def torus(nu: int = 24, nv: int = 12, R: float = 2.0, r: float = 0.7):
     """Closed torus (genus 1), nu x nv quads, outward wound."""
+    cp, sp = settled(np.cos(2 * np.pi * np.arange(nv) / nv)), settled(np.sin(2 * np.pi * np.arange(nv) / nv))
+    ct, st = settled(np.cos(2 * np.pi * np.arange(nu) / nu)), settled(np.sin(2 * np.pi * np.arange(nu) / nu))
     V = np.array([
-        [(R + r * np.cos(p)) * np.cos(t), (R + r * np.cos(p)) * np.sin(t), r * np.sin(p)]
-        for p in 2 * np.pi * np.arange(nv) / nv
-        for t in 2 * np.pi * np.arange(nu) / nu
+        [(R + r * cp[j]) * ct[i], (R + r * cp[j]) * st[i], r * sp[j]]
+        for j in range(nv)
+        for i in range(nu)
     ])
     return V, grid_faces(nu, nv, wrap_u=True, wrap_v=True)
 
@@ -160,7 +215,7 @@ def icosphere(level: int = 2):
     """Icosahedron subdivided ``level`` times (each triangle into 4, new points pushed onto the
     unit sphere): 20 * 4**level faces, closed genus 0, outward wound."""
     V, F = icosahedron()
-    V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    V = unit_rows(V)
     for _ in range(level):
         points = list(V)
         mid = {}  # edge -> id of its midpoint
@@ -170,7 +225,7 @@ def icosphere(level: int = 2):
             if key not in mid:
                 p = (points[a] + points[b]) / 2
                 mid[key] = len(points)
-                points.append(p / np.linalg.norm(p))
+                points.append(unit_rows(p[None])[0])
             return mid[key]
 
         out = []
@@ -179,6 +234,16 @@ def icosphere(level: int = 2):
             out += [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
         V, F = np.asarray(points), np.asarray(out, dtype=np.int64)
     return V, F
+
+
+def noisy_icosphere(level: int = 3, amount: float = 0.01, seed: int = 0):
+    """:func:`icosphere` with each vertex moved radially by N(0, ``amount``) of the radius
+    (seeded, :func:`settled`): no exact symmetry left for the search to break by a coin toss of
+    the last bit. The smooth icosphere's seams change with one ULP of noise (another machine's
+    BLAS kernel); this one's stay the same (docs/testing.md)."""
+    V, F = icosphere(level)
+    r = 1 + amount * np.random.default_rng(seed).standard_normal(len(V))
+    return settled(V * r[:, None]), F
 
 
 # ----------------------------------------------------------------------------------------------
@@ -282,8 +347,11 @@ def island_topology(F, uv):
 def shapes():
     """The builders and helpers above, as one namespace."""
     return types.SimpleNamespace(
-        grid=grid, grid_faces=grid_faces, xy_uv=xy_uv, cube=cube, cube_six_layout=cube_six_layout,
-        cube_cross_net=cube_cross_net, cylinder=cylinder, torus=torus, icosahedron=icosahedron, icosphere=icosphere,
+        grid=_audited(grid), grid_faces=grid_faces, xy_uv=xy_uv, cube=_audited(cube), cube_six_layout=cube_six_layout,
+        cube_cross_net=cube_cross_net, cylinder=_audited(cylinder), torus=_audited(torus),
+        icosahedron=_audited(icosahedron), icosphere=_audited(icosphere),
+        noisy_icosphere=_audited(noisy_icosphere), settled=settled, unit_rows=unit_rows,
+        ulp_jitter=ulp_jitter,
         obj_text=obj_text, write_obj=write_obj, edge_set=edge_set, partition=partition,
         island_topology=island_topology,
     )

@@ -174,14 +174,15 @@ def test_smooth_closed_sphere_comes_out_in_a_few_flat_islands_without_flips_or_o
 
 def test_an_island_that_overlaps_itself_after_many_cuts_is_split_not_cut_further(shapes):
     # a closed sphere cut open: slit after slit, its search layout overlaps itself. Cut on
-    # regardless, it runs to the cut cap and stays over the target; split instead (after 16
-    # cuts here; the default, 8, splits it elsewhere and ends at 0.051), each part flattens
-    # under it
-    V, F = shapes.icosphere(3)
+    # regardless, it cuts far past the 16 cuts where it would have split and stays over the
+    # target (0.088 after 92 cuts); split instead (after 16 cuts here), each part flattens
+    # under it (0.032). A sphere with 1% radial noise: the smooth icosphere's cut count moves
+    # between 60 and 100 with one ULP of noise, this one's not at all
+    V, F = shapes.noisy_icosphere(3)
     _, info_kept = geometric_seams(V, F, CUT_ON)
     s_kept, _, _ = _scores(V, F, options=PredictOptions(geometric=CUT_ON))
     s_split, info, _ = _scores(V, F, options=PredictOptions(geometric=SPLIT))
-    assert info_kept["relief_cuts"] >= CUT_ON.max_cuts and info_kept["relief_splits"] == 0
+    assert info_kept["relief_cuts"] >= 4 * SPLIT.split_overlapping_after and info_kept["relief_splits"] == 0
     assert s_kept.distortion > GeometricOptions().target_distortion
     assert info["generator"]["relief_splits"] >= 1
     assert s_split.distortion < GeometricOptions().target_distortion
@@ -394,7 +395,7 @@ def test_a_big_meshs_outputs_are_made_side_by_side_and_are_the_same(shapes, tmp_
 
 
 def test_predict_split_after_16_splits_a_sphere_that_split_after_0_cuts_to_the_cap(cli, shapes, tmp_path):
-    V, F = shapes.icosphere(3)
+    V, F = shapes.noisy_icosphere(3)  # as in the test above: no symmetry for the last bit to break
     ball = shapes.write_obj(tmp_path / "ball.obj", V, F)
     recs = {}
     for name, extra in (("cut", ["--split-after", "0"]), ("split", ["--split-after", "16"]),
