@@ -15,7 +15,7 @@ from seamcrafter.predict import PredictOptions, predict_uv
 def _blob(shapes, level=2):
     """An icosphere stretched to three different axes and bent: no symmetry, not even through its
     centre, that could match it to itself another way."""
-    V, F = shapes.icosphere(level)
+    V, F = shapes.noisy_icosphere(level)  # noise: the search has no tie for the last bit to break
     return V * [1.0, 1.6, 2.3] + 0.15 * V[:, [1, 2, 0]] ** 2, F
 
 
@@ -208,7 +208,7 @@ def test_a_copys_islands_keep_each_face_and_its_orientation(shapes, mirrored):
 def _copies_mesh(shapes):
     """A blob, a moved and turned copy, a mirrored copy wound back, and a different part."""
     V, F = _blob(shapes)
-    other = shapes.icosphere(2)[0] * [2.0, 1.0, 1.0] + [0.0, 0.0, 12.0], shapes.icosphere(2)[1]
+    other = shapes.noisy_icosphere(2, seed=1)[0] * [2.0, 1.0, 1.0] + [0.0, 0.0, 12.0], shapes.icosphere(2)[1]
     return _join((V, F), (V @ _turn(0.9, [0, 0, 1]).T + [6.0, 0.0, 0.0], F),
                  (V * [-1.0, 1.0, 1.0] + [-6.0, 0.0, 0.0], F[:, ::-1]), other)
 
@@ -269,8 +269,12 @@ def test_stacked_copies_share_their_originals_uvs(shapes):
     s, t = ev.scores, evaluate(V, F, apart).scores
     assert s.islands == t.islands and np.isclose(s.distortion, t.distortion, rtol=1e-6)
     assert s.overlap_fraction > 0 and s.flipped_fraction == 0
-    side = lambda u: np.ptp(u[:m].reshape(-1, 2), axis=0).max()  # noqa: E731
-    assert side(uv) > 1.3 * side(apart)
+    def uv_area(u):  # of the original's faces
+        e1, e2 = u[:m, 1] - u[:m, 0], u[:m, 2] - u[:m, 0]
+        return 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
+
+    # about 7 blob-sized areas to pack apart, 3 stacked: more texels for each (x2.3 here)
+    assert uv_area(uv) > 1.5 * uv_area(apart)
     assert info["unwrap"]["islands"] == s.islands
     assert any("overlapping by design" in n for n in info["unwrap"]["notes"])
 

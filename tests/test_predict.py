@@ -356,7 +356,9 @@ def test_predict_writes_seams_mesh_and_preview(cli, cube_obj, tmp_path):
     for name in (f"{stem}.seams.json", f"{stem}.obj", f"{stem}.png"):
         assert (out / name).is_file()
     assert rec["islands"] == 1 and rec["distortion"] < 1e-9
-    assert 0.3 < rec["packing_fill"] <= 1.0  # the cube's one island (a cross or so) in its square
+    # the cube's one island in its square: which of the 11 cube nets the symmetric cube glues
+    # into is a tie the last bit breaks; the least compact (3 + 3 squares, 5 x 2) fills 6/25
+    assert 0.2 < rec["packing_fill"] <= 1.0
     # the written mesh re-scores the same, and its seams file drives unwrap to the same islands
     again = cli("score", out / f"{stem}.obj", "--json")
     assert json.loads(again.output)[0]["islands"] == 1
@@ -599,10 +601,11 @@ def test_small_parts_the_proxy_misjudged_get_relief_cuts_on_the_mesh(shapes):
     # each, under proxy_relief_faces), they are relieved again on the mesh itself
     from seamcrafter.metrics import face_geometry
 
-    Vb, Fb = shapes.icosphere(4)
-    Vs, Fs = shapes.icosphere(2)
-    V = np.concatenate([Vb] + [Vs * 0.2 + [3.0 + k, 0, 0] for k in range(5)])
-    F = np.concatenate([Fb] + [Fs + len(Vb) + k * len(Vs) for k in range(5)])
+    Vb, Fb = shapes.noisy_icosphere(4)  # noise: no symmetry for the last bit to break
+    V = np.concatenate([Vb] + [shapes.noisy_icosphere(2, seed=1 + k)[0] * 0.2 + [3.0 + k, 0, 0] for k in range(5)])
+    Fs = shapes.icosphere(2)[1]
+    n_small = Fs.max() + 1  # vertices of each small sphere
+    F = np.concatenate([Fb] + [Fs + len(Vb) + k * n_small for k in range(5)])
     small = np.arange(len(Fb), len(F))
     area = face_geometry(V, F).area[small]
     out = {}
@@ -628,7 +631,7 @@ def test_refining_a_candidate_glues_flat_halves_back_and_relieves_a_closed_spher
     assert len(edges) == 0
     # a closed sphere given a short candidate cut: opened by it (no other opening cut) and
     # relieved where it stretches; the candidate's own seam is kept
-    Vs, Fs = shapes.icosphere(3)
+    Vs, Fs = shapes.noisy_icosphere(3)
     topo = edge_topology(Fs)
     cut = topo.E[:1]
     edges, info = geometric_seams(Vs, Fs, initial_seams=cut)
