@@ -1314,7 +1314,12 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     # union flattens cheaply: on the tea set, 71 islands for half a flattening of the mesh
     # where longest-seam-first left 92), the longest shared seam first among equals
     sizes = np.array([len(x[0]) for x in pieces])
-    ranked = np.lexsort((-shared, sizes[keys // (P + 1)] + sizes[keys % (P + 1)]))
+    # the seam lengths ranked to 2**-20 of the longest: lengths the geometry makes equal (a
+    # cube's edges, a mirrored part's) stay equal whatever their last bit, which moves with the
+    # machine's BLAS kernel, and go in the pairs' order -- else that bit picks the merges, and
+    # the cube glued down to 2 islands on one machine stops at 3 on another
+    shared_rank = np.round(shared * (2.0**20 / max(float(shared.max()), 1e-300)))
+    ranked = np.lexsort((-shared_rank, sizes[keys // (P + 1)] + sizes[keys % (P + 1)]))
     # a pair is tried again once either side has grown by another merge
     tried = {}  # key -> the (root, root) union last tried for it
     unions_tried = set()  # (root, root, faces, faces): islands only grow, so sizes tell them apart

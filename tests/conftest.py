@@ -347,7 +347,7 @@ def island_topology(F, uv):
 def shapes():
     """The builders and helpers above, as one namespace."""
     return types.SimpleNamespace(
-        grid=_audited(grid), grid_faces=grid_faces, xy_uv=xy_uv, cube=_audited(cube), cube_six_layout=cube_six_layout,
+        grid=_audited(grid), exact_grid=grid, grid_faces=grid_faces, xy_uv=xy_uv, cube=_audited(cube), cube_six_layout=cube_six_layout,
         cube_cross_net=cube_cross_net, cylinder=_audited(cylinder), torus=_audited(torus),
         icosahedron=_audited(icosahedron), icosphere=_audited(icosphere),
         noisy_icosphere=_audited(noisy_icosphere), settled=settled, unit_rows=unit_rows,

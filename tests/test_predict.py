@@ -75,7 +75,7 @@ def test_an_open_tube_is_cut_once_from_rim_to_rim_into_a_flat_strip(shapes, nu, 
     edges = info["seam_edges"]
     assert len(edges) == nv  # one edge per ring of cells: a rim-to-rim path, no detour
     z = V[:, 2]
-    assert {z[edges].min(), z[edges].max()} == {0.0, height}
+    assert np.isclose(z[edges].min(), 0.0, atol=1e-12) and np.isclose(z[edges].max(), height)
     assert s.islands == 1 and s.distortion < 1e-6
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
 
@@ -92,10 +92,11 @@ def test_open_rings_cuts_a_ring_island_rim_to_rim_and_leaves_a_washer(shapes):
     cuts, st = open_rings(V, F, topo, seam, edge_costs(V, F, topo), None, GeometricOptions())
     assert cuts == 1 and seam.sum() == nv and len(st.pieces) == 1
     z = V[topo.E[seam]][..., 2]
-    assert z.min() == 0.0 and z.max() == 1.5
+    assert np.isclose(z.min(), 0.0, atol=1e-12) and np.isclose(z.max(), 1.5)
     th = 2 * np.pi * np.arange(nu) / nu
     r = 0.5 + 0.5 * np.arange(4) / 3
-    Vw = np.array([[q * np.cos(t), q * np.sin(t), 0.0] for q in r for t in th])
+    c, s = shapes.settled(np.cos(th)), shapes.settled(np.sin(th))  # the same bits on every machine
+    Vw = np.array([[q * c[i], q * s[i], 0.0] for q in r for i in range(nu)])
     Fw = shapes.grid_faces(nu, 3, wrap_u=True)
     tw = edge_topology(Fw)
     seam_w = np.zeros(tw.n_edges, dtype=bool)
@@ -782,7 +783,8 @@ def test_an_island_attached_to_a_flat_neighbour_keeps_its_layout_and_lies_flat(s
     topo = edge_topology(F)
     on_cut = (np.abs(V[topo.E, 0] - 2) < 1e-9).all(axis=1)
     run = topo.E[on_cut]  # (2, 0)-(2, 1)-(2, 2)
-    slit = topo.E[((V[topo.E, 1] == 1).all(axis=1)) & (np.isin(V[topo.E, 0], [1, 2]).all(axis=1))]  # (1, 1)-(2, 1)
+    at = np.round(V[topo.E]).astype(int)  # the vertices' grid positions
+    slit = topo.E[(at[..., 1] == 1).all(axis=1) & np.isin(at[..., 0], [1, 2]).all(axis=1)]  # (1, 1)-(2, 1)
     degenerate = face_geometry(V, F).degenerate
     for seams, glued in ((run, 2), (np.concatenate([run, slit]), 1)):
         st = flatten_islands(V, F, seams, PredictOptions().unwrap)

@@ -41,8 +41,10 @@ CORPUS = Path(os.environ.get("SEAMCRAFT_CORPUS", Path(__file__).resolve().parent
 
 def grid_mesh(shapes, n=8):
     """The n x n-cell planar grid normalised into [-1, 1]^2 x {0}: vertex (i, j) at
-    ((i - n/2) / (n/2), (j - n/2) / (n/2), 0), id j * (n + 1) + i."""
-    V, F = shapes.grid(n)
+    ((i - n/2) / (n/2), (j - n/2) / (n/2), 0), id j * (n + 1) + i. Never jittered by the ULP
+    audit (``exact_grid``): these are hand-computed cases whose inputs are exact on every machine
+    and whose answers sit on exact ties (bin boundaries, equal y) by design."""
+    V, F = shapes.exact_grid(n)
     Vn, _, _ = normalise_vertices(V)
     return Vn, F
 

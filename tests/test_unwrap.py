@@ -559,7 +559,7 @@ def test_a_piece_that_came_apart_becomes_two_keeping_its_layout(shapes):
     before = st.corner_uv(len(F))
     joined = st.joined.copy()
     topo = edge_topology(F)
-    middle = np.flatnonzero((V[topo.E, 0] == 3).all(axis=1))  # the edge x = 3 across the strip
+    middle = np.flatnonzero((np.abs(V[topo.E, 0] - 3) < 1e-9).all(axis=1))  # the edge x = 3 across the strip
     assert len(middle) == 1
     joined[middle] = False
     parts = _connected_parts(st.pieces[0][0], st.links, joined, len(F))
@@ -620,7 +620,7 @@ def test_a_noisy_surface_is_rough_a_smooth_or_creased_one_is_not(shapes):
     # a sheet folded 90 degrees along every column line: a third of its edges bend, the
     # median (a flat diagonal or a straight edge) doesn't
     Vz = Vg.copy()
-    Vz[:, 2] = np.where(Vg[:, 0] % 2 == 1, 1.0, 0.0)
+    Vz[:, 2] = np.where(np.round(Vg[:, 0]) % 2 == 1, 1.0, 0.0)
     assert not _rough(Vz, Fg)
 
 
