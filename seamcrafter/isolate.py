@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 import threading
 import time
 import traceback
@@ -25,6 +26,7 @@ class Outcome:
 
 def _child(conn, fn, args, kwargs):
     try:
+        _one_torch_thread()
         conn.send(("ok", fn(*args, **kwargs)))
     except BaseException as exc:  # report, never hang the parent
         conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"))
@@ -153,6 +155,17 @@ def _become_worker(parent: int) -> None:
 
     _die_with_parent(parent)
     warnings.simplefilter("ignore")
+    _one_torch_thread()
+
+
+def _one_torch_thread() -> None:
+    """In a forked child: torch on one thread, if this process had imported it. torch's OpenMP
+    thread pool does not survive a fork -- a child whose parent had run a parallel torch op
+    waits forever in its own first one (bench's model child loading a checkpoint, after the
+    parent had sampled) -- and one thread never enters the pool."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
 
 
 def fork_map(fn, n_tasks: int, workers: int, cost=None) -> list:

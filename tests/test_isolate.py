@@ -299,3 +299,26 @@ def _pool_worker_pid_then_hang(path):
 def test_task_pool_workers_die_with_a_run_isolated_child_killed_at_its_limit(tmp_path):
     # as fork_map's (above): a big mesh's pool inside a mesh's process killed at --limit-s
     _assert_the_worker_dies_with_its_killed_parent(_pool_worker_pid_then_hang, tmp_path)
+
+
+def _torch_work():
+    import torch
+
+    x = torch.ones(4_000_000)
+    return float(x.mul(3).sum())
+
+
+def test_a_child_forked_after_torch_ran_parallel_ops_here_does_not_hang():
+    # torch's OpenMP pool does not survive a fork: without one thread in the child, its first
+    # parallel op waited forever (bench's model method, after a sampler ran in this process)
+    import torch
+
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        assert float(torch.ones(4_000_000).mul(2).sum()) == 8e6  # the pool, started here
+        out = run_isolated(_torch_work, timeout=60)
+        assert out.status == "ok" and out.value == 12e6, out
+        assert fork_map(lambda i: _torch_work() + i, 2, 2) == [12e6, 12e6 + 1]
+    finally:
+        torch.set_num_threads(threads)
