@@ -1,26 +1,84 @@
-"""Atomic file output: write to a temporary file beside the target, then rename.
+"""File output: atomic where the target is a file, written through where it is not.
 
-A crash, a kill or a full disk never leaves a half-written output under the final name.
+A regular file (or one a symbolic link points at) is written to a temporary file beside it,
+then renamed over it: a crash, a kill or a full disk never leaves a half-written output under
+the final name. A target that is not a file -- ``-`` (standard output), ``/dev/stdout`` and
+``/dev/fd/N``, a character device such as ``/dev/null``, a FIFO -- is written into directly:
+renaming a file over it would replace the device or the pipe with a plain file. A symbolic
+link is left in place: the file it points at is the one written (atomically).
 """
 
 from __future__ import annotations
 
 import os
+import stat
+import sys
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import OutputError
 
+STDOUT = "-"  # the output path that means standard output
+
+
+class _Target:
+    """Where an output path really goes: ``path`` to write (the given one, or the file a
+    symbolic link leads to) and ``how``: "file" (atomically), "through" (open and write into:
+    a device, a FIFO) or "fd" (file descriptor ``fd`` of this process: ``-``, /dev/stdout)."""
+
+    def __init__(self, path: Path, how: str, fd: int | None = None):
+        self.path, self.how, self.fd = path, how, fd
+
+
+def _target(path) -> _Target:
+    """Resolve ``path`` (see :class:`_Target`). Raises OutputError for a folder or a loop of links."""
+    if str(path) == STDOUT:
+        return _Target(Path(STDOUT), "fd", 1)
+    q = Path(path)
+    for _ in range(40):  # the kernel's own limit on links followed
+        if not q.is_symlink():
+            break
+        folder = os.path.realpath(q.parent)
+        if folder == f"/proc/{os.getpid()}/fd" and q.name.isdigit():
+            # /dev/stdout, /dev/fd/1, /proc/self/fd/1: the descriptor itself, not what it was
+            # opened on (a pipe has no path; a file redirected to with >> must stay appended to)
+            return _Target(q, "fd", int(q.name))
+        if folder.startswith("/proc/"):
+            return _Target(q, "through")  # another process's descriptor: only opening it reaches it
+        q = q.parent / os.readlink(q)
+    else:
+        raise OutputError(path, "too many levels of symbolic links")
+    try:
+        st = os.stat(q)
+    except FileNotFoundError:
+        return _Target(q, "file")
+    except OSError as exc:
+        raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise OutputError(path, "is a folder, not a file")
+    return _Target(q, "file" if stat.S_ISREG(st.st_mode) else "through")
+
 
 def ensure_writable(path) -> Path:
-    """Create the parent folder if needed and check a file can be created there.
+    """Create the parent folder if needed and check a file can be created there (or, for a
+    device or pipe, that it can be written).
 
     Call it before expensive work so an unwritable output fails fast. Raises OutputError.
     """
-    p = Path(path)
-    if p.exists() and p.is_dir():
-        raise OutputError(path, "is a folder, not a file")
+    _checked(path)
+    return Path(path)
+
+
+def _checked(path) -> _Target:
+    t = _target(path)
+    if t.how == "fd":
+        return t
+    if t.how == "through":
+        if not os.access(t.path, os.W_OK):
+            raise OutputError(path, "is not writable")
+        return t
+    p = t.path
     parent = p.parent if str(p.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -28,17 +86,62 @@ def ensure_writable(path) -> Path:
         raise OutputError(path, f"can't create its folder ({exc.strerror or exc})") from None
     if not os.access(parent, os.W_OK):
         raise OutputError(path, "its folder is not writable")
-    return p
+    return t
+
+
+def _mkstemp(path, p: Path):
+    try:
+        return tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.parent))
+    except OSError as exc:
+        raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+
+
+@contextmanager
+def _through(path, t: _Target, mode: str):
+    """A file object writing straight into ``t`` (a device, a pipe, a descriptor of ours)."""
+    try:
+        if t.how == "fd":
+            if t.fd == 1 and str(t.path) == STDOUT:  # sys.stdout, as click.echo writes it (a test may have replaced it)
+                if "b" in mode:
+                    sys.stdout.flush()  # what was printed before comes first
+                    fh = sys.stdout.buffer
+                else:
+                    fh = sys.stdout
+                close = False
+            else:
+                sys.stdout.flush()  # what was printed before comes first
+                fh = os.fdopen(os.dup(t.fd), mode)
+                close = True
+        else:
+            fh = open(t.path, mode)  # noqa: SIM115 -- closed below
+            close = True
+    except OSError as exc:
+        raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+    try:
+        yield fh
+        fh.flush()  # (no fsync: pipes and terminals have none, and there is nothing to rename after)
+    except OSError as exc:
+        raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+    finally:
+        if close:
+            try:
+                fh.close()
+            except OSError:  # the flush above already failed and said why
+                pass
 
 
 @contextmanager
 def atomic_open(path, mode: str = "w"):
-    """Open a temp file next to ``path``; on success rename it over ``path``, else delete it."""
-    p = ensure_writable(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.parent))
-    except OSError as exc:
-        raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+    """Open a temp file next to ``path``; on success rename it over ``path``, else delete it.
+    ``path`` a symbolic link: the file it points at is replaced, the link kept; ``-``, a
+    device or a FIFO: written into directly (see the module's note)."""
+    t = _checked(path)
+    if t.how != "file":
+        with _through(path, t, mode) as fh:
+            yield fh
+        return
+    p = t.path
+    fd, tmp = _mkstemp(path, p)
     try:
         with os.fdopen(fd, mode) as fh:
             yield fh
@@ -83,16 +186,19 @@ def atomic_write_all(items) -> None:
 
     Every file is first written to a temp file beside its target; only when all succeeded are
     they renamed into place. If any write fails, no target is touched and the temps are removed.
+    Targets that are not files (``-``, a device, a FIFO: see the module's note) are written
+    into after every temp file is complete and before the renames: a failure there (a full
+    /dev/full) still leaves the files untouched.
     """
-    temps = []
+    temps, through = [], []
     try:
         for path, data in items:
-            p = ensure_writable(path)
-            try:
-                fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.parent))
-            except OSError as exc:
-                raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
-            temps.append((tmp, p))
+            t = _checked(path)
+            if t.how != "file":
+                through.append((path, t, data))
+                continue
+            fd, tmp = _mkstemp(path, t.path)
+            temps.append((path, tmp, t.path))
             try:
                 with os.fdopen(fd, "wb") as fh:
                     fh.write(data)
@@ -100,13 +206,20 @@ def atomic_write_all(items) -> None:
                     os.fsync(fh.fileno())
             except OSError as exc:
                 raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+        for path, t, data in through:
+            with _through(path, t, "wb") as fh:
+                fh.write(data)
         mode = _default_mode()
-        for tmp, p in temps:
-            os.chmod(tmp, mode)
-            os.replace(tmp, p)
-        temps = []
+        while temps:
+            path, tmp, p = temps[0]
+            try:
+                os.chmod(tmp, mode)
+                os.replace(tmp, p)
+            except OSError as exc:
+                raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+            temps.pop(0)
     finally:
-        for tmp, _ in temps:
+        for _, tmp, _ in temps:
             _unlink(tmp)
 
 
@@ -159,3 +272,4 @@ def file_sha256(path) -> str:
         while block := fh.read(1 << 22):
             h.update(block)
     return h.hexdigest()
+

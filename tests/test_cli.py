@@ -473,3 +473,91 @@ def test_top_level_help_loads_no_command_and_no_numeric_library():
             " or m.startswith('seamcrafter.cli.')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip().splitlines()[-1] == "['seamcrafter.cli.main']"
+
+
+# ----------------------------------------------------------------------------------------------
+# outputs that are not regular files: written through, never replaced
+# ----------------------------------------------------------------------------------------------
+
+
+def char_device(path, minor):
+    """A character device node like /dev/null (minor 3) or /dev/full (minor 7) in the test's
+    folder: the real ones must not be put at risk by a test of code that could replace them."""
+    import os
+    import stat
+
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, minor))
+    except OSError as exc:
+        pytest.skip(f"can't make a device node here ({exc})")
+    return path
+
+
+def test_score_output_to_a_full_device_exits_1_and_leaves_the_device(cli, cube_obj, tmp_path):
+    import os
+    import stat
+
+    full = char_device(tmp_path / "full", 7)
+    result = cli("score", cube_obj, "--json", "-o", full)
+    assert_one_line_failure(result, "No space left")
+    assert str(full) in result.output
+    assert stat.S_ISCHR(os.stat(full).st_mode)
+    assert list(tmp_path.rglob("*.part")) == []
+
+
+@pytest.mark.parametrize("kind", ["device", "fifo", "symlink"])
+def test_score_output_to_a_device_fifo_or_symlink_is_written_through(cli, cube_obj, tmp_path, kind):
+    import os
+    import stat
+    import threading
+
+    got = []
+    if kind == "device":
+        target = char_device(tmp_path / "null", 3)
+    elif kind == "fifo":
+        target = tmp_path / "pipe"
+        os.mkfifo(target)
+        reader = threading.Thread(target=lambda: got.append(open(target, "rb").read()))
+        reader.start()
+    else:
+        real = tmp_path / "kept" / "scores.json"
+        real.parent.mkdir()
+        real.write_text("[]")
+        target = tmp_path / "link.json"
+        target.symlink_to(real)
+    result = cli("score", cube_obj, "--json", "-o", target)
+    assert result.exit_code == 0, result.output
+    if kind == "device":
+        assert stat.S_ISCHR(os.stat(target).st_mode)
+    elif kind == "fifo":
+        reader.join(10)
+        assert stat.S_ISFIFO(os.stat(target).st_mode)
+        assert json.loads(got[0])[0]["islands"] == 6
+    else:
+        assert target.is_symlink() and os.readlink(target) == str(real)
+        assert json.loads(real.read_text())[0]["islands"] == 6
+    assert list(tmp_path.rglob("*.part")) == []
+
+
+def test_score_output_dash_and_dev_stdout_stream(cli, cube_obj, tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    monkeypatch.chdir(tmp_path)
+    result = cli("score", cube_obj, "--json", "-o", "-")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)[0]["islands"] == 6
+    assert not (tmp_path / "-").exists()
+    seamcraft = Path(sys.executable).with_name("seamcraft")
+    piped = subprocess.run([str(seamcraft), "score", str(cube_obj), "--csv", "-o", "/dev/stdout"],
+                           capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0, piped.stderr
+    assert piped.stdout.splitlines()[0] == ",".join(SCORE_COLUMNS)
+
+
+def test_unwrap_whose_preview_goes_to_a_full_device_writes_no_mesh(cli, cube_obj, tmp_path, out_dir):
+    full = char_device(tmp_path / "full", 7)
+    result = cli("unwrap", cube_obj, "--seams-from-uv", "-o", out_dir / "u.obj", "--preview", full)
+    assert_one_line_failure(result, "No space left")
+    assert_nothing_written(tmp_path, out_dir)
+

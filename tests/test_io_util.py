@@ -1,0 +1,118 @@
+"""seamcrafter.io_util: outputs written atomically where they are files, written through where
+they are not (devices, FIFOs, standard output)."""
+
+import os
+import stat
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from seamcrafter.errors import OutputError
+from seamcrafter.io_util import (
+    atomic_write_all,
+    atomic_write_bytes,
+    atomic_write_text,
+    ensure_writable,
+)
+
+
+def char_device(path, minor):
+    """A character device node like /dev/null (minor 3) or /dev/full (minor 7), made in the
+    test's own folder: the real ones must not be put at risk by a test of code that could
+    replace them."""
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, minor))
+    except (PermissionError, OSError) as exc:
+        pytest.skip(f"can't make a device node here ({exc})")
+    return path
+
+
+def parts(folder):
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".part"))
+
+
+# ----------------------------------------------------------------------------------------------
+# targets that are not regular files
+# ----------------------------------------------------------------------------------------------
+
+
+def test_a_symlink_is_kept_and_the_file_it_points_at_replaced(tmp_path):
+    (tmp_path / "real").mkdir()
+    target = tmp_path / "real" / "scores.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(os.path.relpath(target, tmp_path))  # relative: resolved from the link's folder
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and os.readlink(link) == os.path.relpath(target, tmp_path)
+    assert target.read_text() == "new"
+    assert parts(tmp_path) == [] and parts(tmp_path / "real") == []
+
+
+def test_a_dangling_symlink_gets_its_target_made(tmp_path):
+    link = tmp_path / "link.json"
+    link.symlink_to(tmp_path / "made.json")
+    atomic_write_text(link, "x")
+    assert link.is_symlink() and (tmp_path / "made.json").read_text() == "x"
+
+
+def test_a_character_device_is_written_into_not_replaced(tmp_path):
+    null = char_device(tmp_path / "null", 3)
+    atomic_write_bytes(null, b"some bytes")
+    atomic_write_all([(tmp_path / "a.txt", b"a"), (null, b"b")])
+    assert stat.S_ISCHR(os.stat(null).st_mode)
+    assert (tmp_path / "a.txt").read_bytes() == b"a"
+    assert parts(tmp_path) == []
+
+
+def test_a_full_device_is_an_output_error_and_nothing_else_is_written(tmp_path):
+    full = char_device(tmp_path / "full", 7)
+    with pytest.raises(OutputError, match="No space left"):
+        atomic_write_text(full, "x" * 100)
+    assert stat.S_ISCHR(os.stat(full).st_mode)
+    # all or nothing: the regular file beside it is not renamed into place either
+    with pytest.raises(OutputError, match="No space left"):
+        atomic_write_all([(tmp_path / "a.txt", b"a"), (full, b"b" * 100)])
+    assert not (tmp_path / "a.txt").exists()
+    assert parts(tmp_path) == []
+
+
+def test_a_fifo_is_written_into_not_replaced(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo, "rb").read()))
+    reader.start()
+    atomic_write_bytes(fifo, b"through the pipe")
+    reader.join(10)
+    assert got == [b"through the pipe"]
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert parts(tmp_path) == []
+
+
+def test_dash_is_standard_output(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    ensure_writable("-")
+    atomic_write_text("-", "to stdout\n")
+    assert capsys.readouterr().out == "to stdout\n"
+    assert list(tmp_path.iterdir()) == []  # no file named "-"
+
+
+def test_dev_stdout_is_the_descriptor_not_a_file_put_in_its_place(tmp_path):
+    # stdout redirected to a file opened for appending: writing to /dev/stdout must append to
+    # it, as a shell's >> asks, not truncate or replace it
+    out = tmp_path / "log.txt"
+    out.write_text("before\n")
+    code = "from seamcrafter.io_util import atomic_write_text; atomic_write_text('/dev/stdout', 'after\\n')"
+    with open(out, "a") as fh:
+        subprocess.run([sys.executable, "-c", code], stdout=fh, check=True)
+    assert out.read_text() == "before\nafter\n"
+    assert parts(tmp_path) == []
+
+
+def test_a_folder_is_refused(tmp_path):
+    with pytest.raises(OutputError, match="is a folder"):
+        atomic_write_text(tmp_path, "x")
+
+
