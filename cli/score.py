@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from seamcrafter.errors import SeamcraftError
-from seamcrafter.io_util import atomic_write_text, ensure_writable
+from seamcrafter.io_util import atomic_write_text, ensure_writable, remove_stale_temps
 from seamcrafter.isolate import can_fork, failure_reason, map_isolated
 from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_file, warm_up
 
@@ -78,6 +78,8 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
     if isolate:
         warm_up(predict=seams_path is not None)
     items = [(p, preview_for(p)) for p in paths]
+    # a killed earlier run's temp files beside these outputs (another live run's stay)
+    remove_stale_temps([q for _, q in items if q] + ([output] if output else []))
     bar = ProgressBar()
     bar.label = "scoring"
     with bar:

@@ -6,14 +6,20 @@ the final name. A target that is not a file -- ``-`` (standard output), ``/dev/s
 ``/dev/fd/N``, a character device such as ``/dev/null``, a FIFO -- is written into directly:
 renaming a file over it would replace the device or the pipe with a plain file. A symbolic
 link is left in place: the file it points at is the one written (atomically).
+
+Temporary files are named ``.<name>.<pid>@<host>.<random>.part``; a run killed with SIGKILL
+leaves them behind, and :func:`remove_stale_temps` removes those whose process is gone.
 """
 
 from __future__ import annotations
 
 import os
+import re
+import socket
 import stat
 import sys
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -89,9 +95,18 @@ def _checked(path) -> _Target:
     return t
 
 
+# this host as temp file names spell it (no dots: they split the name's parts)
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:40]
+
+
+def _owner() -> str:
+    """``<pid>@<host>`` for temp file names: whose they are, for :func:`remove_stale_temps`."""
+    return f"{os.getpid()}@{_HOST}"
+
+
 def _mkstemp(path, p: Path):
     try:
-        return tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.parent))
+        return tempfile.mkstemp(prefix=f".{p.name}.{_owner()}.", suffix=".part", dir=str(p.parent))
     except OSError as exc:
         raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
 
@@ -221,6 +236,64 @@ def atomic_write_all(items) -> None:
     finally:
         for _, tmp, _ in temps:
             _unlink(tmp)
+
+
+# a temp file's writer is gone if its process is (same host), or if it is older than this:
+# a temp file lives only while its one output is written (seconds), so one an hour old was left
+# by a process on another host sharing the folder, of an older seamcraft that didn't name its
+# writer, or whose pid has since been taken by another process
+STALE_TEMP_S = 3600.0
+
+# ".<name>.<pid>@<host>.<random>.part", or an older seamcraft's ".<name>.<random>.part" (the
+# name taken as short as it can be: a name's own dots are no random part)
+_TEMP = re.compile(r"^\.(?P<name>.+?)\.(?:(?P<pid>\d+)@(?P<host>[A-Za-z0-9-]*)\.)?[^.]+\.part$")
+
+
+def remove_stale_temps(paths) -> int:
+    """Delete the temp files a killed run left beside ``paths`` (outputs it would write): those
+    of a process of this host that is no longer running, and any older than STALE_TEMP_S.
+    Another live run's temp files stay. One listing per folder. Returns how many went."""
+    by_folder: dict = {}
+    for p in paths:
+        try:
+            t = _target(p)  # (a symbolic link's temp files are beside the file it points at)
+        except OutputError:  # a folder: its writer will say so
+            continue
+        if t.how == "file":
+            by_folder.setdefault(t.path.parent, set()).add(t.path.name)
+    gone = 0
+    now = time.time()
+    for folder, names in by_folder.items():
+        try:
+            entries = list(os.scandir(folder))
+        except OSError:  # no folder yet: nothing left in it
+            continue
+        for e in entries:
+            m = _TEMP.match(e.name)
+            if m is None or m["name"] not in names:
+                continue
+            try:
+                old = now - e.stat(follow_symlinks=False).st_mtime > STALE_TEMP_S
+                if old or (m["pid"] and m["host"] == _HOST and not _alive(int(m["pid"]))):
+                    os.unlink(e.path)
+                    gone += 1
+            except OSError:  # gone already (another run cleaning too)
+                continue
+    return gone
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    except OSError:
+        return True
+    return True
 
 
 def parquet_meta(path, key: bytes, newest: int, what: str, error=None) -> dict:

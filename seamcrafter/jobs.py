@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshError, SeamcraftError
-from .io_util import atomic_write_all, ensure_writable, file_sha256
+from .io_util import atomic_write_all, ensure_writable, file_sha256, remove_stale_temps
 from .mesh import MESH_EXTENSIONS, Mesh, load_mesh, mesh_bytes
 from .metrics import evaluate
 from .seams import SeamSet, read_seams, seam_edges_for_mesh, seams_text
@@ -56,9 +56,10 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
 
     Returns a summary dict (islands, cuts made, seconds, scores of the result).
     """
-    for p in (out_path, preview_path, seams_out):
-        if p is not None:
-            ensure_writable(p)
+    outs = [p for p in (out_path, preview_path, seams_out) if p is not None]
+    for p in outs:
+        ensure_writable(p)
+    remove_stale_temps(outs)  # a killed earlier run's (another live run's stay)
     if Path(out_path).suffix.lower() not in (".obj", ".glb"):
         from .errors import OutputError
 
@@ -311,7 +312,8 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     ``error`` (one line). With ``resume``, a mesh finished before into the same ``out_dir``
     with the same file bytes, options and outputs present is not run again: its earlier record
     comes back with ``resumed`` True. ``on_record(record)`` is called as each mesh finishes
-    (resumed ones first), in the order they finish.
+    (resumed ones first), in the order they finish. Temp files a killed run left in ``out_dir``
+    are removed (io_util.remove_stale_temps).
     """
     from functools import partial
 
@@ -322,6 +324,7 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     manifest = out_dir / PREDICT_MANIFEST
     if paths:
         ensure_writable(manifest)
+        remove_stale_temps(out_dir / f"{p.stem}.{ext}" for p in paths for ext in ("seams.json", "obj", "glb", "png"))
     fingerprint = predict_fingerprint(fmt, preview, options, weld)
     done = _read_manifest(manifest) if resume else {}
     records: list = [None] * len(paths)

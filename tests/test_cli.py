@@ -561,3 +561,42 @@ def test_unwrap_whose_preview_goes_to_a_full_device_writes_no_mesh(cli, cube_obj
     assert_one_line_failure(result, "No space left")
     assert_nothing_written(tmp_path, out_dir)
 
+
+# ----------------------------------------------------------------------------------------------
+# temp files a killed run left
+# ----------------------------------------------------------------------------------------------
+
+
+def test_a_rerun_removes_the_temp_files_of_a_killed_run_but_not_a_live_runs(cli, cube_obj, tmp_path, out_dir, shapes):
+    import os
+    import subprocess
+    import sys
+
+    from seamcrafter import io_util
+
+    host = io_util._HOST
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        out_dir.mkdir()
+        left = [f".cube.obj.{dead.pid}@{host}.a1b2c3d4.part", f".cube.seams.json.{dead.pid}@{host}.e5f6g7h8.part",
+                f".cube.png.{dead.pid}@{host}.i9j0k1l2.part"]
+        stays = [f".cube.obj.{live.pid}@{host}.m3n4o5p6.part"]
+        for n in left + stays:
+            (out_dir / n).write_bytes(b"half a file")
+        result = cli("predict", cube_obj, "-o", out_dir)
+        assert result.exit_code == 0, result.output
+        assert sorted(p.name for p in out_dir.glob(".*.part")) == stays
+        # unwrap and score do the same beside their outputs
+        u = out_dir / "u.obj"
+        (out_dir / f".u.obj.{dead.pid}@{host}.q7r8s9t0.part").write_bytes(b"x")
+        (out_dir / f".s.json.{dead.pid}@{host}.u1v2w3x4.part").write_bytes(b"x")
+        assert cli("unwrap", cube_obj, "--seams-from-uv", "-o", u).exit_code == 0
+        assert cli("score", cube_obj, "--json", "-o", out_dir / "s.json").exit_code == 0
+        assert sorted(p.name for p in out_dir.glob(".*.part")) == stays
+        assert os.path.getsize(u) > 0
+    finally:
+        live.kill()
+        live.wait()
+

@@ -1,20 +1,24 @@
 """seamcrafter.io_util: outputs written atomically where they are files, written through where
-they are not (devices, FIFOs, standard output)."""
+they are not (devices, FIFOs, standard output), temp files of killed runs cleaned."""
 
 import os
 import stat
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 
 from seamcrafter.errors import OutputError
 from seamcrafter.io_util import (
+    STALE_TEMP_S,
+    atomic_open,
     atomic_write_all,
     atomic_write_bytes,
     atomic_write_text,
     ensure_writable,
+    remove_stale_temps,
 )
 
 
@@ -31,6 +35,13 @@ def char_device(path, minor):
 
 def parts(folder):
     return sorted(p.name for p in folder.iterdir() if p.name.endswith(".part"))
+
+
+def dead_pid():
+    """The pid of a process that has ended (and been reaped)."""
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
 
 
 # ----------------------------------------------------------------------------------------------
@@ -115,4 +126,46 @@ def test_a_folder_is_refused(tmp_path):
     with pytest.raises(OutputError, match="is a folder"):
         atomic_write_text(tmp_path, "x")
 
+
+# ----------------------------------------------------------------------------------------------
+# temp files of killed runs
+# ----------------------------------------------------------------------------------------------
+
+
+def test_a_temp_file_is_named_after_its_writer(tmp_path):
+    with atomic_open(tmp_path / "m.obj", "w") as fh:
+        fh.write("v 0 0 0\n")
+        (name,) = parts(tmp_path)
+    assert name.startswith(f".m.obj.{os.getpid()}@") and name.endswith(".part")
+    assert parts(tmp_path) == [] and (tmp_path / "m.obj").read_text() == "v 0 0 0\n"
+
+
+def test_stale_temps_of_dead_writers_go_and_live_ones_stay(tmp_path):
+    from seamcrafter import io_util
+
+    host = io_util._HOST  # as the temp names spell this host
+    dead = dead_pid()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        names = {
+            f".m.obj.{dead}@{host}.abc123.part": False,  # its run was killed: goes
+            f".m.seams.json.{dead}@{host}.x_y.part": False,
+            f".m.obj.{live.pid}@{host}.def456.part": True,  # a live run is writing it: stays
+            f".m.obj.{os.getpid()}@{host}.ghi789.part": True,  # this process's own
+            f".m.obj.{dead}@other-host.jkl012.part": True,  # another host's: can't tell, fresh: stays
+            ".m.obj.mno345.part": True,  # an older seamcraft's, fresh: stays
+            f".other.obj.{dead}@{host}.pqr678.part": True,  # not an output of this run
+        }
+        old = {f".m.png.{dead}@other-host.stu901.part", ".m.png.vwx234.part", f".m.png.{live.pid}@{host}.yz5678.part"}
+        for n in [*names, *old]:
+            (tmp_path / n).write_bytes(b"half a file")
+        long_ago = time.time() - STALE_TEMP_S - 60
+        for n in old:  # older than any write takes: gone, whoever wrote it
+            os.utime(tmp_path / n, (long_ago, long_ago))
+        gone = remove_stale_temps([tmp_path / "m.obj", tmp_path / "m.seams.json", tmp_path / "m.png"])
+        assert gone == 2 + len(old)
+        assert set(parts(tmp_path)) == {n for n, stays in names.items() if stays}
+    finally:
+        live.kill()
+        live.wait()
 
