@@ -5,6 +5,7 @@ Exit codes (stable, for pipelines):
   1  an input or output problem (bad mesh, bad seams file, unwritable output, ...)
   2  the command line itself is wrong (click's usage errors)
   3  an internal error (a bug: please report it; SEAMCRAFT_DEBUG=1 shows the traceback)
+  130  interrupted (Ctrl-C, SIGINT): the work in progress is stopped and not recorded
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ EXIT_OK = 0
 EXIT_INPUT = 1
 EXIT_USAGE = 2
 EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a command Ctrl-C ended
 
 
 # --weld, for every command that loads meshes to cut or score them: load_mesh's weld_distance
@@ -35,8 +37,16 @@ def fail(message: str, code: int = EXIT_INPUT):
     sys.exit(code)
 
 
+def interrupted():
+    """Ctrl-C's one line and exit code (click's own would be a blank line, "Aborted!" and 1,
+    the code of a bad input)."""
+    click.echo("interrupted", err=True)
+    sys.exit(EXIT_INTERRUPTED)
+
+
 def handle_errors(fn):
-    """Run a command body; SeamcraftError -> 'error: <path>: <problem>' and exit 1."""
+    """Run a command body; SeamcraftError -> 'error: <path>: <problem>' and exit 1;
+    KeyboardInterrupt -> 'interrupted' and exit 130."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -44,7 +54,9 @@ def handle_errors(fn):
             return fn(*args, **kwargs)
         except SeamcraftError as err:
             fail(str(err), EXIT_INPUT)
-        except (click.exceptions.Exit, click.ClickException, SystemExit, KeyboardInterrupt):
+        except KeyboardInterrupt:
+            interrupted()
+        except (click.exceptions.Exit, click.ClickException, SystemExit):
             raise
         except MemoryError:
             fail("out of memory", EXIT_INPUT)
@@ -73,6 +85,11 @@ class ProgressBar:
 
     def _start(self, total, done: int = 0):
         from rich.console import Console
+
+        console = Console(stderr=True)
+        if not console.is_terminal:
+            # a file or a pipe shows no bar, and rich would end it with an empty line there
+            return
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
@@ -84,7 +101,7 @@ class ProgressBar:
 
         self.prog = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                              TimeRemainingColumn(), TextColumn("{task.description}"), transient=True,
-                             console=Console(stderr=True))
+                             console=console)
         self.prog.__enter__()
         self.task = self.prog.add_task(f"({done} resumed)" if done else "", total=total or None)
 

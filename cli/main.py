@@ -37,6 +37,16 @@ class _LazyGroup(click.Group):
         module, attr = COMMANDS[name]
         return getattr(importlib.import_module(module), attr)
 
+    def invoke(self, ctx):
+        # Ctrl-C while a command is looked up or its options parsed (a command's body has
+        # handle_errors): one line and 130, not click's "Aborted!" and 1
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            from .common import interrupted
+
+            interrupted()
+
     def format_commands(self, ctx, formatter):
         # the group's docstring lists every command with a line each: listing them again from
         # their own help would import all of them

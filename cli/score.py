@@ -12,7 +12,7 @@ import click
 
 from seamcrafter.errors import SeamcraftError
 from seamcrafter.io_util import atomic_write_text, ensure_writable, remove_stale_temps
-from seamcrafter.isolate import can_fork, failure_reason, map_isolated
+from seamcrafter.isolate import can_fork, failure_reason
 from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_file, warm_up
 
 from .common import EXIT_INPUT, ProgressBar, fail, handle_errors, weld_option
@@ -86,8 +86,10 @@ def score_cmd(inputs, seams_path, as_json, as_csv, output, preview, overlap_reso
         if many:
             bar._start(len(paths))
         if isolate:
-            outcomes = map_isolated(job, items, workers=workers, timeout=limit_s or float("inf"),
-                                    on_done=lambda i, o: bar._advance(paths[i].name))
+            from seamcrafter.workers import map_isolated_interruptibly
+
+            outcomes = map_isolated_interruptibly(job, items, workers=workers, timeout=limit_s or float("inf"),
+                                                  on_done=lambda i, o: bar._advance(paths[i].name))
             records = [o.value if o.status == "ok" else
                        {"mesh": str(p), "ok": False, "error": failure_reason(o, limit_s)}
                        for p, o in zip(paths, outcomes)]

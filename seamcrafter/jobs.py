@@ -312,12 +312,14 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     ``error`` (one line). With ``resume``, a mesh finished before into the same ``out_dir``
     with the same file bytes, options and outputs present is not run again: its earlier record
     comes back with ``resumed`` True. ``on_record(record)`` is called as each mesh finishes
-    (resumed ones first), in the order they finish. Temp files a killed run left in ``out_dir``
-    are removed (io_util.remove_stale_temps).
+    (resumed ones first), in the order they finish, one call at a time. Temp files a killed run
+    left in ``out_dir`` are removed (io_util.remove_stale_temps). On Ctrl-C (KeyboardInterrupt)
+    the meshes in progress are killed, unrecorded (workers.run_workers).
     """
     from functools import partial
 
-    from .isolate import can_fork, failure_reason, map_isolated
+    from .isolate import can_fork, failure_reason
+    from .workers import map_isolated_interruptibly
 
     paths = [Path(p) for p in paths]
     out_dir = Path(out_dir)
@@ -372,8 +374,8 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
 
         options = replace(options or PredictOptions(), workers=max(1, cpu_count() // min(workers, len(todo))))
     job = partial(_predict_record, out_dir=out_dir, fmt=fmt, preview=preview, options=options, weld=weld)
-    map_isolated(job, [paths[i] for i in todo], workers=workers,
-                 timeout=float(limit_s) if limit_s and limit_s > 0 else float("inf"), on_done=done_one)
+    map_isolated_interruptibly(job, [paths[i] for i in todo], workers=workers,
+                               timeout=float(limit_s) if limit_s and limit_s > 0 else float("inf"), on_done=done_one)
     return records
 
 

@@ -1,8 +1,8 @@
-"""The ``seamcraft`` command line, through click's CliRunner.
+"""The ``seamcraft`` command line, through click's CliRunner (and, for signals, as real processes).
 
-Exit codes (cli/common.py): 0 ok, 1 input/output problem, 2 usage error, 3 internal error.
-Every failure must be one line ``error: <file>: <problem>`` -- no traceback -- and must leave
-no output file (final or ``*.part`` temp file) behind.
+Exit codes (cli/common.py): 0 ok, 1 input/output problem, 2 usage error, 3 internal error,
+130 interrupted. Every failure must be one line ``error: <file>: <problem>`` -- no traceback --
+and must leave no output file (final or ``*.part`` temp file) behind.
 """
 
 import csv
@@ -600,3 +600,112 @@ def test_a_rerun_removes_the_temp_files_of_a_killed_run_but_not_a_live_runs(cli,
         live.kill()
         live.wait()
 
+
+# ----------------------------------------------------------------------------------------------
+# Ctrl-C (real processes)
+# ----------------------------------------------------------------------------------------------
+
+
+def _seamcraft(*args, **kwargs):
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).with_name("seamcraft")
+    return subprocess.Popen([str(exe), *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **kwargs)
+
+
+def _processes_of_group(pgid):
+    """(pid, parent pid) of the live (not zombie) processes in process group ``pgid``."""
+    import os
+
+    found = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                text = fh.read()
+        except OSError:
+            continue
+        state, ppid, pgrp = text[text.rindex(")") + 2:].split()[:3]
+        if int(pgrp) == pgid and state != "Z":
+            found.append((int(d), int(ppid)))
+    return found
+
+
+def _wait_until(check, timeout):
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if check():
+            return True
+        time.sleep(0.02)
+    return check()
+
+
+def _balls(inputs, shapes, n, level=3):
+    V, F = shapes.icosphere(level)
+    return [shapes.write_obj(inputs / f"ball{k}.obj", V * (1 + k / 10), F) for k in range(n)]
+
+
+def test_error_output_ends_with_its_line_and_no_blank_one(cli, cube_obj, inputs, out_dir):
+    # predict and score of many show a progress bar while they work; off a terminal they show
+    # none, and leave no empty line after the errors
+    bad = make_bad_mesh("text", inputs)
+    for args in (["predict", bad, cube_obj, "-o", out_dir], ["score", inputs]):
+        result = cli(*args)
+        assert result.exit_code == 1
+        assert result.stderr.endswith("\n") and not result.stderr.endswith("\n\n"), repr(result.stderr)
+        assert result.stderr.startswith("error: ") and len(result.stderr.splitlines()) == 1
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+@pytest.mark.parametrize("to", ["parent", "group"])
+def test_ctrl_c_exits_130_with_one_line_and_leaves_no_worker_and_nothing_half(inputs, out_dir, shapes, to):
+    import os
+    import signal
+    import time
+
+    from PIL import Image
+
+    _balls(inputs, shapes, 3)
+    run = _seamcraft("predict", inputs, "-o", out_dir, "--workers", "2", start_new_session=True)
+    try:
+        # started: the parent has forked the meshes' workers, which are computing
+        assert _wait_until(lambda: any(ppid == run.pid for _, ppid in _processes_of_group(run.pid)), 60)
+        time.sleep(0.3)
+        if to == "parent":
+            os.kill(run.pid, signal.SIGINT)
+        else:  # as a terminal's Ctrl-C does: every process of the group
+            os.killpg(run.pid, signal.SIGINT)
+        out, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    assert run.returncode == 130, err
+    assert err.splitlines() == ["interrupted"], err
+    assert _wait_until(lambda: not _processes_of_group(run.pid), 10), _processes_of_group(run.pid)
+    # what was recorded is whole lines of meshes whose outputs are there; what was written is whole
+    from seamcrafter.jobs import PREDICT_MANIFEST
+
+    manifest = out_dir / PREDICT_MANIFEST
+    text = manifest.read_text() if manifest.exists() else ""
+    assert text == "" or text.endswith("\n")
+    for line in text.splitlines():
+        assert all(Path(p).is_file() for p in json.loads(line)["record"]["outputs"].values())
+    for p in out_dir.glob("*.obj"):
+        assert load_mesh(p).n_faces == 1280
+    for p in out_dir.glob("*.seams.json"):
+        read_seams(p)
+    for p in out_dir.glob("*.png"):
+        with Image.open(p) as im:
+            im.load()
+    again = _seamcraft("predict", inputs, "-o", out_dir)
+    out, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert err == ""
+    assert sorted(p.name for p in out_dir.iterdir()) == sorted(
+        [PREDICT_MANIFEST] + [f"ball{k}.{ext}" for k in range(3) for ext in ("obj", "png", "seams.json")])
