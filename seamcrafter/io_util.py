@@ -346,3 +346,56 @@ def file_sha256(path) -> str:
             h.update(block)
     return h.hexdigest()
 
+
+def try_claim(path):
+    """Claim the work a claim file stands for: a handle (for :func:`release_claim`) if this
+    process now holds it, None if a live process does.
+
+    The claim is an exclusive lock (flock) on ``path``, which holds the holder's pid and host
+    for a person to read. The kernel drops a lock when its holder dies however it dies, so a
+    claim of a killed run is free at once: no pid to check (and none reused since) and no age
+    to guess. A claim is held by the processes forked while it is, too: a worker still
+    computing keeps it. Where there is no flock (Windows), every claim succeeds. Raises
+    OutputError if the claim file can't be made."""
+    try:
+        import fcntl
+    except ImportError:
+        return (None, -1)
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise OutputError(path, f"can't write ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return None
+        except OSError:  # no locks on this file system: no claims, every run does all its work
+            os.close(fd)
+            return (None, -1)
+        # the holder before may have removed the file (release_claim) between our open and
+        # our lock: the lock is then on a file no other run finds; take the one at the path
+        try:
+            st, now = os.fstat(fd), os.stat(path)
+            same = (st.st_dev, st.st_ino) == (now.st_dev, now.st_ino)
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{_owner()}\n".encode())
+            return (path, fd)
+        os.close(fd)
+
+
+def release_claim(handle) -> None:
+    """Give a claim of :func:`try_claim` back: its file removed, then its lock dropped (in that
+    order: a run waiting for it never locks a file that is about to go)."""
+    path, fd = handle
+    if fd < 0:
+        return
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+    os.close(fd)

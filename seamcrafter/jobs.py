@@ -6,8 +6,10 @@ Every output is checked for writability before the work starts and written atomi
 
 from __future__ import annotations
 
+import errno
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -287,19 +289,49 @@ def _predict_record(mesh_path, out_dir, fmt, preview, options, weld=0.0) -> dict
         return failed_record(mesh_path, err)
 
 
+class _ManifestTail:
+    """A predict manifest read as it grows: {stem: entry} (the last entry per stem), each
+    :meth:`read` taking only the lines appended since the last one -- other runs into the same
+    folder append too. A line not yet ended (one being written, or torn by a kill) is left for
+    later; one that never parses is skipped."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.offset = 0
+        self.done: dict = {}
+
+    def read(self) -> dict:
+        try:
+            with open(self.path, "rb") as fh:
+                fh.seek(self.offset)
+                data = fh.read()
+        except (FileNotFoundError, IsADirectoryError):
+            return self.done
+        end = data.rfind(b"\n") + 1
+        for line in data[:end].splitlines():
+            try:
+                e = json.loads(line.decode("utf-8", errors="replace"))
+                self.done[e["stem"]] = e
+            except (ValueError, KeyError, TypeError):
+                continue
+        self.offset += end
+        return self.done
+
+
 def _read_manifest(path: Path) -> dict:
     """{stem: entry} of a predict manifest (the last entry per stem; a torn last line, from a
     run killed mid-write, is skipped)."""
-    done = {}
-    if not path.is_file():
-        return done
-    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
-        try:
-            e = json.loads(line)
-            done[e["stem"]] = e
-        except (ValueError, KeyError, TypeError):
-            continue
-    return done
+    return _ManifestTail(path).read()
+
+
+def claim_path(out_dir, stem: str) -> Path:
+    """The claim file of mesh ``stem`` in a predict output folder (io_util.try_claim): held by
+    the run predicting it, so a second run into the folder predicts the other meshes."""
+    return Path(out_dir) / f".{stem}.claim"
+
+
+# how long a run whose meshes left are all claimed by other runs waits before it looks again
+CLAIM_POLL_S = 0.2
 
 
 def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options=None, workers: int = 1,
@@ -312,14 +344,22 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     ``error`` (one line). With ``resume``, a mesh finished before into the same ``out_dir``
     with the same file bytes, options and outputs present is not run again: its earlier record
     comes back with ``resumed`` True. ``on_record(record)`` is called as each mesh finishes
-    (resumed ones first), in the order they finish, one call at a time. Temp files a killed run
-    left in ``out_dir`` are removed (io_util.remove_stale_temps). On Ctrl-C (KeyboardInterrupt)
-    the meshes in progress are killed, unrecorded (workers.run_workers).
+    (resumed ones first), in the order they finish, one call at a time.
+
+    Runs into the same ``out_dir`` at the same time share the meshes: each claims a mesh
+    (:func:`claim_path`) before predicting it, and a mesh another run holds is waited for and
+    then taken from that run's record (``resumed``), or predicted here if that run failed it or
+    died. Temp files a killed run left in ``out_dir`` are removed (io_util.remove_stale_temps).
+    On Ctrl-C (KeyboardInterrupt) the meshes in progress are killed, unrecorded
+    (workers.run_workers).
     """
+    import threading
+    from collections import deque
     from functools import partial
 
-    from .isolate import can_fork, failure_reason
-    from .workers import map_isolated_interruptibly
+    from .io_util import release_claim, try_claim
+    from .isolate import can_fork, failure_reason, run_isolated
+    from .workers import run_workers
 
     paths = [Path(p) for p in paths]
     out_dir = Path(out_dir)
@@ -328,17 +368,37 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         ensure_writable(manifest)
         remove_stale_temps(out_dir / f"{p.stem}.{ext}" for p in paths for ext in ("seams.json", "obj", "glb", "png"))
     fingerprint = predict_fingerprint(fmt, preview, options, weld)
-    done = _read_manifest(manifest) if resume else {}
+    tail = _ManifestTail(manifest)
     records: list = [None] * len(paths)
     keys: list = [None] * len(paths)
 
     def finish(i, rec):
         records[i] = rec
         if rec.get("ok") and keys[i] is not None and not rec.get("resumed"):
-            with open(manifest, "a", encoding="utf-8") as fh:  # one line per mesh, written whole
-                fh.write(json.dumps({"stem": paths[i].stem, "key": keys[i], "record": rec}) + "\n")
+            line = (json.dumps({"stem": paths[i].stem, "key": keys[i], "record": rec}) + "\n").encode("utf-8")
+            try:
+                fd = os.open(manifest, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+                try:  # one write of a whole line: lines of runs appending at once don't interleave
+                    if os.write(fd, line) != len(line):  # (a regular file writes short only when full)
+                        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                finally:
+                    os.close(fd)
+            except OSError as exc:
+                from .errors import OutputError
+
+                raise OutputError(manifest, f"can't write ({exc.strerror or exc})") from None
         if on_record is not None:
             on_record(rec)
+
+    def finished_before(i) -> bool:
+        """Whether mesh i is recorded done (by an earlier run, or another one now), outputs
+        there: if so, finished with that record."""
+        e = tail.read().get(paths[i].stem) if resume else None
+        if (e is not None and keys[i] is not None and e.get("key") == keys[i]
+                and all(Path(q).is_file() for q in e["record"].get("outputs", {}).values())):
+            finish(i, {**e["record"], "mesh": str(paths[i]), "resumed": True})
+            return True
+        return False
 
     todo = []
     for i, p in enumerate(paths):
@@ -346,11 +406,7 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
             keys[i] = f"{file_sha256(p)[:16]}-{fingerprint}"
         except OSError:
             keys[i] = None  # unreadable: predict_file says why
-        e = done.get(p.stem)
-        if (e is not None and keys[i] is not None and e.get("key") == keys[i]
-                and all(Path(q).is_file() for q in e["record"].get("outputs", {}).values())):
-            finish(i, {**e["record"], "mesh": str(p), "resumed": True})
-        else:
+        if not finished_before(i):
             todo.append(i)
 
     if not todo:
@@ -359,11 +415,6 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         for i in todo:
             finish(i, _run_here(paths[i], out_dir, fmt, preview, options, weld))
         return records
-
-    def done_one(k, outcome):
-        i = todo[k]
-        finish(i, outcome.value if outcome.status == "ok" else
-               {"mesh": str(paths[i]), "ok": False, "error": failure_reason(outcome, limit_s)})
 
     warm_up(predict=True)
     if workers > 1 and len(todo) > 1:  # meshes at once share the CPUs a mesh's parts would spread over
@@ -374,8 +425,46 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
 
         options = replace(options or PredictOptions(), workers=max(1, cpu_count() // min(workers, len(todo))))
     job = partial(_predict_record, out_dir=out_dir, fmt=fmt, preview=preview, options=options, weld=weld)
-    map_isolated_interruptibly(job, [paths[i] for i in todo], workers=workers,
-                               timeout=float(limit_s) if limit_s and limit_s > 0 else float("inf"), on_done=done_one)
+    timeout = float(limit_s) if limit_s and limit_s > 0 else float("inf")
+    pending = deque(todo)
+    lock = threading.Lock()  # pending, the manifest's tail, records and on_record: one thread at a time
+
+    def claim_next(stop):
+        """(index, claim) of the next mesh this run now holds, None when none is left. A mesh
+        another run holds waits its turn; one it finished meanwhile is finished here from its record."""
+        while not stop.is_set():
+            with lock:
+                held = []
+                while pending:
+                    i = pending.popleft()
+                    c = try_claim(claim_path(out_dir, paths[i].stem))
+                    if c is None:
+                        held.append(i)
+                    elif finished_before(i):  # (read after the claim: a record is written before its claim goes)
+                        release_claim(c)
+                    else:
+                        pending.extendleft(reversed(held))
+                        return i, c
+                if not held:
+                    return None
+                pending.extend(held)
+            stop.wait(CLAIM_POLL_S)
+        return None
+
+    def work(stop):
+        while (got := claim_next(stop)) is not None:
+            i, c = got
+            try:
+                o = run_isolated(job, paths[i], timeout=timeout)
+                with lock:
+                    if stop.is_set():  # interrupted: killed, or done too late to be recorded
+                        return
+                    finish(i, o.value if o.status == "ok" else
+                           {"mesh": str(paths[i]), "ok": False, "error": failure_reason(o, limit_s)})
+            finally:
+                release_claim(c)
+
+    run_workers(work, min(max(1, int(workers)), len(todo)))
     return records
 
 

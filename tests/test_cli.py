@@ -1,4 +1,5 @@
-"""The ``seamcraft`` command line, through click's CliRunner (and, for signals, as real processes).
+"""The ``seamcraft`` command line, through click's CliRunner (and, for signals and runs side
+by side, as real processes).
 
 Exit codes (cli/common.py): 0 ok, 1 input/output problem, 2 usage error, 3 internal error,
 130 interrupted. Every failure must be one line ``error: <file>: <problem>`` -- no traceback --
@@ -602,7 +603,7 @@ def test_a_rerun_removes_the_temp_files_of_a_killed_run_but_not_a_live_runs(cli,
 
 
 # ----------------------------------------------------------------------------------------------
-# Ctrl-C (real processes)
+# Ctrl-C, and runs side by side (real processes)
 # ----------------------------------------------------------------------------------------------
 
 
@@ -709,3 +710,35 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_no_worker_and_nothing_half(in
     assert err == ""
     assert sorted(p.name for p in out_dir.iterdir()) == sorted(
         [PREDICT_MANIFEST] + [f"ball{k}.{ext}" for k in range(3) for ext in ("obj", "png", "seams.json")])
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+def test_two_runs_into_one_folder_share_the_meshes(inputs, out_dir, shapes):
+    from seamcrafter.jobs import PREDICT_MANIFEST
+
+    _balls(inputs, shapes, 4)
+    runs = [_seamcraft("predict", inputs, "-o", out_dir, "--json", "--no-preview", start_new_session=True)]
+    try:
+        # the second starts while the first is on its meshes (it has forked a mesh's worker)
+        assert _wait_until(lambda: any(ppid == runs[0].pid for _, ppid in _processes_of_group(runs[0].pid)), 60)
+        runs.append(_seamcraft("predict", inputs, "-o", out_dir, "--json", "--no-preview"))
+        outs = [run.communicate(timeout=300) for run in runs]
+    finally:
+        for run in runs:
+            if run.poll() is None:
+                run.kill()
+                run.wait()
+    first, second = runs
+    for run, (_, err) in zip((first, second), outs):
+        assert run.returncode == 0, err
+    # each mesh computed once: one line in the folder's record per mesh; each run reports all
+    lines = (out_dir / PREDICT_MANIFEST).read_text().splitlines()
+    assert sorted(json.loads(x)["stem"] for x in lines) == [f"ball{k}" for k in range(4)]
+    for out, _ in outs:
+        recs = [json.loads(x) for x in out.splitlines()]
+        assert sorted(Path(r["mesh"]).name for r in recs) == [f"ball{k}.obj" for k in range(4)]
+        assert all(r["ok"] for r in recs)
+    computed = [not r.get("resumed") for out, _ in outs for r in map(json.loads, out.splitlines())]
+    assert sum(computed) == 4
+    assert sorted(p.name for p in out_dir.iterdir()) == sorted(
+        [PREDICT_MANIFEST] + [f"ball{k}.{ext}" for k in range(4) for ext in ("obj", "seams.json")])

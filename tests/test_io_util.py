@@ -1,7 +1,8 @@
 """seamcrafter.io_util: outputs written atomically where they are files, written through where
-they are not (devices, FIFOs, standard output), temp files of killed runs cleaned."""
+they are not (devices, FIFOs, standard output), temp files of killed runs cleaned, claims."""
 
 import os
+import signal
 import stat
 import subprocess
 import sys
@@ -18,7 +19,9 @@ from seamcrafter.io_util import (
     atomic_write_bytes,
     atomic_write_text,
     ensure_writable,
+    release_claim,
     remove_stale_temps,
+    try_claim,
 )
 
 
@@ -169,3 +172,37 @@ def test_stale_temps_of_dead_writers_go_and_live_ones_stay(tmp_path):
         live.kill()
         live.wait()
 
+
+# ----------------------------------------------------------------------------------------------
+# claims
+# ----------------------------------------------------------------------------------------------
+
+
+def test_a_claim_is_exclusive_and_its_file_goes_with_it(tmp_path):
+    path = tmp_path / ".m.claim"
+    c = try_claim(path)
+    assert c is not None
+    assert path.read_text().startswith(f"{os.getpid()}@")
+    assert try_claim(path) is None  # a second holder (in any process) is refused
+    release_claim(c)
+    assert not path.exists()
+    again = try_claim(path)
+    assert again is not None
+    release_claim(again)
+
+
+def test_the_claim_of_a_killed_process_is_free(tmp_path):
+    path = tmp_path / ".m.claim"
+    code = (f"from seamcrafter.io_util import try_claim\nc = try_claim({str(path)!r})\nassert c\n"
+            "print('held', flush=True)\nimport time\ntime.sleep(60)\n")
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert try_claim(path) is None
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    assert path.exists()  # kill -9: its file stays, its lock does not
+    c = try_claim(path)
+    assert c is not None
+    release_claim(c)
