@@ -93,7 +93,9 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
     Each mesh runs in a process of its own (--workers at once): a mesh that fails -- a bad
     file, a crash, a run past --limit-s -- is reported and the others go on; the exit code is 1
     if any failed. A rerun into the same folder skips the meshes it finished before (same
-    file, same options, outputs still there); --force predicts them again.
+    file, same options, outputs still there); --force predicts them again. Runs into the same
+    folder at the same time share its meshes: each predicts the ones no other has claimed.
+    Ctrl-C stops the meshes in progress (exit code 130); a rerun resumes.
 
     \b
     Examples:
