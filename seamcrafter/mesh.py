@@ -11,12 +11,17 @@ faces disagree about the UV of one of its endpoints (see :mod:`seamcrafter.topol
 
 Loading goes through trimesh with ``process=False`` (its ``maintain_order`` mode drops OBJ UV
 seams); scene graphs are flattened with their node transforms; polygons arrive triangulated.
+Before trimesh sees a text file, bytes that aren't UTF-8 are let through where they can only be
+names or comments (see :func:`_lenient_text`), and an OBJ's face indices are checked and made
+absolute (see :func:`_obj_checked_text`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -135,12 +140,307 @@ def _vertex_uv(geom):
     return uv[:, :2]
 
 
-def _obj_has_vt(path: Path) -> bool:
-    with open(path, "rb") as fh:
-        for line in fh:
-            if line.startswith(b"vt "):
-                return True
-    return False
+# ----------------------------------------------------------------------------------------------
+# text formats: names and comments in any encoding, geometry in ASCII
+# ----------------------------------------------------------------------------------------------
+
+# a byte that isn't UTF-8, as "surrogateescape" decoding keeps it
+_UNDECODABLE = re.compile(r"[\udc80-\udcff]")
+# control characters no text file has (tab, line and page breaks and DOS's end-of-file ^Z aside):
+# a file that isn't UTF-8 and has them is binary, whatever its '#'s seem to say
+_BINARY_CONTROL = re.compile(r"[\x00-\x08\x0e-\x19\x1b-\x1f\x7f]")
+
+# OBJ statements whose arguments are names (of files, materials, objects, groups), not numbers
+_OBJ_NAME_STATEMENTS = frozenset({"mtllib", "usemtl", "o", "g", "maplib", "usemap", "shadow_obj", "trace_obj"})
+
+
+# where _lenient_text lets a byte that isn't UTF-8 stand: a name (kept as the file's byte) or a
+# comment (made "?": trimesh parses a comment after numbers on a line as more numbers, and
+# can't encode the byte back to do it)
+_NAME, _COMMENT = "name", "comment"
+
+
+def _obj_name_or_comment(line: str, col: int):
+    if "#" in line[:col]:
+        return _COMMENT
+    return _NAME if line.split(None, 1)[0] in _OBJ_NAME_STATEMENTS else None
+
+
+def _off_comment(line: str, col: int):
+    return _COMMENT if "#" in line[:col] else None
+
+
+def _stl_name(line: str, col: int):
+    return _NAME if line.split(None, 1)[0].lower() in ("solid", "endsolid") else None
+
+
+def _ply_comment(line: str, col: int):
+    return _NAME if line.split(None, 1)[0] in ("comment", "obj_info") else None
+
+
+def _lenient_text(data: bytes, path, fmt: str, where) -> str:
+    """``data`` decoded as UTF-8, except that bytes that aren't UTF-8 may stand in lines that
+    carry names, and in comments: ``where(line, column)`` of the line's first such byte says
+    which it is (_NAME, _COMMENT), or None where such a byte can't be. A file that is UTF-8
+    comes back as it is, as trimesh would have read it.
+
+    A file written on a Latin-1 or cp1252 system has such bytes in its comments and names, and
+    they are no part of the geometry. They are decoded with "surrogateescape", not replaced and
+    not guessed at (latin-1): a name keeps the file's own bytes, so an ``mtllib`` name still
+    opens the file of that name on disk (Python opens such a str with the very same bytes), and
+    two names that differ still differ (errors="replace" would make both "\ufffd"). In comments,
+    which nothing reads, they become "?". Anywhere else -- or with control characters that no
+    text has -- the file isn't text in an encoding we can read: MeshError.
+    """
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        pass
+    text = data.decode("utf-8", "surrogateescape")
+    unreadable = MeshError(path, f"not a readable {fmt} mesh (binary data or unknown text encoding)")
+    if _BINARY_CONTROL.search(text):
+        raise unreadable
+    pieces, done = [], 0  # text[:done] is checked, as pieces
+    m = _UNDECODABLE.search(text)
+    while m is not None:
+        start = text.rfind("\n", 0, m.start()) + 1
+        end = text.find("\n", m.start())
+        end = len(text) if end < 0 else end
+        kind = where(text[start:end], m.start() - start)
+        if kind is None:
+            raise unreadable
+        if kind == _COMMENT:
+            pieces += [text[done:start], _UNDECODABLE.sub("?", text[start:end])]
+            done = end
+        m = _UNDECODABLE.search(text, end)  # this line is done: on to the next
+    return "".join(pieces) + text[done:] if pieces else text
+
+
+def _ascii_safe(text: str) -> bytes:
+    """Text from _lenient_text as UTF-8 bytes for trimesh's byte-reading loaders, each byte that
+    wasn't UTF-8 (only in names and comments, which we don't use) now "?": one byte for one, so
+    the length a binary STL is recognised by stays the same."""
+    return _UNDECODABLE.sub("?", text).encode("utf-8")
+
+
+def _stl_is_binary(p: Path) -> bool:
+    # trimesh's test: the face count in the 84-byte header matches the file's size
+    size = p.stat().st_size
+    with open(p, "rb") as fh:
+        head = fh.read(84)
+    return len(head) == 84 and size == 84 + 50 * int(np.frombuffer(head[80:84], "<u4")[0])
+
+
+def _ply_header_fixed(p: Path):
+    """A PLY file's bytes with non-UTF-8 bytes in its header's comment/obj_info lines made "?"
+    (trimesh decodes each header line as strict UTF-8), or None when there are none."""
+    with open(p, "rb") as fh:
+        header = [fh.readline(1024)]
+        if not header[0].startswith(b"ply"):
+            return None  # not a PLY file: trimesh says so
+        while len(header) < 10000 and header[-1] and header[-1].strip() != b"end_header":
+            header.append(fh.readline(65536))
+        head = b"".join(header)
+        try:
+            head.decode("utf-8")
+            return None
+        except UnicodeDecodeError:
+            pass
+        text = head.decode("utf-8", "surrogateescape")
+        for line in text.splitlines():
+            if _UNDECODABLE.search(line) and _ply_comment(line, 0) is None:
+                return None  # a non-name header line: trimesh says what is wrong with it
+        return _ascii_safe(text) + fh.read()
+
+
+def _trimesh_input(p: Path, ext: str):
+    """What to hand trimesh.load for the file p, and the OBJ text (None for other formats).
+
+    That is the path where trimesh can read the file as it is; else a file object with the
+    contents made readable: bytes that aren't UTF-8 let through in names and comments (see
+    _lenient_text; trimesh's own fallback for them needs an encoding detector that isn't
+    installed, and PLY headers it decodes strictly). An OBJ always goes as its text, its face
+    indices checked (see _obj_checked_text). Raises MeshError."""
+    if ext == ".obj":
+        text = _obj_checked_text(_lenient_text(p.read_bytes(), p, "OBJ", _obj_name_or_comment), p)
+        try:  # bytes where they can be: StringIO copies a str into 4 bytes a character
+            return io.BytesIO(text.encode("utf-8")), text
+        except UnicodeEncodeError:  # a name kept a byte that isn't UTF-8 (see _lenient_text)
+            return io.StringIO(text), text
+    if ext == ".off":
+        data = p.read_bytes()
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            return io.StringIO(_lenient_text(data, p, "OFF", _off_comment)), None
+    elif ext == ".stl" and not _stl_is_binary(p):  # a binary STL's header trimesh reads leniently
+        data = p.read_bytes()
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            return io.BytesIO(_ascii_safe(_lenient_text(data, p, "STL", _stl_name))), None
+    elif ext == ".ply":
+        fixed = _ply_header_fixed(p)
+        if fixed is not None:
+            return io.BytesIO(fixed), None
+    return str(p), None
+
+
+# ----------------------------------------------------------------------------------------------
+# OBJ face indices
+# ----------------------------------------------------------------------------------------------
+
+_OBJ_KINDS = ("v", "vt", "vn")  # the three indices of a face corner v/vt/vn, in that order
+_OBJ_FACE_CHARS = b"0123456789/ \t\nf"  # all the face lines of the usual file have
+
+
+def _obj_has_vt(text: str) -> bool:
+    return text.startswith("vt ") or "\nvt " in text
+
+
+def _obj_lines(raw: bytes):
+    """The counts of v, vt and vn records ({kind: count}) in OBJ text ``raw`` (UTF-8), counted
+    as trimesh counts them (lines that start with "v ", "vt ", "vn "), and its face lines
+    ("f ...") as one uint8 array, newlines between them, with their number (0 and None when
+    there are none). numpy over all lines at once: a Python loop over a 300k-face file's lines
+    costs a second, as much as trimesh's whole load."""
+    b = np.frombuffer(raw, dtype=np.uint8)
+    n = len(b)
+    if n == 0:
+        return dict.fromkeys(_OBJ_KINDS, 0), None, 0
+    nl = np.flatnonzero(b == ord("\n"))
+    starts = np.concatenate(([0], nl + 1))
+    length = np.concatenate((nl, [n])) - starts
+    c0, c1, c2 = (b[np.minimum(starts + k, n - 1)] for k in range(3))
+    v = (c0 == ord("v")) & (length >= 2)
+    counts = {"v": int((v & (c1 == ord(" "))).sum()),
+              "vt": int((v & (c1 == ord("t")) & (c2 == ord(" ")) & (length >= 3)).sum()),
+              "vn": int((v & (c1 == ord("n")) & (c2 == ord(" ")) & (length >= 3)).sum())}
+    f = np.flatnonzero((c0 == ord("f")) & (c1 == ord(" ")) & (length >= 2))
+    if not len(f):
+        return counts, None, 0
+    if f[-1] - f[0] + 1 == len(f):  # one block of faces, as exporters write them
+        faces = b[starts[f[0]]:starts[f[-1]] + length[f[-1]]]
+    else:
+        is_face = np.zeros(len(starts), dtype=bool)
+        is_face[f] = True
+        faces = b[np.repeat(is_face, np.diff(np.append(starts, n)))]
+    return counts, faces, len(f)
+
+
+def _obj_faces_plainly_ok(faces: np.ndarray, n_faces: int, counts: dict) -> bool:
+    """True when every face index is a positive one in range: the usual file, checked with
+    numpy over all faces at once. ``faces``, ``n_faces``: from _obj_lines. False leaves the
+    decision to _obj_resolve_faces: negative, zero or out-of-range indices, comments on face
+    lines, anything odd."""
+    raw = faces.tobytes()
+    if raw.translate(None, _OBJ_FACE_CHARS) or raw.count(b"f") != n_faces:
+        return False  # something besides digits, slashes and blanks, or an "f" not opening a line
+    b = faces
+    digit = (b >= ord("0")) & (b <= ord("9"))
+    slash = b == ord("/")
+    sp = np.flatnonzero(slash)  # never 0: the lines open with "f"
+    if len(sp) and (sp[-1] + 1 == len(b) or not (digit[sp - 1] | slash[sp - 1]).all()
+                    or not (digit[sp + 1] | slash[sp + 1]).all() or (slash[sp - 1] & slash[sp + 1]).any()):
+        return False  # a slash not between numbers (v/vt) or in a pair between them (v//vn)
+    st = np.flatnonzero(digit[1:] & ~digit[:-1]) + 1  # where each number starts
+    if (b[st] == ord("0")).any():
+        return False  # a 0, or a number written with a leading 0
+    one = slash[st - 1]
+    two = one & slash[st - 2]
+    # which index of its corner a number is: 0 (v) after a blank, 2 (vn) after "//", and after a
+    # single "/" one more than the number before it
+    k = np.arange(len(st))
+    anchor = np.maximum.accumulate(np.where(one & ~two, 0, k))
+    depth = np.where(two[anchor], 2, 0) + (k - anchor)
+    if (depth > 2).any():
+        return False
+    ends = np.flatnonzero(digit[:-1] & ~digit[1:]) + 1
+    if digit[-1]:
+        ends = np.append(ends, len(b))
+    digits = ends - st
+    # in range: fewer digits than the count has, or as many and a value no greater
+    for d, kind in enumerate(_OBJ_KINDS):
+        mine = depth == d
+        if not mine.any():
+            continue
+        width = len(str(counts[kind])) if counts[kind] else 0
+        if (digits[mine] > width).any():
+            return False
+        tie = st[mine][digits[mine] == width]
+        value = np.zeros(len(tie), dtype=np.int64)
+        for j in range(width):
+            value = value * 10 + (b[tie + j] - ord("0"))
+        if (value > counts[kind]).any():
+            return False
+    return True
+
+
+def _lines(count: int, kind: str) -> str:
+    return f"{count or 'no'} '{kind}' line{'' if count == 1 else 's'}"
+
+
+def _obj_resolve_faces(text: str, path, counts: dict) -> str:
+    """Every face index checked line by line: MeshError naming the line for an index 0, one past
+    the file's count (positive) or reaching before its first record (negative), or a malformed
+    corner. Negative (relative) indices are made absolute, since trimesh counts them back from
+    the end of the file, not from the face's line; comments on face lines are dropped. Returns
+    text, rewritten where that was needed."""
+    seen = dict.fromkeys(_OBJ_KINDS, 0)
+    lines = text.split("\n")
+    changed = False
+    for n, line in enumerate(lines, 1):
+        if line.startswith("v "):
+            seen["v"] += 1
+        elif line.startswith("vt "):
+            seen["vt"] += 1
+        elif line.startswith("vn "):
+            seen["vn"] += 1
+        elif line.startswith("f "):
+            corners, relative = [], False
+            for token in line[2:].split("#", 1)[0].split():
+                parts = token.split("/")
+                if len(parts) > 3 or not parts[0]:
+                    raise MeshError(path, f"malformed face corner '{token[:20]}' on line {n}")
+                out = []
+                for kind, part in zip(_OBJ_KINDS, parts):
+                    if not part:  # v//vn: no vt
+                        out.append("")
+                        continue
+                    try:
+                        i = int(part)
+                    except ValueError:
+                        raise MeshError(path, f"malformed face corner '{token[:20]}' on line {n}") from None
+                    if i == 0:
+                        raise MeshError(path, f"{kind} index 0 out of range on line {n} (OBJ indices start at 1)")
+                    if i > counts[kind]:
+                        raise MeshError(path, f"{kind} index {i} out of range on line {n} "
+                                              f"(the file has {_lines(counts[kind], kind)})")
+                    if i < 0:
+                        if -i > seen[kind]:
+                            raise MeshError(path, f"{kind} index {i} out of range on line {n} "
+                                                  f"({_lines(seen[kind], kind)} before it)")
+                        i, relative = seen[kind] + i + 1, True
+                    out.append(str(i))
+                corners.append("/".join(out))
+            if relative or "#" in line:  # trimesh reads a comment on a face line as corners
+                lines[n - 1] = "f " + " ".join(corners)
+                changed = True
+    return "\n".join(lines) if changed else text
+
+
+def _obj_checked_text(text: str, path) -> str:
+    """OBJ text whose face indices all name records that exist, negative ones made absolute;
+    MeshError otherwise. Line ends and continuation lines are joined as trimesh joins them, so
+    that line counts and numbers here are trimesh's."""
+    if text.startswith("\ufeff"):  # a UTF-8 byte order mark (Windows tools): else line 1 is no "v "
+        text = text[1:]
+    if "\r" in text or "\\" in text:  # (one-character searches: fast)
+        text = text.replace("\r\n", "\n").replace("\\\n", "")
+    counts, faces, n_faces = _obj_lines(text.encode("utf-8", "surrogateescape"))
+    if faces is None or _obj_faces_plainly_ok(faces, n_faces, counts):
+        return text
+    return _obj_resolve_faces(text, path, counts)
 
 
 def load_mesh(path, weld_distance: float = 0.0) -> Mesh:
@@ -164,7 +464,15 @@ def load_mesh(path, weld_distance: float = 0.0) -> Mesh:
     if p.stat().st_size == 0:
         raise MeshError(path, "empty file")
     try:
-        obj = trimesh.load(str(p), process=False)
+        source, obj_text_checked = _trimesh_input(p, ext)
+    except OSError as exc:  # unreadable (permissions, I/O): said as when trimesh opened the file
+        raise MeshError(path, f"not a readable {ext[1:].upper()} mesh ({_short(exc)})") from None
+    try:
+        if isinstance(source, str):
+            obj = trimesh.load(source, process=False)
+        else:
+            obj = trimesh.load(source, file_type=ext[1:], resolver=trimesh.resolvers.FilePathResolver(str(p)),
+                               process=False)
     except ImportError:  # trimesh reaches for an optional text-encoding detector on binary junk
         raise MeshError(path, f"not a readable {ext[1:].upper()} mesh (binary data or unknown text encoding)") from None
     except Exception as exc:  # trimesh raises many types on garbage input
@@ -174,9 +482,9 @@ def load_mesh(path, weld_distance: float = 0.0) -> Mesh:
     if not parts:
         raise MeshError(path, "no faces (not a triangle mesh, or an empty one)")
 
-    if ext == ".obj" and all(uv is None for _, _, uv, _ in parts) and _obj_has_vt(p):
+    if ext == ".obj" and all(uv is None for _, _, uv, _ in parts) and _obj_has_vt(obj_text_checked):
         # trimesh can drop `vt` (an .mtl naming missing images, UVs on only some faces)
-        parts = _load_obj_plain(p) or parts
+        parts = _load_obj_plain(obj_text_checked) or parts
 
     positions, faces, corner_uv = [], [], []
     offset = 0
@@ -218,26 +526,26 @@ def load_mesh(path, weld_distance: float = 0.0) -> Mesh:
     return Mesh(V=V, F=F, uv=uv, source=str(p), dropped_faces=dropped, notes=notes)
 
 
-def _load_obj_plain(p: Path):
+def _load_obj_plain(text: str):
     """Fallback OBJ reader for files whose ``vt`` trimesh drops (e.g. an .mtl naming missing
     images, or UVs on only some faces): v, vt and f lines, polygons fan-triangulated, faces
-    without a complete set of vt get NaN UVs. Returns parts in _flatten_trimesh_object's form."""
+    without a complete set of vt get NaN UVs. ``text`` is _obj_checked_text's (indices in range).
+    Returns parts in _flatten_trimesh_object's form."""
     pos, tex, corners_v, corners_t = [], [], [], []
-    with open(p, encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            if line.startswith("v "):
-                pos.append([float(x) for x in line.split()[1:4]])
-            elif line.startswith("vt "):
-                tex.append([float(x) for x in (line.split()[1:3] + ["0"])[:2]])
-            elif line.startswith("f "):
-                refs = [r.split("/") for r in line.split()[1:]]
-                vi = [int(r[0]) for r in refs]
-                ti = [int(r[1]) if len(r) > 1 and r[1] else 0 for r in refs]
-                vi = [v - 1 if v > 0 else len(pos) + v for v in vi]
-                ti = [t - 1 if t > 0 else (len(tex) + t if t < 0 else -1) for t in ti]
-                for k in range(1, len(vi) - 1):
-                    corners_v.append([vi[0], vi[k], vi[k + 1]])
-                    corners_t.append([ti[0], ti[k], ti[k + 1]])
+    for line in text.split("\n"):
+        if line.startswith("v "):
+            pos.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("vt "):
+            tex.append([float(x) for x in (line.split()[1:3] + ["0"])[:2]])
+        elif line.startswith("f "):
+            refs = [r.split("/") for r in line.split()[1:]]
+            vi = [int(r[0]) for r in refs]
+            ti = [int(r[1]) if len(r) > 1 and r[1] else 0 for r in refs]
+            vi = [v - 1 if v > 0 else len(pos) + v for v in vi]
+            ti = [t - 1 if t > 0 else (len(tex) + t if t < 0 else -1) for t in ti]
+            for k in range(1, len(vi) - 1):
+                corners_v.append([vi[0], vi[k], vi[k + 1]])
+                corners_t.append([ti[0], ti[k], ti[k + 1]])
     if not corners_v or not pos:
         return None
     P = np.asarray(pos, dtype=np.float64)

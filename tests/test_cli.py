@@ -272,6 +272,15 @@ def make_bad_mesh(kind: str, inputs: Path) -> Path:
     elif kind == "no-faces":
         p = inputs / "points.obj"
         p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n")
+    elif kind == "junk-obj":  # a '#' before its first high byte: not to be taken for a comment
+        p = inputs / "x.obj"
+        p.write_bytes(bytes(range(256)) * 3)
+    elif kind == "vt-range":
+        p = inputs / "vt_range.obj"
+        p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/4\n")
+    elif kind == "vt-before-start":
+        p = inputs / "vt_before.obj"
+        p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/-4 2/-2 3/-1\n")
     elif kind == "missing":
         p = inputs / "missing.obj"
     else:
@@ -279,7 +288,7 @@ def make_bad_mesh(kind: str, inputs: Path) -> Path:
     return p
 
 
-BAD_MESHES = ["empty", "text", "junk-glb", "nan", "no-faces", "missing"]
+BAD_MESHES = ["empty", "text", "junk-glb", "junk-obj", "nan", "no-faces", "vt-range", "vt-before-start", "missing"]
 
 
 @pytest.mark.parametrize("kind", BAD_MESHES)
@@ -296,6 +305,31 @@ def test_score_of_a_bad_mesh_fails_cleanly(cli, inputs, out_dir, tmp_path, kind)
     result = cli("score", mesh, "--json", "-o", out_dir / "scores.json", "--preview", out_dir / "p.png")
     assert_one_line_failure(result, mesh.name)
     assert_nothing_written(tmp_path, out_dir)
+
+
+@pytest.mark.parametrize("kind, problem", [
+    ("vt-range", "vt index 4 out of range on line 7 (the file has 3 'vt' lines)"),
+    ("vt-before-start", "vt index -4 out of range on line 7 (3 'vt' lines before it)"),
+    ("junk-obj", "not a readable OBJ mesh (binary data or unknown text encoding)"),
+])
+def test_score_of_a_bad_obj_says_what_is_wrong_in_one_line_on_stderr(cli, inputs, kind, problem):
+    mesh = make_bad_mesh(kind, inputs)
+    result = cli("score", mesh)
+    assert result.exit_code == 1, result.output
+    assert "Traceback" not in result.output
+    assert result.stdout == ""
+    assert result.stderr.strip() == f"error: {mesh}: {problem}"
+
+
+def test_score_of_an_obj_with_latin1_comments_and_names_succeeds(cli, inputs):
+    p = inputs / "latin1.obj"
+    p.write_bytes(b"# export\xe9 par Mod\xe8leur\nmtllib mat\xe9riaux.mtl\no pi\xe8ce\n"
+                  b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+                  b"usemtl m\xe9tal\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")
+    result = cli("score", p, "--json")
+    assert result.exit_code == 0, result.output
+    [record] = json.loads(result.stdout)
+    assert record["ok"] is True and record["faces"] == 2 and record["islands"] == 1
 
 
 def test_mesh_without_uvs_cannot_be_scored_or_reflattened(cli, inputs, out_dir, tmp_path, shapes):

@@ -214,6 +214,140 @@ def test_quads_arrive_triangulated(tmp_path):
     assert s.islands == 1 and s.distortion == pytest.approx(0.0, abs=1e-12)
 
 
+# one unit square, two triangles, its own UVs: what every encoding case below must read back
+SQUARE = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+SQUARE_FACES = b"f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n"
+
+
+def assert_is_the_square(mesh):
+    assert mesh.V.tolist() == [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+    assert mesh.F.tolist() == [[0, 1, 2], [0, 2, 3]]
+    assert mesh.uv.tolist() == [[[0, 0], [1, 0], [1, 1]], [[0, 0], [1, 1], [0, 1]]]
+
+
+@pytest.mark.parametrize("content", [
+    b"# export\xe9 par Mod\xe8leur 3.1, \xa9 2004\n" + SQUARE + SQUARE_FACES,  # Latin-1 comment
+    b"mtllib mat\xe9riaux.mtl\n" + SQUARE + b"usemtl m\xe9tal\n" + SQUARE_FACES,  # names of files, materials
+    b"o pi\xe8ce\ng gr\xfcn t\xeate\n" + SQUARE + SQUARE_FACES,  # object and group names
+    SQUARE + b"f 1/1 2/2 3/3 # tri\xe1ngulo\nf 1/1 3/3 4/4\n",  # a comment after a face
+    b"# \x93cp1252 quotes\x94\r\n" + SQUARE.replace(b"\n", b"\r\n") + SQUARE_FACES.replace(b"\n", b"\r\n") + b"\x1a",
+], ids=["comment", "mtllib-usemtl", "o-g", "face-comment", "cp1252-dos"])
+def test_obj_with_non_utf8_bytes_in_comments_and_names_loads(tmp_path, content):
+    # names and comments are no part of the geometry: a byte that isn't UTF-8 there is no reason
+    # to refuse the file (it was: "binary data or unknown text encoding")
+    p = tmp_path / "latin1.obj"
+    p.write_bytes(content)
+    assert_is_the_square(load_mesh(p))
+
+
+def test_obj_mtllib_named_in_latin1_still_opens_that_file(tmp_path):
+    # the name keeps the file's own bytes, so the material file of that name is found and read
+    (tmp_path / b"mat\xe9riaux.mtl".decode("utf-8", "surrogateescape")).write_bytes(b"newmtl red\nKd 1 0 0\n")
+    p = tmp_path / "m.obj"
+    p.write_bytes(b"mtllib mat\xe9riaux.mtl\n" + SQUARE + b"usemtl red\n" + SQUARE_FACES)
+    assert_is_the_square(load_mesh(p))
+    import trimesh
+
+    from seamcrafter.mesh import _trimesh_input
+
+    source, _ = _trimesh_input(p, ".obj")
+    loaded = trimesh.load(source, file_type="obj", resolver=trimesh.resolvers.FilePathResolver(str(p)), process=False)
+    assert loaded.visual.material.diffuse.tolist() == [255, 0, 0, 255]
+
+
+PLY_TRIANGLE = (b"element vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                b"element face 1\nproperty list uchar int vertex_indices\nend_header\n")
+PLY_TRIANGLE_DATA = b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
+
+
+@pytest.mark.parametrize("name, content", [
+    ("c.ply", b"ply\nformat ascii 1.0\ncomment cr\xe9\xe9 par moi\n" + PLY_TRIANGLE + PLY_TRIANGLE_DATA),
+    ("i.ply", b"ply\nformat ascii 1.0\nobj_info mod\xe8le\n" + PLY_TRIANGLE + PLY_TRIANGLE_DATA),
+    ("b.ply", b"ply\nformat binary_little_endian 1.0\ncomment cr\xe9\xe9\n" + PLY_TRIANGLE
+     + np.array([0, 0, 0, 1, 0, 0, 0, 1, 0], "<f4").tobytes() + b"\x03" + np.array([0, 1, 2], "<i4").tobytes()),
+    ("c.off", b"OFF\n# cr\xe9\xe9 par moi\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
+    ("c.stl", b"solid pi\xe8ce\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\n"
+              b"endloop\nendfacet\nendsolid pi\xe8ce\n"),
+], ids=["ply-comment", "ply-obj_info", "binary-ply-comment", "off-comment", "stl-solid-name"])
+def test_ply_off_and_stl_with_non_utf8_bytes_in_comments_and_names_load(tmp_path, name, content):
+    p = tmp_path / name
+    p.write_bytes(content)
+    mesh = load_mesh(p)
+    assert mesh.V.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0]] and mesh.F.tolist() == [[0, 1, 2]]
+
+
+@pytest.mark.parametrize("name", ["junk.obj", "junk.off", "junk.stl"])
+@pytest.mark.parametrize("content", [bytes(range(256)) * 3, np.random.default_rng(0).bytes(5000)],
+                         ids=["every-byte", "random"])
+def test_binary_junk_is_still_refused_whatever_its_hashes(tmp_path, name, content):
+    # every-byte has a '#' before its first high byte: it must not pass for a comment
+    p = tmp_path / name
+    p.write_bytes(content)
+    with pytest.raises(MeshError) as err:
+        load_mesh(p)
+    assert err.value.path == str(p)
+    assert "binary data or unknown text encoding" in err.value.problem and "\n" not in str(err.value)
+
+
+def test_obj_geometry_line_with_a_non_utf8_byte_is_refused(tmp_path):
+    p = tmp_path / "bad.obj"
+    p.write_bytes(b"v 0 0 0\nv 1 \xe9 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match="binary data or unknown text encoding"):
+        load_mesh(p)
+
+
+@pytest.mark.parametrize("faces, problem", [
+    (b"f 1/1 2/2 3/5\nf 1/1 3/3 4/4\n", "vt index 5 out of range on line 9 (the file has 4 'vt' lines)"),
+    (b"f 1/1 2/2 3/3\nf 1/-5 3/3 4/4\n", "vt index -5 out of range on line 10 (4 'vt' lines before it)"),
+    (b"f 1/0 2/2 3/3\nf 1/1 3/3 4/4\n", "vt index 0 out of range on line 9 (OBJ indices start at 1)"),
+    (b"vn 0 0 1\nf 1/1/1 2/2/1 3/3/2\nf 1/1/1 3/3/1 4/4/1\n",
+     "vn index 2 out of range on line 10 (the file has 1 'vn' line)"),
+    (b"vn 0 0 1\nf 1//1 2//1 3//-2\nf 1//1 3//1 4//1\n", "vn index -2 out of range on line 10 (1 'vn' line before it)"),
+    (b"f 1/1 2/2 5/3\nf 1/1 3/3 4/4\n", "v index 5 out of range on line 9 (the file has 4 'v' lines)"),
+    (b"f 1/1 2/2 3/3\nf -5/1 3/3 4/4\n", "v index -5 out of range on line 10 (4 'v' lines before it)"),
+], ids=["vt-past-count", "vt-before-start", "vt-zero", "vn-past-count", "vn-before-start", "v-past-count",
+        "v-before-start"])
+def test_obj_face_index_out_of_range_is_a_mesh_error_naming_the_line(tmp_path, faces, problem):
+    # a vt index past the file's vt used to be accepted: every face lost its UVs, silently
+    p = tmp_path / "range.obj"
+    p.write_bytes(SQUARE + faces)
+    with pytest.raises(MeshError) as err:
+        load_mesh(p)
+    assert err.value.problem == problem
+    assert err.value.path == str(p)
+
+
+def test_obj_face_naming_vt_in_a_file_without_any_is_a_mesh_error(tmp_path):
+    p = tmp_path / "novt.obj"
+    p.write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/1 2/2 3/3\n")
+    with pytest.raises(MeshError, match=r"vt index 1 out of range on line 4 \(the file has no 'vt' lines\)"):
+        load_mesh(p)
+
+
+def test_obj_relative_indices_count_back_from_their_own_line(tmp_path):
+    # -1 is the last v (vt) before the face, not the file's last: two objects, each written with
+    # relative indices, are two triangles (trimesh alone made both the second one)
+    part = "v {0} 0 0\nv {1} 0 0\nv {0} 1 0\nvt {0} 0\nvt {1} 0\nvt {0} 1\nf -3/-3 -2/-2 -1/-1\n"
+    p = tmp_path / "relative.obj"
+    p.write_text("o a\n" + part.format(0, 1) + "o b\n" + part.format(5, 6))
+    mesh = load_mesh(p)
+    assert mesh.V.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 0, 0], [6, 0, 0], [5, 1, 0]]
+    assert mesh.F.tolist() == [[0, 1, 2], [3, 4, 5]]
+    assert mesh.uv.tolist() == [[[0, 0], [1, 0], [0, 1]], [[5, 0], [6, 0], [5, 1]]]
+
+
+def test_obj_with_a_utf8_byte_order_mark_loads(tmp_path):
+    p = tmp_path / "bom.obj"
+    p.write_bytes(b"\xef\xbb\xbf" + SQUARE + SQUARE_FACES)
+    assert_is_the_square(load_mesh(p))
+
+
+def test_obj_relative_vt_in_range_keep_working(tmp_path):
+    p = tmp_path / "relative_vt.obj"
+    p.write_bytes(SQUARE + b"f 1/-4 2/-3 3/-2\nf -4/-4 -2/-2 -1/-1\n")
+    assert_is_the_square(load_mesh(p))
+
+
 @pytest.mark.parametrize("name, content, problem", [
     ("empty.obj", b"", "empty file"),
     ("words.obj", b"hello world\nthis is not a mesh\n", "no faces"),
