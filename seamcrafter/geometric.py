@@ -1219,8 +1219,11 @@ def _far_paths(graph, F, comp, which):
     pairs = np.unique(np.stack([np.repeat(comp[faces], 3), F[faces].reshape(-1)], axis=1), axis=0)
     if len(np.unique(pairs[:, 1])) != len(pairs):
         # components sharing a vertex (faces a link can't join): their sweeps would meet, so
-        # each gets its own, as a loop
-        return [_far_path(graph, pairs[pairs[:, 0] == c, 1]) for c in np.unique(pairs[:, 0])]
+        # each gets its own, as a loop; the pairs are sorted by component, so each one's
+        # vertices are a slice of them (picked out by a mask over all the pairs, each cost all
+        # of them: quadratic in a face set stacked many times over, every copy a component)
+        cuts = np.flatnonzero(np.diff(pairs[:, 0])) + 1
+        return [_far_path(graph, verts) for verts in np.split(pairs[:, 1], cuts)]
     verts, vc = pairs[:, 1], pairs[:, 0]
     o = np.argsort(verts)
     verts, vc = verts[o], vc[o]

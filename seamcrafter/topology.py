@@ -9,6 +9,8 @@ All functions are numpy in, numpy out, and vectorised: no Python loop over faces
 
 from __future__ import annotations
 
+import heapq
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -304,6 +306,23 @@ def _row_norms(X: np.ndarray) -> np.ndarray:
     return np.sqrt(_row_dots(X, X))
 
 
+# Sheets on a non-manifold edge: an edge of at most this many faces is paired from the table
+# of every (forward, backward) pair of its faces, as it always was. An edge of more has its
+# faces grouped first by direction and angle (a face stacked k times is one group of k on each
+# of its edges) and is paired group by group, in time and memory linear in its faces: the table
+# of a 576-face tube stacked 10,001 times (20,002 faces an edge) took 7.1 GB and 221 s.
+SHEET_TABLE_FACES = 16
+# ... from the table of its groups' pairs while there are at most this many (exactly the faces'
+# table's choice, ties included), else around the ring of groups, where the closest pair is
+# always two neighbours: O(faces log faces) for a fan of thousands of faces at distinct angles
+SHEET_GROUP_TABLE = 1024
+
+
+def _gaps(ti, tj):
+    """Angle in [0, pi] between the third corners at angles ti and tj about an edge (pi: flat)."""
+    return np.abs((ti - tj + np.pi) % (2 * np.pi) - np.pi)
+
+
 def _sheet_pairs(V, F, topo: EdgeTopology, nm: np.ndarray):
     """face_links' pairs on the non-manifold edges nm (k,): (edge ids, corner a, corner b).
 
@@ -311,7 +330,9 @@ def _sheet_pairs(V, F, topo: EdgeTopology, nm: np.ndarray):
     pairs of opposite-direction faces are taken greedily, the one closest to flat (theta apart
     by nearest pi) first, ties in the order of the edge's corners. The frames and angles of all
     edges are computed at once (one edge at a time, a double-sided sphere of 10k faces spent
-    24 s of its 26 here); only the greedy choice, a few pairs an edge, is a Python loop."""
+    24 s of its 26 here). Edges of few faces choose from the table of all their pairs
+    (:func:`_table_pairs`), edges of many from their faces grouped by angle
+    (:func:`_grouped_pairs`): the same pairs, in time and memory linear in the faces."""
     Ff = F.reshape(-1)
     cnt = topo.face_count[nm]
     cs = topo.order[np.repeat(topo.start[nm], cnt) + (np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt))]
@@ -337,30 +358,229 @@ def _sheet_pairs(V, F, topo: EdgeTopology, nm: np.ndarray):
         sl = slice(int(np.searchsorted(ce, k)), int(np.searchsorted(ce, k, side="right")))
         theta[sl] = np.arctan2(w[sl] @ y[k], w[sl] @ x[k])
     forward = Ff[cs] == lo[ce]  # half-edge lo -> hi
+    first = np.concatenate([[0], np.cumsum(cnt)])  # edge k's corners are cs[first[k]:first[k + 1]]
+    picks = [_table_pairs(np.flatnonzero(good & (cnt <= SHEET_TABLE_FACES)), cnt, first, forward, theta),
+             _grouped_pairs(np.flatnonzero(good & (cnt > SHEET_TABLE_FACES)), cnt, first, forward, theta)]
+    e, i, j = (np.concatenate([p[c] for p in picks]) for c in range(3))
+    by_edge = np.argsort(e, kind="stable")  # edge by edge, each edge's pairs in the order chosen
+    e, i, j = e[by_edge], i[by_edge], j[by_edge]
+    return nm[e].astype(np.int64), cs[i].astype(np.int64), cs[j].astype(np.int64)
+
+
+def _no_pairs():
+    return tuple(np.zeros(0, dtype=np.int64) for _ in range(3))
+
+
+def _table_pairs(edges, cnt, first, forward, theta):
+    """_sheet_pairs' greedy choice on ``edges`` (positions in nm) from the table of every
+    (forward, backward) pair of each edge's corners (cnt^2 entries an edge: few faces only).
+    Returns (edge positions, corner positions a (forward), b (backward)) in the order chosen."""
+    if len(edges) == 0:
+        return _no_pairs()
+    c = cnt[edges]
     # candidate pairs (a forward corner, a backward one) of each edge, in the order
-    # np.nonzero gives them for the edge's (forward x backward) table
-    first = np.concatenate([[0], np.cumsum(cnt)])
-    # all (i, j) of an edge: i, j in 0..cnt-1, row-major
-    pairs_per = cnt * cnt
-    pe_rep = np.repeat(np.arange(len(nm)), pairs_per)
+    # np.nonzero gives them for the edge's (forward x backward) table: all (i, j) of an edge,
+    # i, j in 0..cnt-1, row-major
+    pairs_per = c * c
+    pe_rep = np.repeat(edges, pairs_per)
+    c_rep = np.repeat(c, pairs_per)
     r = np.arange(int(pairs_per.sum())) - np.repeat(np.cumsum(pairs_per) - pairs_per, pairs_per)
-    i = first[pe_rep] + r // cnt[pe_rep]
-    j = first[pe_rep] + r % cnt[pe_rep]
-    keep = forward[i] & ~forward[j] & good[pe_rep]
+    i = first[pe_rep] + r // c_rep
+    j = first[pe_rep] + r % c_rep
+    keep = forward[i] & ~forward[j]
     i, j, pe_rep = i[keep], j[keep], pe_rep[keep]
-    gap = np.abs((theta[i] - theta[j] + np.pi) % (2 * np.pi) - np.pi)  # in [0, pi]
+    gap = _gaps(theta[i], theta[j])
     order = np.lexsort((np.arange(len(i)), np.pi - gap, pe_rep))
-    out_e, out_a, out_b = [], [], []
-    used = np.zeros(len(cs), dtype=bool)
+    used = bytearray(len(forward))
+    out = []
+    il, jl = i.tolist(), j.tolist()
     for k in order.tolist():
-        a, b = int(i[k]), int(j[k])
+        a, b = il[k], jl[k]
         if used[a] or used[b]:
             continue
-        used[a] = used[b] = True
-        out_e.append(int(nm[pe_rep[k]]))
-        out_a.append(int(cs[a]))
-        out_b.append(int(cs[b]))
-    return (np.array(out_e, dtype=np.int64), np.array(out_a, dtype=np.int64), np.array(out_b, dtype=np.int64))
+        used[a] = used[b] = 1
+        out.append(k)
+    out = np.asarray(out, dtype=np.int64)
+    return pe_rep[out], i[out], j[out]
+
+
+def _grouped_pairs(edges, cnt, first, forward, theta):
+    """_table_pairs' choice for edges of many corners, without their table: each edge's corners
+    are grouped by direction and angle (every pair between two groups has one gap), and the
+    greedy runs over the groups, each handing out its corners lowest first (the greedy's ties go
+    to the lowest corner, so a group's used corners are always its first ones)."""
+    if len(edges) == 0:
+        return _no_pairs()
+    c = cnt[edges]
+    pos = np.repeat(first[edges], c) + (np.arange(int(c.sum())) - np.repeat(np.cumsum(c) - c, c))
+    ek = np.repeat(np.arange(len(edges)), c)
+    t, fw = theta[pos], forward[pos]
+    # per edge: forward groups then backward ones, each by angle, a group's corners in order
+    # (pos already ascends, and lexsort is stable)
+    order = np.lexsort((t, ~fw, ek))
+    pos, t, fw, ek = pos[order], t[order], fw[order], ek[order]
+    new = np.ones(len(pos), dtype=bool)
+    new[1:] = (ek[1:] != ek[:-1]) | (fw[1:] != fw[:-1]) | ~(t[1:] == t[:-1])  # (NaN: a group each)
+    g_start = np.flatnonzero(new)
+    g_size = np.diff(np.append(g_start, len(pos)))
+    g_edge, g_fw, g_theta = ek[g_start], fw[g_start], t[g_start]
+    e_groups = np.searchsorted(g_edge, np.arange(len(edges) + 1))  # edge k's groups: [e_groups[k], e_groups[k + 1])
+    out_e, out_i, out_j = [], [], []
+    for k in range(len(edges)):
+        g0, g1 = int(e_groups[k]), int(e_groups[k + 1])
+        nr = int(np.count_nonzero(g_fw[g0:g1]))
+        if nr == 0 or nr == g1 - g0:
+            continue  # one direction only: no pairs
+        red, blue = np.arange(g0, g0 + nr), np.arange(g0 + nr, g1)
+        pick = _group_table if nr * len(blue) <= SHEET_GROUP_TABLE else _group_ring
+        i, j = pick(pos, g_start, g_size, g_theta, red, blue)
+        out_e.append(np.full(len(i), edges[k], dtype=np.int64))
+        out_i.append(i)
+        out_j.append(j)
+    if not out_e:
+        return _no_pairs()
+    return np.concatenate(out_e), np.concatenate(out_i), np.concatenate(out_j)
+
+
+def _group_table(pos, g_start, g_size, g_theta, red, blue):
+    """One edge's greedy from the table of its (forward group, backward group) pairs: group
+    pairs of one gap (a level) are taken together, the highest gap first; within a level the
+    greedy takes the lowest unused forward corner with the lowest unused backward corner of the
+    groups it pairs with at that gap, so a level whose groups meet in one pair each is matched
+    in bulk (corner for corner, in order). Returns corner positions (a, b) in the order chosen."""
+    ri = np.repeat(red, len(blue))
+    bj = np.tile(blue, len(red))
+    gap = _gaps(g_theta[ri], g_theta[bj])
+    gap = np.where(np.isnan(gap), -1.0, gap)  # NaN gaps last, as one level (the table sorts them last)
+    order = np.argsort(-gap, kind="stable")
+    ri, bj, gap = ri[order].tolist(), bj[order].tolist(), gap[order]
+    level = np.flatnonzero(np.concatenate([[True], gap[1:] != gap[:-1], [True]]))
+    front = dict.fromkeys(red.tolist() + blue.tolist(), 0)
+    size = {g: int(g_size[g]) for g in front}
+    left_red, left_blue = int(g_size[red].sum()), int(g_size[blue].sum())
+    out_a, out_b = [], []
+    for s, e in zip(level[:-1].tolist(), level[1:].tolist()):
+        if left_red == 0 or left_blue == 0:
+            break
+        live = [(r, b) for r, b in zip(ri[s:e], bj[s:e]) if front[r] < size[r] and front[b] < size[b]]
+        if not live:
+            continue
+        reds = {r for r, _ in live}
+        if len(reds) == len(live) == len({b for _, b in live}):
+            # each group in one pair: match corner for corner; the greedy takes them by forward corner
+            a_, b_ = [], []
+            for r, b in live:
+                n = min(size[r] - front[r], size[b] - front[b])
+                a_.append(pos[g_start[r] + front[r]:g_start[r] + front[r] + n])
+                b_.append(pos[g_start[b] + front[b]:g_start[b] + front[b] + n])
+                front[r] += n
+                front[b] += n
+            a_, b_ = np.concatenate(a_), np.concatenate(b_)
+            by_a = np.argsort(a_, kind="stable")
+            out_a.append(a_[by_a])
+            out_b.append(b_[by_a])
+            n = len(a_)
+        else:
+            a_, b_ = _level_greedy(pos, g_start, front, size, live)
+            out_a.append(np.asarray(a_, dtype=np.int64))
+            out_b.append(np.asarray(b_, dtype=np.int64))
+            n = len(a_)
+        left_red -= n
+        left_blue -= n
+    if not out_a:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(out_a), np.concatenate(out_b)
+
+
+def _level_greedy(pos, g_start, front, size, live):
+    """One level of _group_table where groups meet in several pairs: forward corners lowest
+    first, each with the lowest unused backward corner among its group's partners (advances
+    ``front``). Returns the chosen (a, b) corner positions, in order."""
+    partners: dict[int, list[int]] = {}
+    for r, b in live:
+        partners.setdefault(r, []).append(b)
+    heap = [(int(pos[g_start[r] + front[r]]), r) for r in partners]
+    heapq.heapify(heap)
+    out_a, out_b = [], []
+    while heap:
+        a, r = heapq.heappop(heap)
+        best, best_b = None, None
+        for b in partners[r]:
+            if front[b] < size[b]:
+                p = int(pos[g_start[b] + front[b]])
+                if best is None or p < best:
+                    best, best_b = p, b
+        if best is None:
+            continue  # its partners are used up: its corners wait for a lower gap
+        out_a.append(a)
+        out_b.append(best)
+        front[r] += 1
+        front[best_b] += 1
+        if front[r] < size[r]:
+            heapq.heappush(heap, (int(pos[g_start[r] + front[r]]), r))
+    return out_a, out_b
+
+
+def _group_ring(pos, g_start, g_size, g_theta, red, blue):
+    """One edge's greedy among many groups: a backward group at angle t sits at t + pi on a
+    ring with the forward groups, where the gap of a pair is pi less their distance; the
+    closest forward-backward pair is then always two neighbours on the ring (a group between
+    them would be closer to one of them), so only neighbours are candidates, kept in a heap by
+    (-gap, corners), and a group used up joins its two neighbours. Returns (a, b) positions.
+    (Neighbours are placed by angles rounded once more, t + pi, and a gap between angles that
+    differ by an ulp can round to a tie: the table of groups, exact, is used wherever it is
+    affordable.)"""
+    groups = np.concatenate([red, blue])
+    n = len(groups)
+    is_red = [True] * len(red) + [False] * len(blue)
+    theta = g_theta[groups].tolist()
+    at = np.concatenate([g_theta[red], g_theta[blue] + np.pi])
+    ring = np.argsort(np.where(at > np.pi, at - 2 * np.pi, at), kind="stable").tolist()
+    nxt, prv = [0] * n, [0] * n
+    for u, v in zip(ring, ring[1:] + ring[:1]):
+        nxt[u], prv[v] = v, u
+    # this edge's corners (contiguous in pos), group by group
+    base = int(g_start[groups].min())
+    corners = pos[base:int((g_start[groups] + g_size[groups]).max())].tolist()
+    start = (g_start[groups] - base).tolist()
+    size = g_size[groups].tolist()
+    front = [0] * n
+    alive = [True] * n
+    pi, tau = math.pi, 2 * math.pi
+
+    def entry(u, v):
+        """The heap entry of neighbours u, v (None unless one is forward, one backward)."""
+        if u == v or is_red[u] == is_red[v]:
+            return None
+        r, b = (u, v) if is_red[u] else (v, u)
+        gap = abs((theta[r] - theta[b] + pi) % tau - pi)  # _gaps, bit for bit
+        return (-gap if gap == gap else math.inf, corners[start[r] + front[r]], corners[start[b] + front[b]], r, b)
+
+    heap = [x for x in (entry(u, nxt[u]) for u in range(n)) if x is not None]
+    heapq.heapify(heap)
+    out_a, out_b = [], []
+    while heap:
+        _, a, b, r, bl = heapq.heappop(heap)
+        if not (alive[r] and alive[bl]) or corners[start[r] + front[r]] != a or corners[start[bl] + front[bl]] != b:
+            continue  # a group used up, or its corner taken, since this entry was made
+        out_a.append(a)
+        out_b.append(b)
+        for g in (r, bl):
+            front[g] += 1
+            if front[g] == size[g]:
+                alive[g] = False
+                u, v = prv[g], nxt[g]
+                nxt[u], prv[v] = v, u
+        new = []
+        for g in (r, bl):
+            if alive[g]:
+                new += [entry(g, prv[g]), entry(g, nxt[g])]
+            elif alive[prv[g]] and alive[nxt[g]]:
+                new.append(entry(prv[g], nxt[g]))
+        for x in new:
+            if x is not None:
+                heapq.heappush(heap, x)
+    return np.asarray(out_a, dtype=np.int64), np.asarray(out_b, dtype=np.int64)
 
 
 def _as_links(F, topo_or_links) -> Links:

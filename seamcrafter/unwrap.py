@@ -453,14 +453,20 @@ def snap_degenerate_islands(V: np.ndarray, F: np.ndarray, uv: np.ndarray, degene
     lone = set(np.unique(lab[todo]).tolist())
     topo = edge_topology(F)
     good = (lab >= 0) & real[np.maximum(lab, 0)]
+    m = len(F)
+    e_of = topo.EMAP.reshape(-1)
+    f_of = np.repeat(np.arange(m), 3)
     for _ in range(4):
+        # each edge's lowest face of a real island (m: none), the face a lone face on it takes
+        # its UVs from: one pass over the corners (listing each edge's faces for each lone face
+        # cost a face stacked 10,000 times over 10,000^2: 49 s of predict's 52)
+        first_good = np.full(topo.n_edges, m, dtype=np.int64)
+        np.minimum.at(first_good, e_of[good[f_of]], f_of[good[f_of]])
         moved = []
         for d in todo.tolist():
             for k in range(3):
-                e = topo.EMAP[d, k]
-                others = [int(c) // 3 for c in topo.order[topo.start[e]:topo.start[e + 1]] if int(c) // 3 != d]
-                g = next((f for f in sorted(others) if good[f]), None)
-                if g is None:
+                g = int(first_good[topo.EMAP[d, k]])
+                if g == m:
                     continue
                 a, b, c = F[d, k], F[d, (k + 1) % 3], F[d, (k + 2) % 3]
                 ga = uv[g, list(F[g]).index(a)]
@@ -573,20 +579,22 @@ def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
     extra = []
     faces_of = np.argsort(island, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(n_faces)])
+    # each wedge's vertex, once: made for each island, its mesh-sized array cost the mesh per
+    # island (a sphere stacked k times is k closed islands)
+    wedge_vertex = _wedge_vertices(F, Fw)
     for i in need:
         faces = faces_of[bounds[i] : bounds[i + 1]]
         w_local, Fl = np.unique(Fw[faces], return_inverse=True)
         Fl = Fl.reshape(-1, 3)
         if loops[i] == 0 and genus[i] == 0:
-            cut = _sphere_cut(V[_wedge_vertices(F, Fw, w_local)], Fl)
+            cut = _sphere_cut(V[wedge_vertex[w_local]], Fl)
             rep.closed_islands_cut += 1
         else:
             cut = _cut_graph(Fl)
             rep.handle_islands_cut += int(genus[i] > 0)
             rep.closed_islands_cut += int(loops[i] == 0 and genus[i] > 0)
         if len(cut):
-            vert = _wedge_vertices(F, Fw, w_local)
-            pairs = vert[cut]
+            pairs = wedge_vertex[w_local][cut]
             extra.append(pairs)
     if not extra:
         return np.zeros((0, 2), dtype=np.int64), wedges, loops
@@ -595,10 +603,11 @@ def _make_disks(V, F, topo, links, joined, island, n_isl, rep):
     return extra, wedges, loops
 
 
-def _wedge_vertices(F, Fw, w_local):
+def _wedge_vertices(F, Fw):
+    """(w,) the mesh vertex of each wedge of Fw (m, 3), the cut mesh of F (m, 3)."""
     wv = np.empty(Fw.max() + 1, dtype=np.int64)
     wv[Fw.reshape(-1)] = F.reshape(-1)
-    return wv[w_local]
+    return wv
 
 
 def _sphere_cut(Vl, Fl):

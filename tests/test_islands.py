@@ -224,3 +224,85 @@ def test_sheets_on_non_manifold_edges_pair_as_one_edge_at_a_time_would(seed):
     for e in nm.tolist():
         got = {(int(a), int(b)) for a, b, ee in zip(links.a, links.b, links.edge) if ee == e}
         assert got == _sheets_one_edge_at_a_time(V, F, topo, e)
+
+
+def _fan(V, F, rng, n_faces, copies=1, polygon=False):
+    """Append to V, F a fan of ``n_faces`` faces on one new edge (each wound either way at
+    random), every face ``copies`` times over, all in a shuffled order; polygon: their third
+    corners at the angles of a regular polygon about the edge (exact ties between pairs)."""
+    base = len(V)
+    V += [[0.0, 0.0, 10.0 * base], [0.0, 0.0, 10.0 * base + 1.0]]
+    fan = []
+    for q in range(n_faces):
+        if polygon:
+            t = 2 * np.pi * q / n_faces
+            V.append([np.cos(t), np.sin(t), 10.0 * base + 0.5])
+        else:
+            V.append(list(rng.normal(size=3) + [0.0, 0.0, 10.0 * base + 0.5]))
+        fan.append([base, base + 1, len(V) - 1] if rng.random() < 0.5 else [base + 1, base, len(V) - 1])
+    F += [fan[k] for k in rng.permutation(np.repeat(np.arange(n_faces), copies)).tolist()]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_sheets_on_edges_of_many_faces_pair_as_the_table_of_all_pairs_would(seed, monkeypatch):
+    # edges of more faces than SHEET_TABLE_FACES are paired group by group (faces of one
+    # direction and angle, a stacked face's copies among them), from the table of the groups'
+    # pairs or around their ring: exactly the pairs, in the order, that the table of every pair
+    # of the edge's faces gives -- on distinct angles, stacked copies and exact ties alike
+    from seamcrafter import topology as T
+
+    rng = np.random.default_rng(seed)
+    V, F = [], []
+    _fan(V, F, rng, 40, copies=3)  # 120 faces, 40 groups: the groups' table
+    _fan(V, F, rng, 150)  # 150 groups: the ring
+    _fan(V, F, rng, 12, copies=7, polygon=True)  # ties, stacked
+    _fan(V, F, rng, 80, copies=2, polygon=True)  # ties around the ring
+    _fan(V, F, rng, 5, copies=1)  # a few faces: the table, as always
+    V, F = np.array(V), np.array(F)
+    topo = edge_topology(F)
+
+    def links(**setting):
+        for name, value in setting.items():
+            monkeypatch.setattr(T, name, value)
+        L = T.face_links(V, F, topo)
+        return L.edge.tolist(), L.a.tolist(), L.b.tolist()
+
+    grouped = links()
+    assert len(grouped[0]) > 150
+    assert links(SHEET_GROUP_TABLE=0) == grouped  # every edge of many faces around the ring
+    assert links(SHEET_GROUP_TABLE=10**9) == grouped  # ... from its groups' table
+    assert links(SHEET_TABLE_FACES=10**9) == grouped  # the table of every pair of faces
+
+
+def test_sheet_pairing_memory_grows_with_the_faces_not_their_square(shapes):
+    # a face given k more times over puts k + 2 faces on each of its edges; pairing them from
+    # the table of every pair of an edge's faces took memory (and time) in k^2 (10,000 copies:
+    # 7.1 GB). Four times the copies now take at most about four times the memory (the table:
+    # sixteen), and the copies pair as sheets: each of the face's edges one link, to the face
+    # across it, the other copies none
+    import tracemalloc
+
+    from seamcrafter.topology import face_links
+
+    V, F = shapes.grid(12, 24)
+    base = edge_topology(F)
+    f = int(np.flatnonzero((base.face_count[base.EMAP] == 2).all(axis=1))[0])  # a face inside
+    peaks = []
+    for k in (250, 1000):
+        Fk = np.concatenate([F, np.repeat(F[f:f + 1], k, axis=0)])
+        topo = edge_topology(Fk)
+        tracemalloc.start()
+        try:
+            links = face_links(V, Fk, topo)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+        assert (topo.face_count[topo.EMAP[f]] == k + 2).all()
+        on = np.isin(links.edge, topo.EMAP[f])
+        assert on.sum() == 3  # one sheet across each edge of the stacked face
+        assert ((links.a[on] // 3 == f) | (links.b[on] // 3 == f)).all()  # the face itself, not a copy
+        corners = np.concatenate([links.a, links.b])
+        assert len(np.unique(corners)) == len(corners)  # each corner in one link at most
+    assert peaks[1] < 6 * peaks[0]
+    assert peaks[1] < 2000 * 3 * (len(F) + 1000)  # bytes a corner (the table: 30 kB)
+

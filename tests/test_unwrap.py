@@ -807,3 +807,35 @@ def test_the_overlap_raster_of_pieces_that_cover_no_pixel_centre_finds_nothing()
 
     corner_uv = np.array([[[0.0, 0.0], [1.0, 1.0], [0.5, 0.5]], [[2.0, 2.0], [3.0, 3.0], [2.5, 2.5]]])
     assert _overlapping_pieces(corner_uv, [(np.array([0]),), (np.array([1]),)], 64) == {}
+
+
+def test_faces_stacked_many_times_over_unwrap_as_that_many_flat_sheets(shapes):
+    # a grid whose faces are all given 40 times over (the same vertex ids): every inner edge
+    # carries 80 faces, past the table of pairs, and its faces pair copy by copy, so the
+    # copies make 40 sheets, each the grid laid flat, packed apart
+    V, F = shapes.grid(6)
+    k = 40
+    Fk = np.concatenate([F] * k)
+    uv, rep, _ = unwrap(V, Fk, NO_SEAMS)
+    assert_valid_layout(uv, len(Fk))
+    s = evaluate(V, Fk, uv).scores
+    assert rep.islands == s.islands == k
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0 and s.distortion < 1e-9
+    from seamcrafter.topology import uv_islands
+
+    _, lab = uv_islands(Fk, uv)
+    assert (lab.reshape(k, len(F)) == lab.reshape(k, len(F))[:, :1]).all()  # copy i: one island
+
+
+def test_zero_area_faces_stacked_on_an_edge_all_join_the_island_there():
+    # the square and its zero-area face on the diagonal (above), the face given 300 times: each
+    # copy is laid onto the diagonal (each edge's first face of a real island found once for
+    # all of them, not by listing the edge's faces for each)
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 0]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3]] + [[0, 2, 4]] * 300)
+    uv, rep, _ = unwrap(V, F, NO_SEAMS)
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1 and rep.islands == 1
+    assert s.flipped_fraction == 0 and s.overlap_fraction == 0
+    assert np.allclose(uv[2:, 0], uv[0, 0]) and np.allclose(uv[2:, 1], uv[0, 2])
+    assert np.allclose(uv[2:, 2], (uv[0, 0] + uv[0, 2]) / 2)
