@@ -25,6 +25,7 @@ from scipy.sparse.csgraph import dijkstra
 from .decimate import decimate_to
 from .metrics import face_geometry, normalised_jacobians
 from .tolerances import TOL
+from .ties import exact_sum_costs, tie_key
 from .topology import (
     _components,
     edge_lengths,
@@ -224,7 +225,9 @@ def edge_costs(V: np.ndarray, F: np.ndarray, topo, opt: GeometricOptions | None 
     concave = ((V[far2] - V[F[f1, c1 % 3]]) * n[f1]).sum(axis=1) > 1e-12 * length[two]
     w = np.where(concave, w * opt.concave_weight, w)
     weight[two] = w
-    return np.maximum(length * weight, 1e-12 * max(float(length.max()), 1e-300))
+    # on a grid of one power of two: every path's cost is an exact sum, so two paths the
+    # geometry makes equally cheap (a mirrored part's) tie exactly, whatever the last bits
+    return exact_sum_costs(np.maximum(length * weight, 1e-12 * max(float(length.max()), 1e-300)))
 
 
 def search_proxy(V: np.ndarray, F: np.ndarray, opt: GeometricOptions):
@@ -966,7 +969,7 @@ def _relief_paths(sub, want, taken, stretch):
         score = np.where(folded, vmax + score / np.maximum(smax[np.maximum(v_isl, 0)], 1e-300), score)
     c = np.flatnonzero(cand)
     ci = v_isl[c]
-    o = np.lexsort((c, -score[c], ci))
+    o = np.lexsort((c, -tie_key(score[c]), ci))  # mirror-image vertices: the lower id
     worst = c[o[np.concatenate([[True], ci[o][1:] != ci[o][:-1]])]]
     # paths run along inner edges; boundary vertices end them (no edge leaves one), so each
     # search stays inside its island and all islands share one multi-source Dijkstra
@@ -1069,7 +1072,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
         return x
 
     faces_of = {i: x[0] for i, x in enumerate(st.pieces)}
-    ranked = np.argsort(-shared, kind="stable")
+    ranked = np.argsort(-tie_key(shared), kind="stable")
     tried = np.zeros(len(keys), dtype=bool)
     merges = 0
     while not budget.exhausted:
@@ -1317,12 +1320,11 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     # union flattens cheaply: on the tea set, 71 islands for half a flattening of the mesh
     # where longest-seam-first left 92), the longest shared seam first among equals
     sizes = np.array([len(x[0]) for x in pieces])
-    # the seam lengths ranked to 2**-20 of the longest: lengths the geometry makes equal (a
-    # cube's edges, a mirrored part's) stay equal whatever their last bit, which moves with the
-    # machine's BLAS kernel, and go in the pairs' order -- else that bit picks the merges, and
-    # the cube glued down to 2 islands on one machine stops at 3 on another
-    shared_rank = np.round(shared * (2.0**20 / max(float(shared.max()), 1e-300)))
-    ranked = np.lexsort((-shared_rank, sizes[keys // (P + 1)] + sizes[keys % (P + 1)]))
+    # the seam lengths as tie keys (ties.py): lengths the geometry makes equal (a cube's edges,
+    # a mirrored part's) stay equal whatever their last bit, which moves with the machine's
+    # BLAS kernel, and go in the pairs' order -- else that bit picks the merges, and the cube
+    # glued down to 2 islands on one machine stops at 3 on another
+    ranked = np.lexsort((-tie_key(shared), sizes[keys // (P + 1)] + sizes[keys % (P + 1)]))
     # a pair is tried again once either side has grown by another merge
     tried = {}  # key -> the (root, root) union last tried for it
     unions_tried = set()  # (root, root, faces, faces): islands only grow, so sizes tell them apart
@@ -1658,7 +1660,7 @@ def _longest_runs(V, E, edges, group):
     # per group, the run with the most length (ties: the lower run id)
     run_group = np.empty(len(total), dtype=np.int64)
     run_group[run] = group  # a run's edges all belong to one group (nodes carry it)
-    o = np.lexsort((np.arange(len(total)), -total, run_group))
+    o = np.lexsort((np.arange(len(total)), -tie_key(total), run_group))
     best = o[np.concatenate([[True], run_group[o][1:] != run_group[o][:-1]])]
     keep = np.isin(run, best)
     return edges[keep], group[keep]

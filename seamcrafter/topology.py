@@ -350,13 +350,11 @@ def _sheet_pairs(V, F, topo: EdgeTopology, nm: np.ndarray):
     wy, wx = _row_dots(w, y[ce]), _row_dots(w, x[ce])
     theta = np.arctan2(wy, wx)
     # a face degenerate on the edge (its third corner on the edge's line) has an angle of
-    # rounding noise (-1.4e-17 or 0 picks 0 or pi): on edges with one, the angles are computed
-    # as they always were, edge by edge (a matrix-vector product rounds otherwise than a row's
-    # dot product), so those faces pair as before (the wine rack moved 177 -> 186 islands)
+    # rounding noise (-1.4e-17 or 0 picks 0 or pi), which one ULP in the input or another BLAS
+    # kernel flips: it gets no angle (NaN), so such faces pair after every face that has one,
+    # in the order of the edge's corners, the same on every machine
     noisy = ~(np.hypot(wx, wy) > 1e-9 * np.sqrt(_row_dots(w, w)))
-    for k in np.unique(ce[noisy]).tolist():
-        sl = slice(int(np.searchsorted(ce, k)), int(np.searchsorted(ce, k, side="right")))
-        theta[sl] = np.arctan2(w[sl] @ y[k], w[sl] @ x[k])
+    theta[noisy] = np.nan
     forward = Ff[cs] == lo[ce]  # half-edge lo -> hi
     first = np.concatenate([[0], np.cumsum(cnt)])  # edge k's corners are cs[first[k]:first[k + 1]]
     picks = [_table_pairs(np.flatnonzero(good & (cnt <= SHEET_TABLE_FACES)), cnt, first, forward, theta),

@@ -30,6 +30,7 @@ from scipy.sparse.csgraph import dijkstra
 from .metrics import face_geometry
 from .pack import pack_islands
 from .raster import layout_transform
+from .ties import exact_sum_costs, tie_key
 from .topology import (
     _components,
     cut_wedges,
@@ -1473,16 +1474,19 @@ def _split_faces(V, F, faces, links, joined, seeds=(None, None), balance: bool =
     cen = V[F[faces]].mean(axis=1)
     w = np.linalg.norm(cen[a] - cen[b], axis=1)
     w = w + 1e-12 * (float(w.mean()) if len(w) else 0.0)  # no zero weights, whatever the units
+    # exact path sums (ties.py): faces the geometry puts as far from both seeds are as far to
+    # the bit, and the bisector puts them on one side whatever the machine's last bit
+    w = exact_sum_costs(w)
     n = len(faces)
     G = weighted_graph(n, a, b, w)
     if seeds[0] is None:
         d0 = _dijkstra(G, indices=0)
-        s0 = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
+        s0 = int(np.argmax(tie_key(np.where(np.isfinite(d0), d0, -1))))
     else:
         s0 = local(seeds[0])
     d1 = _dijkstra(G, indices=s0)
     if seeds[1] is None or local(seeds[1]) == s0:
-        s1 = int(np.argmax(np.where(np.isfinite(d1), d1, -1)))
+        s1 = int(np.argmax(tie_key(np.where(np.isfinite(d1), d1, -1))))
     else:
         s1 = local(seeds[1])
     if s1 == s0:

@@ -246,6 +246,16 @@ def noisy_icosphere(level: int = 3, amount: float = 0.01, seed: int = 0):
     return settled(V * r[:, None]), F
 
 
+def mirrored_ellipsoid(level: int = 3):
+    """An ellipsoid (1.6 x 1 x 0.8) of :func:`icosphere`'s faces, bumpy by 2% radially, whose
+    bumps are a function of (|x|, y, z): the mirror x -> -x maps it onto itself exactly, as a
+    modelled chair's halves do -- no tie but the mirror's for the search to break."""
+    V, F = icosphere(level)
+    key = np.round(np.abs(V) * 1e6).astype(np.int64) @ np.array([73856093, 19349663, 83492791])
+    r = settled(1 + 0.02 * np.sin(key % 1000))
+    return V * r[:, None] * np.array([1.6, 1.0, 0.8]), F
+
+
 # ----------------------------------------------------------------------------------------------
 # files
 # ----------------------------------------------------------------------------------------------
@@ -350,7 +360,8 @@ def shapes():
         grid=_audited(grid), exact_grid=grid, grid_faces=grid_faces, xy_uv=xy_uv, cube=_audited(cube), cube_six_layout=cube_six_layout,
         cube_cross_net=cube_cross_net, cylinder=_audited(cylinder), torus=_audited(torus),
         icosahedron=_audited(icosahedron), icosphere=_audited(icosphere),
-        noisy_icosphere=_audited(noisy_icosphere), settled=settled, unit_rows=unit_rows,
+        noisy_icosphere=_audited(noisy_icosphere), mirrored_ellipsoid=_audited(mirrored_ellipsoid),
+        settled=settled, unit_rows=unit_rows,
         ulp_jitter=ulp_jitter,
         obj_text=obj_text, write_obj=write_obj, edge_set=edge_set, partition=partition,
         island_topology=island_topology,

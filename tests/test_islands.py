@@ -306,3 +306,23 @@ def test_sheet_pairing_memory_grows_with_the_faces_not_their_square(shapes):
     assert peaks[1] < 6 * peaks[0]
     assert peaks[1] < 2000 * 3 * (len(F) + 1000)  # bytes a corner (the table: 30 kB)
 
+
+@pytest.mark.parametrize("noise", [(0.0, 0.0, 0.0, 0.0), (1e-17, 0.0, -1e-17, 0.0), (-1e-17, 2e-17, 0.0, -3e-17),
+                                   (0.0, -1e-17, 1e-17, 1e-17)])
+def test_faces_degenerate_on_a_non_manifold_edge_pair_after_the_others_whatever_their_noise(noise):
+    # edge 0-1 carries A (forward) and B (backward) folded 60 degrees apart, and C (forward),
+    # D (backward) whose third corners lie on the edge's line, off it by rounding noise only.
+    # An angle of noise for C is 0 or pi as the noise falls; at pi, C would look flatter
+    # against B (120 degrees) than A is, and take B from it. Degenerate faces get no angle:
+    # A-B pair first, C-D after, for every noise
+    from seamcrafter.topology import face_links
+
+    V = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0.5], [np.cos(np.pi / 3), np.sin(np.pi / 3), 0.5],
+                  [noise[0], noise[1], 0.5], [noise[2], noise[3], 0.5]], float)
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4], [1, 0, 5]])
+    topo = edge_topology(F)
+    links = face_links(V, F, topo)
+    e = int(np.flatnonzero(topo.face_count == 4)[0])
+    on = links.edge == e
+    got = {tuple(sorted((int(a) // 3, int(b) // 3))) for a, b in zip(links.a[on], links.b[on])}
+    assert got == {(0, 1), (2, 3)}

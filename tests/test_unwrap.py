@@ -460,6 +460,34 @@ def test_split_with_balance_gives_each_side_a_quarter_of_the_faces(shapes):
         assert lo <= small <= hi, (balance, small)
 
 
+def test_a_split_between_mirror_image_seeds_is_the_same_under_any_last_bit(shapes):
+    # a strip of 17 triangles (9 on a bottom rail, 8 on a top one) split between its two end
+    # faces: the middle face is its own mirror image, exactly as far from both seeds, and one
+    # ULP of noise on the coordinates (another machine's kernel) used to put it on the side its
+    # last bit favoured. Path lengths are exact sums now (ties.exact_sum_costs): the tie
+    # stands, and the split puts the face on the same side for every noise
+    from seamcrafter.topology import face_links
+    from seamcrafter.unwrap import _split_faces
+
+    n = 9
+    V = np.array([[i, 0.0, 0.0] for i in range(n + 1)] + [[i + 0.5, 1.0, 0.0] for i in range(n)])
+    top = n + 1
+    F = np.array([[i, i + 1, top + i] for i in range(n)] + [[i + 1, top + i + 1, top + i] for i in range(n - 1)])
+    ends, middle = (0, n - 1), (n - 1) // 2
+
+    def middle_side(Vj):
+        topo = edge_topology(F)
+        joined = np.ones(topo.n_edges, dtype=bool)
+        parts = _split_faces(Vj, F, np.arange(len(F)), face_links(Vj, F, topo), joined, ends)
+        assert len(parts) == 2 and sum(len(p) for p in parts) == len(F)
+        return next(k for k, p in enumerate(parts) if middle in p.tolist()), sorted(len(p) for p in parts)
+
+    want = middle_side(V)
+    assert want[1] == [8, 9]  # the bisector: 8 faces a side, and the middle one on one of them
+    for seed in range(1, 13):
+        assert middle_side(shapes.ulp_jitter(V, seed)) == want
+
+
 def test_a_repair_round_splits_an_island_at_each_separate_overlap_site(shapes):
     """An island the proof shows wound at two places far apart is split at both in one round
     (split_sites), not at one a round; a second pair of faces touching the first is no new site."""
