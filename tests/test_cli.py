@@ -705,12 +705,17 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_no_worker_and_nothing_half(in
 
     from PIL import Image
 
-    _balls(inputs, shapes, 3)
+    # work for several rounds of the two workers, so that the signal lands while meshes are in
+    # progress even when this machine is slow to notice the first one (a run that has ended is a
+    # zombie the signal does nothing to: exit 0)
+    n = 6
+    _balls(inputs, shapes, n, level=4)
     run = _seamcraft("predict", inputs, "-o", out_dir, "--workers", "2", start_new_session=True)
     try:
         # started: the parent has forked the meshes' workers, which are computing
         assert _wait_until(lambda: any(ppid == run.pid for _, ppid in _processes_of_group(run.pid)), 60)
-        time.sleep(0.3)
+        time.sleep(0.1)
+        assert run.poll() is None, "the run ended before it could be interrupted: give it more work"
         if to == "parent":
             os.kill(run.pid, signal.SIGINT)
         else:  # as a terminal's Ctrl-C does: every process of the group
@@ -732,7 +737,7 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_no_worker_and_nothing_half(in
     for line in text.splitlines():
         assert all(Path(p).is_file() for p in json.loads(line)["record"]["outputs"].values())
     for p in out_dir.glob("*.obj"):
-        assert load_mesh(p).n_faces == 1280
+        assert load_mesh(p).n_faces == 5120
     for p in out_dir.glob("*.seams.json"):
         read_seams(p)
     for p in out_dir.glob("*.png"):
@@ -743,7 +748,7 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_no_worker_and_nothing_half(in
     assert again.returncode == 0, err
     assert err == ""
     assert sorted(p.name for p in out_dir.iterdir()) == sorted(
-        [PREDICT_MANIFEST] + [f"ball{k}.{ext}" for k in range(3) for ext in ("obj", "png", "seams.json")])
+        [PREDICT_MANIFEST] + [f"ball{k}.{ext}" for k in range(n) for ext in ("obj", "png", "seams.json")])
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
