@@ -17,7 +17,8 @@ from seamcrafter.jobs import failed_record, find_meshes, preview_names, score_fi
 
 from .common import EXIT_INPUT, ProgressBar, fail, handle_errors, weld_option
 
-COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet", "flipped_fraction",
+COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "texel_off_2x", "area_distortion_worst",
+           "area_distortion_mean", "symmetric_dirichlet", "flipped_fraction",
            "overlap_fraction", "packing_fill", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
            "zero_area_uv_faces", "seconds_total", "error"]
 
@@ -150,8 +151,8 @@ def _table(records):
 
     t = Table(show_edge=False, header_style="bold", pad_edge=False)
     t.add_column("mesh", justify="left", no_wrap=True)
-    for col, just in [ ("faces", "right"), ("islands", "right"), ("distortion", "right"),
-                      ("sym. Dirichlet", "right"), ("flipped", "right"), ("overlap", "right"), ("fill", "right"),
+    for col, just in [("faces", "right"), ("islands", "right"), ("distortion", "right"),
+                      ("off 2x", "right"), ("area dist. worst", "right"), ("sym. Dirichlet", "right"), ("flipped", "right"), ("overlap", "right"), ("fill", "right"),
                       ("seam len", "right"), ("s", "right")]:
         t.add_column(col, justify=just, no_wrap=True)
     names = [Path(r["mesh"]).name for r in records]
@@ -159,9 +160,10 @@ def _table(records):
         names = [r["mesh"] for r in records]
     for r, name in zip(records, names):
         if not r["ok"]:
-            t.add_row(name, "", "", f"[red]{r['error']}[/red]", "", "", "", "", "", "")
+            t.add_row(name, "", "", f"[red]{r['error']}[/red]", "", "", "", "", "", "", "", "")
             continue
         t.add_row(name, str(r["faces"]), str(r["islands"]), _fmt(r["distortion"], ".4f"),
+                  _fmt(r["texel_off_2x"], ".1%"), _fmt(r["area_distortion_worst"], ".3f"),
                   _fmt(r["symmetric_dirichlet"], ".3f"), _fmt(r["flipped_fraction"], ".2%"),
                   _fmt(r["overlap_fraction"], ".2%"), _fmt(r["packing_fill"], ".0%"), _fmt(r["seam_length"], ".2f"), f"{r['seconds']['total']:.2f}")
     console = Console()

@@ -59,7 +59,8 @@ from .metrics import evaluate
 
 BIG_FACES = 20_000  # the report's "large meshes" restriction: meshes with more faces than this
 PARTIAL = "partial.jsonl"
-SCORE_FIELDS = ("distortion", "islands", "flipped_fraction", "overlap_fraction", "packing_fill", "symmetric_dirichlet",
+SCORE_FIELDS = ("distortion", "islands", "texel_off_2x", "area_distortion_worst", "area_distortion_mean",
+                "flipped_fraction", "overlap_fraction", "packing_fill", "symmetric_dirichlet",
                 "uv_coverage", "seam_length", "seam_edges", "degenerate_faces", "degenerate_islands",
                 "zero_area_uv_faces")
 # peak resident memory (MB) of the method's process, and of the largest process it started
@@ -809,6 +810,13 @@ def _mean(xs):
     return statistics.fmean(xs) if xs else None
 
 
+def _share(rows: list[dict], value, test) -> float | None:
+    """Share of ``rows`` whose ``value(row)`` passes ``test``, over the rows that have a finite
+    value (None when none has)."""
+    vals = _finite([value(r) for r in rows])
+    return sum(1 for v in vals if test(v)) / len(vals) if vals else None
+
+
 def _stats(rows: list[dict]) -> dict:
     ok = [r for r in rows if r["status"] == "ok"]
     return {
@@ -819,6 +827,14 @@ def _stats(rows: list[dict]) -> dict:
         "median_islands": _med(r["islands"] for r in ok), "mean_islands": _mean(r["islands"] for r in ok),
         "median_runtime_s": _med(r["runtime_s"] for r in ok), "mean_runtime_s": _mean(r["runtime_s"] for r in ok),
         "median_symmetric_dirichlet": _med(r["symmetric_dirichlet"] for r in ok),
+        # texel stretch (rows from before it was scored have none, and count in no share)
+        "median_texel_off_2x": _med(r.get("texel_off_2x") for r in ok),
+        "meshes_off_2x_over_5pct": _share(ok, lambda r: r.get("texel_off_2x"), lambda v: v > 0.05),
+        "meshes_off_2x_over_20pct": _share(ok, lambda r: r.get("texel_off_2x"), lambda v: v > 0.20),
+        "median_area_distortion_worst": _med(r.get("area_distortion_worst") for r in ok),
+        "meshes_area_distortion_worst_within_1_25": _share(ok, lambda r: r.get("area_distortion_worst"),
+                                                            lambda v: v <= 1.25),
+        "median_area_distortion_mean": _med(r.get("area_distortion_mean") for r in ok),
         # rows from before memory was recorded have none
         "median_peak_rss_mb": _med(r.get("peak_rss_mb") for r in ok),
         "max_peak_rss_mb": max(_finite([r.get("peak_rss_mb") for r in ok]), default=None),
@@ -932,6 +948,20 @@ def report_markdown(summary, metadata, rows, methods, config: BenchConfig, plot_
                      f"{_f(a['median_time_ratio'], '.3g')} | {b['meshes']} | {_f(b['median_distortion_ratio'], '.3g')} | "
                      f"{_f(b['median_islands_ratio'], '.3g')} | {_f(b['median_time_ratio'], '.3g')} |")
         L += ["", f"A ratio below 1 means less than {ref}. Ratios skip meshes where {ref}'s value is 0.", ""]
+    L += ["## Texel stretch", "",
+          "Within each island, how far each face's texel density strays from the island's (docs/metrics.md): "
+          "`off 2x` is the share of surface off by more than 2x either way; area distortion is PartUV's "
+          "per-island mean of max(r, 1/r), clipped at 10.", "",
+          "| method | median off 2x | meshes > 5% off 2x | meshes > 20% off 2x | median worst-island area distortion | "
+          "meshes with worst island <= 1.25 | median mean area distortion | median symmetric Dirichlet |",
+          "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for m in methods:
+        s = summary["methods"][m]
+        L.append(f"| {m} | {_f(s['median_texel_off_2x'], '.2%')} | {_f(s['meshes_off_2x_over_5pct'], '.1%')} | "
+                 f"{_f(s['meshes_off_2x_over_20pct'], '.1%')} | {_f(s['median_area_distortion_worst'], '.3f')} | "
+                 f"{_f(s['meshes_area_distortion_worst_within_1_25'], '.1%')} | "
+                 f"{_f(s['median_area_distortion_mean'], '.3f')} | {_f(s['median_symmetric_dirichlet'])} |")
+    L.append("")
     L += ["## Other scores", "",
           "| method | median symmetric Dirichlet | mean flipped fraction | meshes with flips | mean overlap fraction | "
           "meshes with overlap | median packing fill | meshes with no measurable distortion |",

@@ -6,7 +6,10 @@ The paper judges seams by the UV map they produce:
   of the face's 3D->UV Jacobian, after scaling each island's UV area to its 3D area;
 - **islands** -- connected components of faces sharing an edge whose UV corners agree (fragmentation).
 
-Beyond the paper: symmetric Dirichlet energy, flipped faces, UV overlap, seam length.
+Beyond the paper: texel stretch (the share of surface whose texel density is off 2x from its
+island's, and PartUV's per-island area distortion), symmetric Dirichlet energy, flipped faces,
+UV overlap, seam length. The paper's distortion sees only angles -- a conformal map that
+shrinks half an island to a speck scores 0 -- so every report gives both kinds side by side.
 All of it is numpy in / numbers out; nothing here reads or writes files.
 """
 
@@ -124,6 +127,19 @@ def normalised_jacobians(geo: FaceGeometry, uv: np.ndarray, island: np.ndarray, 
     return Normalised(s1, s2, det, measured, collapsed, uv_n)
 
 
+#: texel density off its island's by this factor either way counts as stretched (texel_off_2x)
+TEXEL_OFF_FACTOR = 2.0
+#: a face's area distortion max(r, 1/r) counts at most this much (PartUV's clip; r = 0: 10)
+AREA_DISTORTION_CLIP = 10.0
+#: a face's symmetric Dirichlet energy counts at most this much: one collapsed face (energy
+#: infinite, or 1e10 a hair from it) would otherwise outweigh any number of good ones. 100 is
+#: the energy of a face stretched 10x one way (sigma = 10, 1); an isometric face has 4
+SYMMETRIC_DIRICHLET_CAP = 100.0
+
+#: the paper's two metrics (Eq. 4): what :func:`dominates` compares unless told otherwise
+PAPER_METRICS = ("distortion", "islands")
+
+
 @dataclass
 class Scores:
     """What ``seamcraft score`` reports for one UV map (see docs/metrics.md)."""
@@ -133,6 +149,9 @@ class Scores:
     islands: int
     distortion: float
     symmetric_dirichlet: float
+    texel_off_2x: float
+    area_distortion_worst: float
+    area_distortion_mean: float
     flipped_fraction: float
     overlap_fraction: float
     packing_fill: float
@@ -185,11 +204,8 @@ def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: i
     wsum = float(w.sum())
     face_dist = np.where(measured, np.abs(s1**2 - s2**2), np.nan)
     distortion = float(np.nansum(face_dist * w) / wsum) if wsum > 0 else float("nan")
-    nonzero = measured & (s2 > TOL.sigma_zero)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sd = s1**2 + s2**2 + 1.0 / s1**2 + 1.0 / s2**2
-    wsd = np.where(nonzero, geo.area, 0.0)
-    sym_dir = float((np.where(nonzero, sd, 0.0) * wsd).sum() / wsd.sum()) if wsd.sum() > 0 else float("nan")
+    stretch = texel_stretch(geo, norm, island, n_islands)
+    sym_dir = stretch["symmetric_dirichlet"]
     flipped = measured & (det < -TOL.flip_det)
     n_measured = int(measured.sum())
     flipped_fraction = float(flipped.sum() / n_measured) if n_measured else 0.0
@@ -209,6 +225,9 @@ def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: i
         islands=int(n_islands),
         distortion=distortion,
         symmetric_dirichlet=sym_dir,
+        texel_off_2x=stretch["texel_off_2x"],
+        area_distortion_worst=stretch["area_distortion_worst"],
+        area_distortion_mean=stretch["area_distortion_mean"],
         flipped_fraction=flipped_fraction,
         overlap_fraction=overlap,
         packing_fill=fill,
@@ -220,6 +239,50 @@ def evaluate(V: np.ndarray, F: np.ndarray, uv: np.ndarray, overlap_resolution: i
         seconds=seconds,
     )
     return Evaluation(scores, face_dist, island, measured, flipped, uv_n)
+
+
+def texel_stretch(geo: FaceGeometry, norm: Normalised, island: np.ndarray, n_islands: int) -> dict:
+    """How far texel density strays within islands, and the symmetric Dirichlet energy.
+
+    r_t = |det J_t| after the island's normalisation (its UV area := its 3D area) is face t's
+    UV/3D area ratio relative to its island's; islands are compared to themselves, so packing
+    scale does not enter. The faces that count: with UV, not degenerate in 3D; a face of a
+    collapsed island, or of zero UV area, has r = 0. Returns:
+
+    - ``texel_off_2x``: share of their area with r < 1/2 or r > 2 (TEXEL_OFF_FACTOR);
+    - ``area_distortion_worst`` / ``_mean``: per island the area-weighted mean of
+      min(max(r, 1/r), 10) (PartUV's chart area distortion); the worst island's, and the
+      area-weighted mean over islands (= over the surface);
+    - ``symmetric_dirichlet``: area-weighted mean of min(s1^2 + s2^2 + s1^-2 + s2^-2, 100),
+      zero-UV-area and collapsed faces at the cap (SYMMETRIC_DIRICHLET_CAP).
+
+    NaN for each when no face counts. geo, norm: :func:`face_geometry`,
+    :func:`normalised_jacobians`; island (m,) labels, -1 = no UV."""
+    counted = (island >= 0) & ~geo.degenerate
+    nan = float("nan")
+    if not counted.any():
+        return {"texel_off_2x": nan, "area_distortion_worst": nan, "area_distortion_mean": nan,
+                "symmetric_dirichlet": nan}
+    area = np.where(counted, geo.area, 0.0)
+    total = float(area.sum())
+    live = norm.measured & (norm.s2 > TOL.sigma_zero)  # a finite, nonzero area scale
+    r = np.where(live, np.abs(norm.det), 0.0)
+    off = counted & ((r < 1.0 / TEXEL_OFF_FACTOR) | (r > TEXEL_OFF_FACTOR))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ad = np.where(live, np.maximum(r, 1.0 / np.where(live, r, 1.0)), np.inf)
+        sd = norm.s1**2 + norm.s2**2 + 1.0 / norm.s1**2 + 1.0 / norm.s2**2
+    ad = np.minimum(ad, AREA_DISTORTION_CLIP)
+    sd = np.where(live, np.minimum(sd, SYMMETRIC_DIRICHLET_CAP), SYMMETRIC_DIRICHLET_CAP)
+    lab = np.where(counted, island, n_islands)
+    i_area = np.bincount(lab, weights=area, minlength=n_islands + 1)[:n_islands]
+    i_ad = np.bincount(lab, weights=ad * area, minlength=n_islands + 1)[:n_islands]
+    has = i_area > 0
+    return {
+        "texel_off_2x": float(area[off].sum() / total) if total > 0 else nan,
+        "area_distortion_worst": float((i_ad[has] / i_area[has]).max()) if has.any() else nan,
+        "area_distortion_mean": float(i_ad[has].sum() / i_area[has].sum()) if has.any() else nan,
+        "symmetric_dirichlet": float((sd * area).sum() / total) if total > 0 else nan,
+    }
 
 
 _OVERLAP_SPANS = 6e6
@@ -263,6 +326,19 @@ def _coverage(uv: np.ndarray, resolution: int = 1024) -> tuple[float, float]:
     return overlap, covered / float(resolution * resolution)
 
 
-def dominates(a: Scores, b: Scores) -> bool:
-    """The paper's preference: a beats b iff strictly lower distortion AND strictly fewer islands."""
-    return a.distortion < b.distortion and a.islands < b.islands
+def dominates(a: Scores, b: Scores, metrics: tuple[str, ...] = PAPER_METRICS, no_worse: tuple[str, ...] = ()) -> bool:
+    """a beats b iff strictly lower on every one of ``metrics`` and no higher on any of
+    ``no_worse`` (Scores field names, all lower-is-better). The default is the paper's
+    preference (Eq. 4): strictly lower distortion AND strictly fewer islands. A NaN never wins."""
+    if not metrics and not no_worse:
+        raise ValueError("dominates needs at least one metric")
+    for name in metrics + no_worse:
+        if name not in _LOWER_IS_BETTER:
+            raise ValueError(f"unknown metric {name!r} (one of {', '.join(_LOWER_IS_BETTER)})")
+    strictly = all(getattr(a, m) < getattr(b, m) for m in metrics)
+    return strictly and all(getattr(a, m) <= getattr(b, m) for m in no_worse)
+
+
+# the Scores fields a preference may compare (lower is better for each)
+_LOWER_IS_BETTER = ("distortion", "islands", "symmetric_dirichlet", "texel_off_2x", "area_distortion_worst",
+                    "area_distortion_mean", "flipped_fraction", "overlap_fraction", "seam_length")

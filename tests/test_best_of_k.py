@@ -20,7 +20,7 @@ MESHES = ["quaternius_showcase__crystal2", "quaternius_showcase__rock"]
 
 
 def S(islands, distortion, flipped=0.0, overlap=0.0):
-    return Scores(faces=100, uv_coverage=1.0, islands=islands, distortion=distortion, symmetric_dirichlet=4.0,
+    return Scores(faces=100, uv_coverage=1.0, islands=islands, distortion=distortion, symmetric_dirichlet=4.0, texel_off_2x=0.0, area_distortion_worst=1.0, area_distortion_mean=1.0,
                   flipped_fraction=flipped, overlap_fraction=overlap, packing_fill=0.5, seam_length=1.0, seam_edges=10,
                   degenerate_faces=0, degenerate_islands=0, zero_area_uv_faces=0)
 

@@ -19,7 +19,8 @@ from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.seams import SeamSet, read_seams, write_seams
 from seamcrafter.topology import edge_topology, uv_seam_edges
 
-SCORE_COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "symmetric_dirichlet",
+SCORE_COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "texel_off_2x",
+                 "area_distortion_worst", "area_distortion_mean", "symmetric_dirichlet",
                  "flipped_fraction", "overlap_fraction", "packing_fill", "seam_length", "seam_edges", "degenerate_faces",
                  "degenerate_islands", "zero_area_uv_faces", "seconds_total", "error"]
 

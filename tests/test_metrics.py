@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from seamcrafter.metrics import evaluate, packing_fill, singular_values
+from seamcrafter.metrics import Scores, dominates, evaluate, packing_fill, singular_values
 
 
 def rotation2d(theta):
@@ -129,7 +129,8 @@ def test_single_random_triangle_matches_an_independent_jacobian():
         A = W @ np.linalg.inv(E.T @ E) @ E.T * math.sqrt(a3 / auv)
         sig = np.linalg.svd(A, compute_uv=False)
         want_dist = abs(sig[0] ** 2 - sig[1] ** 2)
-        want_sd = sig[0] ** 2 + sig[1] ** 2 + sig[0] ** -2 + sig[1] ** -2
+        # a face's energy counts at most SYMMETRIC_DIRICHLET_CAP (100: a 10x stretch)
+        want_sd = min(sig[0] ** 2 + sig[1] ** 2 + sig[0] ** -2 + sig[1] ** -2, 100.0)
         s = evaluate(P, np.array([[0, 1, 2]]), U[None]).scores
         assert s.distortion == pytest.approx(want_dist, rel=1e-8, abs=1e-10)
         assert s.symmetric_dirichlet == pytest.approx(want_sd, rel=1e-8)
@@ -293,10 +294,15 @@ def test_island_collapsed_to_zero_uv_area_is_a_degenerate_island(shapes, collaps
     assert s.islands == 2
     assert s.degenerate_islands == 1
     assert s.degenerate_faces == 0
-    # only the grid is measured
+    # only the grid is measured for the paper's distortion
     assert s.distortion == pytest.approx(0.0, abs=1e-12)
-    assert s.symmetric_dirichlet == pytest.approx(4.0, abs=1e-12)
     assert not ev.measured[-1]
+    # the stretch metrics see the collapsed island (area 1/2 beside the grid's 4): no texel
+    # density at all there -- off 2x, area distortion at the clip (10), energy at the cap (100)
+    assert s.texel_off_2x == pytest.approx(0.5 / 4.5, rel=1e-12)
+    assert s.area_distortion_worst == pytest.approx(10.0, rel=1e-12)
+    assert s.area_distortion_mean == pytest.approx((4 * 1.0 + 0.5 * 10.0) / 4.5, rel=1e-12)
+    assert s.symmetric_dirichlet == pytest.approx((4 * 4.0 + 0.5 * 100.0) / 4.5, rel=1e-12)
 
 
 def test_faces_without_uv_are_left_out_and_lower_the_coverage(shapes):
@@ -333,3 +339,132 @@ def test_face_geometry_matches_numpys_cross_and_norm_exactly():
     e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
     assert np.array_equal(g.area, 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1))
     assert np.array_equal(g.q1x, np.linalg.norm(e1, axis=1))
+
+
+# ----------------------------------------------------------------------------------------------
+# texel stretch
+# ----------------------------------------------------------------------------------------------
+
+
+def _squashed_square(c):
+    """The unit square as two right triangles T1 (0,0),(1,0),(0,1) and T2 (1,0),(1,1),(0,1), 3D
+    area 1/2 each; in UV T1 as it is and T2's corner (1,1) moved to (c, c): T2's UV area is
+    (2c - 1) / 2, one island (the diagonal's UVs agree)."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 3], [1, 2, 3]])
+    uv = np.array([[[0, 0], [1, 0], [0, 1]], [[1, 0], [c, c], [0, 1]]], dtype=float)
+    return V, F, uv
+
+
+def test_texel_stretch_of_an_island_half_squashed_by_hand():
+    # c = 5/8: UV areas 1/2 and 1/8, 3D 1/2 and 1/2. Normalised (UV area := 3D area 1, a
+    # factor 8/5), the area ratios are r1 = 8/5 and r2 = 2/5. T2 is off 2x (2/5 < 1/2), T1 not:
+    # off = 1/2. Area distortion: (1/2 * 8/5 + 1/2 * 5/2) / 1 = 2.05, worst = mean (one island)
+    V, F, uv = _squashed_square(0.625)
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1 and s.flipped_fraction == 0
+    assert s.texel_off_2x == pytest.approx(0.5, rel=1e-12)
+    assert s.area_distortion_worst == pytest.approx(2.05, rel=1e-12)
+    assert s.area_distortion_mean == pytest.approx(2.05, rel=1e-12)
+    # T1 is a uniform scale by sqrt(8/5): energy 8/5 + 8/5 + 5/8 + 5/8 = 4.45; T2 from its SVD
+    J2 = np.array([[0.625 - 1.0, -1.0], [0.625, 1.0]]) @ np.linalg.inv(np.array([[0.0, -1.0], [1.0, 1.0]]))
+    sig = np.linalg.svd(J2 * math.sqrt(8 / 5), compute_uv=False)
+    e2 = sig[0] ** 2 + sig[1] ** 2 + sig[0] ** -2 + sig[1] ** -2
+    assert s.symmetric_dirichlet == pytest.approx((4.45 + e2) / 2, rel=1e-10)
+
+
+def test_a_conformal_map_that_shrinks_half_the_island_scores_near_zero_distortion_but_not_stretch(shapes):
+    # the blind spot these metrics are for: a strip [0, 2] x [0, 0.05] mapped by exp(z), which
+    # is conformal (angles kept: |s1^2 - s2^2| is the mesh's discretisation error, 0.016 here,
+    # under half predict's target) while its area scale e^(2x) grows 55x along the strip: most
+    # of the surface is off 2x from the island's texel density
+    V, F = shapes.exact_grid(200, 4)
+    V = V * [2.0 / 200, 0.05 / 4, 0.0]
+    z = np.exp(V[:, 0] + 1j * V[:, 1])
+    uv = np.stack([z.real, z.imag], axis=1)[F]
+    s = evaluate(V, F, uv).scores
+    assert s.islands == 1 and s.flipped_fraction == 0
+    assert s.distortion < 0.02
+    assert s.texel_off_2x > 0.6 and s.area_distortion_worst > 3.0
+    # the same strip laid out isometrically: no stretch at all
+    iso = evaluate(V, F, shapes.xy_uv(V, F)).scores
+    assert iso.texel_off_2x == 0 and iso.area_distortion_worst == pytest.approx(1.0)
+
+
+def test_a_collapsed_face_inside_an_island_counts_at_the_clip_and_the_cap():
+    # T2's third corner at (3/4, 3/4) in 3D (area 1/4) and on the diagonal in UV (area 0): the
+    # island's UV area 1/2 for 3D area 3/4, so T1's ratio r1 = 3/2 (not off), T2's 0 (off):
+    # off = (1/4) / (3/4) = 1/3; area distortion (1/2 * 3/2 + 1/4 * 10) / (3/4) = 13/3;
+    # energy: T1 a uniform scale by sqrt(3/2), 3/2 + 3/2 + 2/3 + 2/3 = 13/3; T2 at the cap 100
+    V, F, uv = _squashed_square(0.5)
+    V[2] = [0.75, 0.75, 0]
+    s = evaluate(V, F, uv).scores
+    assert s.zero_area_uv_faces == 1 and s.degenerate_islands == 0
+    assert s.texel_off_2x == pytest.approx(1 / 3, rel=1e-12)
+    assert s.area_distortion_worst == pytest.approx(13 / 3, rel=1e-12)
+    assert s.symmetric_dirichlet == pytest.approx((0.5 * 13 / 3 + 0.25 * 100) / 0.75, rel=1e-12)
+
+
+def test_a_few_nearly_collapsed_faces_cannot_blow_the_energy_up(shapes):
+    # a 10 x 10 isometric grid beside one needle of an island stretched 1e5 x 1 in UV: its own
+    # energy is 2e10 (1e10 and 1e-10 after normalisation); capped at 100 it moves the mean by
+    # its share of the area, no more
+    V, F = shapes.exact_grid(10)
+    n = len(V)
+    V = np.concatenate([V, [[20, 0, 0], [21, 0, 0], [20, 1, 0]]])
+    F = np.concatenate([F, [[n, n + 1, n + 2]]])
+    uv = shapes.xy_uv(V, F)
+    uv[-1] = [[0, 0], [1e5, 0], [0, 1]]
+    s = evaluate(V, F, uv).scores
+    assert s.symmetric_dirichlet == pytest.approx((100 * 4.0 + 0.5 * 100.0) / 100.5, rel=1e-9)
+    assert s.area_distortion_worst == pytest.approx(1.0) and s.texel_off_2x == 0  # alone: uniform
+
+
+def test_two_islands_worst_and_mean_area_distortion():
+    # island A: the unit square isometric (area 1, distortion 1); island B: the squashed square
+    # of 2.05 moved aside (area 1): worst 2.05, mean (1 + 2.05) / 2
+    V, F, uv = _squashed_square(0.625)
+    VA = V + [5, 0, 0]
+    V2 = np.concatenate([V, VA])
+    F2 = np.concatenate([F, F + 4])
+    uv2 = np.concatenate([uv, VA[:, :2][F] + [10, 0]])
+    s = evaluate(V2, F2, uv2).scores
+    assert s.islands == 2
+    assert s.area_distortion_worst == pytest.approx(2.05, rel=1e-12)
+    assert s.area_distortion_mean == pytest.approx(3.05 / 2, rel=1e-12)
+    assert s.texel_off_2x == pytest.approx(0.25, rel=1e-12)
+
+
+def test_texel_stretch_ignores_similarities_and_mirrors_of_the_layout(shapes):
+    V, F, uv = _squashed_square(0.625)
+    base = evaluate(V, F, uv).scores
+    for M, k in ((rotation2d(0.9) * 7.0, (3.0, -1.0)), (np.diag([-1.0, 1.0]) * 0.01, (0.0, 0.0))):
+        s = evaluate(V, F, uv @ M.T + np.asarray(k)).scores
+        for name in ("texel_off_2x", "area_distortion_worst", "area_distortion_mean", "symmetric_dirichlet"):
+            assert getattr(s, name) == pytest.approx(getattr(base, name), rel=1e-9)
+
+
+def _scores(**kw):
+    base = dict(faces=10, uv_coverage=1.0, islands=5, distortion=0.1, symmetric_dirichlet=4.5, texel_off_2x=0.1,
+                area_distortion_worst=1.3, area_distortion_mean=1.1, flipped_fraction=0.0, overlap_fraction=0.0,
+                packing_fill=0.5, seam_length=1.0, seam_edges=10, degenerate_faces=0, degenerate_islands=0,
+                zero_area_uv_faces=0)
+    return Scores(**{**base, **kw})
+
+
+def test_dominates_takes_its_metric_set():
+    b = _scores()
+    # the paper's rule: strictly lower distortion AND strictly fewer islands
+    assert dominates(_scores(islands=4, distortion=0.09), b)
+    assert not dominates(_scores(islands=5, distortion=0.09), b)  # as many islands: no
+    # one metric alone (the ablation's single-metric rules)
+    assert dominates(_scores(islands=9, distortion=0.09), b, metrics=("distortion",))
+    assert dominates(_scores(islands=4, distortion=0.5), b, metrics=("islands",))
+    # both, and texel stretch no worse: equal stretch passes, more stretch does not
+    better = dict(islands=4, distortion=0.09)
+    assert dominates(_scores(**better, texel_off_2x=0.1), b, no_worse=("texel_off_2x",))
+    assert not dominates(_scores(**better, texel_off_2x=0.11), b, no_worse=("texel_off_2x",))
+    # NaN never wins; an unknown name is an error, not a silent False
+    assert not dominates(_scores(islands=4, distortion=float("nan")), b)
+    with pytest.raises(ValueError, match="unknown metric"):
+        dominates(b, b, metrics=("packing",))

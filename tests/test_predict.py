@@ -668,7 +668,7 @@ def test_random_restarts_are_candidates_chosen_by_the_rule(cli, tmp_path, shapes
     names = [c["candidate"] for c in rec["candidates"]]
     assert names == ["geometric", "restart:0", "restart:1", "restart:2"]
     got = choose_candidate([Scores(faces=len(F), uv_coverage=1.0, islands=c["islands"], distortion=c["distortion"],
-                                   symmetric_dirichlet=4.0, flipped_fraction=0.0, overlap_fraction=0.0, packing_fill=0.5, seam_length=1.0,
+                                   symmetric_dirichlet=4.0, texel_off_2x=0.0, area_distortion_worst=1.0, area_distortion_mean=1.0, flipped_fraction=0.0, overlap_fraction=0.0, packing_fill=0.5, seam_length=1.0,
                                    seam_edges=c["seam_edges"], degenerate_faces=0, degenerate_islands=0,
                                    zero_area_uv_faces=0) for c in rec["candidates"]])[0]
     assert rec["winner"] == names[got] and rec["islands"] == rec["candidates"][got]["islands"]
