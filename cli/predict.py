@@ -146,6 +146,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
         if copied:
             parts += f" and {copied} {'copy' if copied == 1 else 'copies'} of them"
         fill = f", filling {r['packing_fill']:.0%} of its square" if r.get("packing_fill") is not None else ""
+        if r.get("texel_off_2x") is not None:  # (records from before it was scored have none)
+            d += f", {r['texel_off_2x']:.0%} of the surface off 2x in texel density"
         click.echo(f"{Path(r['outputs']['mesh'])}: {r['islands']} islands, distortion {d}{fill}, "
                    f"{r['seam_edges']} seam edges{parts} ({r['seconds']['all']:.2f} s){again}")
         if "winner" in r:

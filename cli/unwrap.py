@@ -57,6 +57,8 @@ def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, meth
     if s["split_islands"]:
         extra += f"; split {s['split_islands']} islands that would flip or overlap"
     dist = "n/a" if sc["distortion"] is None else f"{sc['distortion']:.4f}"
+    if sc.get("texel_off_2x") is not None and sc["texel_off_2x"] == sc["texel_off_2x"]:
+        dist += f", {sc['texel_off_2x']:.0%} off 2x in texel density"
     click.echo(f"{output}: {s['islands']} islands, distortion {dist}, flipped {sc['flipped_fraction']:.2%}, "
                f"overlap {sc['overlap_fraction']:.2%} ({s['seconds']['total']:.2f} s){extra}")
     for note in s["notes"]:

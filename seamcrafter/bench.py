@@ -11,7 +11,8 @@ Methods (``docs/bench.md`` says exactly what each one runs):
 - ``artist``     the mesh's own UVs (no runtime: nothing is computed);
 - ``xatlas``     xatlas' chart generation + packing on the welded mesh;
 - ``geometric``  :func:`seamcrafter.predict.predict_uv`; ``geometric:restarts=N`` adds N random
-  restarts (``predict --restarts N``);
+  restarts (``predict --restarts N``), ``geometric:flatten=arap`` flattens the final map with
+  ARAP (``predict --flatten arap``);
 - ``model:CKPT`` one sample of the learned model (:func:`seamcrafter.sample.sample_uv`), unwrapped;
 - ``blender``    Blender's Smart UV Project in an interpreter with ``bpy``.
 
@@ -166,15 +167,18 @@ def map_back_corners(F: np.ndarray, vmapping: np.ndarray, indices: np.ndarray, u
     return out, "matched"
 
 
-def _geometric(mesh: Mesh, ctx: MethodContext, restarts: int = 0):
+def _geometric(mesh: Mesh, ctx: MethodContext, restarts: int = 0, flatten: str | None = None):
+    from dataclasses import replace
+
     from .predict import PredictOptions, predict_uv  # lazy: may pull in heavy modules
 
     _seed(ctx.seed)
     opt = ctx.options.get("geometric")
     if restarts:
-        from dataclasses import replace
-
         opt = replace(opt or PredictOptions(), restarts=restarts, seed=ctx.seed)
+    if flatten:
+        opt = opt or PredictOptions()
+        opt = replace(opt, unwrap=replace(opt.unwrap, method=flatten))
     uv, info = predict_uv(mesh, opt)
     return uv, info
 
@@ -356,7 +360,7 @@ def unregister_method(name: str) -> None:
 
 
 def method_names() -> list[str]:
-    return list(_METHODS) + ["geometric:restarts=N", "model:CKPT"]
+    return list(_METHODS) + ["geometric:restarts=N", "geometric:flatten=arap", "model:CKPT"]
 
 
 @dataclass
@@ -387,11 +391,15 @@ def parse_methods(spec: str, blender_python: str | None = None) -> list[MethodSp
             continue
         if raw.startswith("geometric:"):
             key, _, val = raw[len("geometric:"):].partition("=")
-            if key != "restarts" or not val.isdigit() or not 1 <= int(val) <= 64:
-                raise BenchUsageError(f"'{raw}': the geometric method takes restarts=N (1-64), e.g. geometric:restarts=4")
+            if key == "restarts" and val.isdigit() and 1 <= int(val) <= 64:
+                fn = functools.partial(_geometric, restarts=int(val))
+            elif key == "flatten" and val in ("lscm", "arap"):
+                fn = functools.partial(_geometric, flatten=val)
+            else:
+                raise BenchUsageError(f"'{raw}': the geometric method takes restarts=N (1-64) or flatten=lscm|arap, "
+                                      "e.g. geometric:restarts=4")
             base = _METHODS["geometric"]
-            out.append(MethodSpec(raw, Method(raw, functools.partial(_geometric, restarts=int(val)),
-                                              available=base.available, prepare=base.prepare)))
+            out.append(MethodSpec(raw, Method(raw, fn, available=base.available, prepare=base.prepare)))
             continue
         m = _METHODS.get(raw)
         if m is None:

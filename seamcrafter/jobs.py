@@ -227,6 +227,9 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
         "faces": mesh.n_faces,
         "islands": ev.scores.islands,
         "distortion": None if math.isnan(ev.scores.distortion) else ev.scores.distortion,
+        # texel stretch (docs/metrics.md): None where nothing is measurable
+        **{k: None if math.isnan(getattr(ev.scores, k)) else getattr(ev.scores, k)
+           for k in ("texel_off_2x", "area_distortion_worst", "area_distortion_mean", "symmetric_dirichlet")},
         "flipped_fraction": ev.scores.flipped_fraction,
         "overlap_fraction": ev.scores.overlap_fraction,
         "packing_fill": ev.scores.packing_fill,

@@ -490,6 +490,25 @@ def test_geometric_with_restarts_is_a_method_of_its_own(cli, meshes, tmp_path):
         assert float(restarted["distortion"]) <= float(plain["distortion"]) + 1e-12
 
 
+def test_geometric_with_an_arap_final_map_is_a_method_of_its_own(cli, meshes, tmp_path):
+    from seamcrafter.bench import BenchUsageError, parse_methods
+
+    assert [m.name for m in parse_methods("geometric,geometric:flatten=arap")] == ["geometric", "geometric:flatten=arap"]
+    for bad in ("geometric:flatten=slim", "geometric:flatten="):
+        with pytest.raises(BenchUsageError, match="flatten=lscm"):
+            parse_methods(bad)
+    out = tmp_path / "report"
+    result = cli("bench", meshes, "--methods", "geometric,geometric:flatten=arap", "-o", out, "--limit-s", "60")
+    assert result.exit_code == 0, result.output
+    got = by_pair(read_csv(out / "results.csv"))
+    for mesh in ("cube.obj", "grid.obj"):
+        row = got[mesh, "geometric:flatten=arap"]
+        assert row["status"] == "ok" and float(row["flipped_fraction"]) == 0
+        assert 0 <= float(row["texel_off_2x"]) <= 1 and float(row["area_distortion_worst"]) >= 1
+    report = (out / "report.md").read_text()
+    assert "## Texel stretch" in report and "geometric:flatten=arap" in report
+
+
 def test_the_geometric_methods_native_libraries_are_loaded_before_the_clock():
     """The bench times a method alone: predict's lazily loaded native libraries (MeshLab's
     plugins take 0.08 s to load) are imported by its prepare step, as xatlas's import is, in a
