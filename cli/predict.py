@@ -47,8 +47,11 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,
               help="Keep gluing islands, past the distortion slack, until there are at most this many (or none glues flat).")
-@click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="lscm", show_default=True,
-              help="Final map: lscm (conformal, lowest |s1^2-s2^2|) or arap (keeps areas closer).")
+@click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="arap", show_default=True,
+              help="Final map: arap (keeps areas and angles: even texel density) or lscm (conformal: the paper's "
+                   "|s1^2-s2^2| alone, more area stretch).")
+@click.option("--area-weight", default=_G.area_weight, show_default=True, type=click.FloatRange(0.0, None),
+              help="How much the search charges area stretch beside angle distortion (0: angles alone, as the paper).")
 @click.option("--packing", type=click.Choice(["nest", "shelf"]), default="nest", show_default=True,
               help="How islands are packed: nest (into each other's gaps: more of the texture used) or shelf "
                    "(bounding rectangles in rows: quicker).")
@@ -72,7 +75,7 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten,
-                search_arap_below, proxy_faces, copies, stack_copies, merge, max_islands, flatten, packing, checkpoint, k, seed, temperature, top_p, refine,
+                search_arap_below, proxy_faces, copies, stack_copies, merge, max_islands, flatten, area_weight, packing, checkpoint, k, seed, temperature, top_p, refine,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
@@ -114,7 +117,7 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
                                                       max_cuts=max_cuts, final_merge=merge, max_islands=max_islands,
                                                       split_overlapping_after=split_after or None,
-                                                      search_method=search_flatten,
+                                                      search_method=search_flatten, area_weight=area_weight,
                                                       search_arap_below=search_arap_below,
                                                       proxy_faces=proxy_faces or _G.proxy_faces,
                                                       proxy_above=_G.proxy_above if proxy_faces else 0,

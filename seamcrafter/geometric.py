@@ -68,6 +68,17 @@ class GeometricOptions:
     noise_straightness: float = 0.8  # ... and whose runs turn more (median cosine below this)
     crease_weight: float = 0.1  # cost factor of a cut along a 180-degree crease (flat = 1)
     concave_weight: float = 0.6  # extra factor for concave edges
+    # texel stretch in the search: each face's distortion is charged this much more per unit of
+    # |ln r| (r its UV/3D area ratio relative to its island's, metrics.texel_stretch; near 1 it
+    # is the scorer's area distortion less 1), so islands whose area stretches are over the target
+    # too, cuts start where area stretches most, and no union is glued where it would stretch
+    # (0: the paper's |s1^2 - s2^2| alone). Measured on 60 corpus meshes of at most 8,000
+    # faces (a fixed rule: evenly spaced ranks of size), with the ARAP final map, medians of
+    # per-mesh ratios to xatlas (docs/predict.md, 2026-12-25), weight 0 / 0.1 / 0.2 / 0.3:
+    # islands x0.332 / 0.337 / 0.339 / 0.345, distortion x0.405 / 0.328 / 0.298 / 0.299,
+    # meshes > 5% off 2x in texel density 6.7% / 1.7% / 1.7% / 5.0%, worst island's area
+    # distortion <= 1.25 on 71.7% / 88.3% / 95.0% / 88.3% (xatlas: 0%, 78.3%)
+    area_weight: float = 0.2
     min_gain: float = 0.02  # a cut "helps" when it lowers its island's distortion by this share
     patience: int = 4  # stop cutting an island after this many cuts in a row that didn't help
     # flattening used to rank cuts: "lscm", or "arap" (LSCM, then search_arap_iterations of
@@ -294,7 +305,7 @@ def geometric_seams(V: np.ndarray, F: np.ndarray, options: GeometricOptions | No
         info["rings_opened"], flat = open_rings(V, F, topo, seam, cost, flat, opt)
         # small islands the proxy misjudged (a beam decimated to a few faces) are cheap to
         # relieve on the mesh itself: one batched flattening per round for all of them
-        small = [f for f, _d in _over_target(V, F, flat, opt.target_distortion) if len(f) <= opt.proxy_relief_faces]
+        small = [f for f, _d in _over_target(V, F, flat, opt.target_distortion, opt.area_weight) if len(f) <= opt.proxy_relief_faces]
         if small and opt.proxy_relief_faces:
             uopt = unwrap_options or UnwrapOptions(method=popt.search_method, arap_iterations=opt.search_arap_iterations,
                                                    fallbacks=False)
@@ -529,7 +540,7 @@ def open_rings(V, F, topo, seam, cost, st, opt: GeometricOptions, rounds: int = 
         if st is None:
             st = flatten_islands(V, F, topo.E[seam], uopt, topo=topo)
             seam[find(st.extra)] = True
-        d, w, island = _face_distortion(V, F, st)
+        d, w, island = _face_distortion(V, F, st, area_weight=opt.area_weight)
         if (island < 0).any():
             break
         P = len(st.pieces)
@@ -622,7 +633,7 @@ def _search(V, F, opt: GeometricOptions, unwrap_options: UnwrapOptions | None, i
         passes = [replace(uopt, method="lscm"), uopt]
     for k, u in enumerate(passes):
         st = flatten_islands(V, F, topo.E[seam], u, topo=topo)
-        active = _over_target(V, F, st, opt.target_distortion)
+        active = _over_target(V, F, st, opt.target_distortion, opt.area_weight)
         if k == 0:
             info["islands_over_target"] = len(active)
         if active:
@@ -671,8 +682,9 @@ class _Budget:
 class _Sub:
     """One island as a mesh of its own: faces, local vertices/edges, which edges are cut."""
 
-    def __init__(self, V, F, faces, topo, seam, cost):
+    def __init__(self, V, F, faces, topo, seam, cost, area_weight: float = 0.0):
         self.faces = faces
+        self.area_weight = area_weight  # GeometricOptions.area_weight: what flatten() charges
         verts, Fl = np.unique(F[faces], return_inverse=True)
         self.verts = verts
         self.V = V[verts]
@@ -711,9 +723,16 @@ class _Sub:
         each group, area-weighted; per-face distortion (f,); FlatIslands)."""
         st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt, topo=self.topo, geo=self.geo,
                              links=self.links)
-        d, w, _ = _face_distortion(self.V, self.F, st, self.geo)
+        d, w, _ = _face_distortion(self.V, self.F, st, self.geo, self.area_weight)
         num = np.bincount(group, weights=d * w, minlength=n)
         den = np.bincount(group, weights=w, minlength=n)
+        if self.area_weight:
+            # the angle part alone, per group: a cut that relieves angles counts as a gain even
+            # while the area part, slow to move on a closed surface cut open, hides it
+            d0, _, _ = _face_distortion(self.V, self.F, st, self.geo)
+            self.angle_part = np.where(den > 0, np.bincount(group, weights=d0 * w, minlength=n) / np.maximum(den, 1e-300), 0.0)
+        else:
+            self.angle_part = None
         return np.where(den > 0, num / np.maximum(den, 1e-300), 0.0), d, st
 
 
@@ -738,6 +757,7 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
     # big islands take several cuts per flattening: a flattening is what costs
     per_round = np.maximum(opt.cuts_per_round, sizes // opt.faces_per_cut)
     best = np.full(K, np.inf)
+    best_angle = np.full(K, np.inf)
     misses = np.zeros(K, dtype=np.int64)
     cuts = np.zeros(K, dtype=np.int64)
     live = np.ones(K, dtype=bool)
@@ -749,15 +769,20 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
         if sub_ids is None or not np.array_equal(ids, sub_ids):
             # the same islands as last round: their sub-mesh (topology, geometry, graphs) stands,
             # and its seams are already this round's (cuts are made on it)
-            sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost)
+            sub = _Sub(V, F, np.concatenate([islands[i] for i in ids]), topo, seam, cost, opt.area_weight)
             lab = np.repeat(np.arange(len(ids)), sizes[ids])  # sub face -> position in ids
             sub_ids = ids
         dist, d, st = sub.flatten(uopt, lab, len(ids))
-        # the best so far moves only on a real gain (small gains add up until they are one)
+        # the best so far moves only on a real gain (small gains add up until they are one):
+        # of the whole charge, or of its angle part alone (area_weight)
         improved = dist < best[ids] * (1 - opt.min_gain)
+        if sub.angle_part is not None:
+            improved_angle = sub.angle_part < best_angle[ids] * (1 - opt.min_gain)
+            best_angle[ids] = np.where(improved_angle, sub.angle_part, best_angle[ids])
+            improved |= improved_angle
         if not first:
             misses[ids] = np.where(improved, 0, misses[ids] + 1)
-        best[ids] = np.where(improved, dist, best[ids])
+        best[ids] = np.where(improved, np.minimum(dist, best[ids]), best[ids])
         first = False
         go = (dist > opt.target_distortion) & (misses[ids] < opt.patience) & (cuts[ids] < opt.max_cuts)
         live[ids[~go]] = False
@@ -779,6 +804,7 @@ def _relieve(V, F, topo, seam, cost, islands, opt: GeometricOptions, uopt, budge
             radius = np.concatenate([radius, opt.cut_spacing * np.sqrt([area[f].sum() for f in islands[K:]])])
             per_round = np.maximum(opt.cuts_per_round, sizes // opt.faces_per_cut)
             best = np.concatenate([best, np.full(new, np.inf)])
+            best_angle = np.concatenate([best_angle, np.full(new, np.inf)])
             misses = np.concatenate([misses, np.zeros(new, dtype=np.int64)])
             # each part is cut afresh (docs/predict.md: counting its island's cuts against
             # max_cuts, stopping it, or capping its cuts lower saved no time at the same quality)
@@ -969,7 +995,12 @@ def _relief_paths(sub, want, taken, stretch):
         score = np.where(folded, vmax + score / np.maximum(smax[np.maximum(v_isl, 0)], 1e-300), score)
     c = np.flatnonzero(cand)
     ci = v_isl[c]
-    o = np.lexsort((c, -tie_key(score[c]), ci))  # mirror-image vertices: the lower id
+    # mirror-image vertices: the lower id. Keys relative to each island's top score: a folded
+    # island's scores (unit-free) and another's (area: units squared) share no scale, and one
+    # grid for both would round the first to ties in some units and not in others
+    top = np.zeros(J)
+    np.maximum.at(top, ci, np.abs(score[c]))
+    o = np.lexsort((c, -tie_key(score[c] / np.maximum(top[ci], 1e-300)), ci))
     worst = c[o[np.concatenate([[True], ci[o][1:] != ci[o][:-1]])]]
     # paths run along inner edges; boundary vertices end them (no edge leaves one), so each
     # search stays inside its island and all islands share one multi-source Dijkstra
@@ -999,8 +1030,9 @@ def _relief_paths(sub, want, taken, stretch):
     return out
 
 
-def _face_distortion(V, F, st, geo=None):
-    """Per-face |s1^2 - s2^2| (0 where not measured), weights (3D area), island labels.
+def _face_distortion(V, F, st, geo=None, area_weight: float = 0.0):
+    """Per-face |s1^2 - s2^2| (0 where not measured) plus ``area_weight`` x its area
+    distortion (:func:`_area_charge`), weights (3D area), island labels.
     geo: face_geometry(V, F), if the caller has it."""
     m = len(F)
     uv = st.corner_uv(m)
@@ -1008,6 +1040,8 @@ def _face_distortion(V, F, st, geo=None):
     geo = face_geometry(V, F) if geo is None else geo
     norm = normalised_jacobians(geo, np.nan_to_num(uv), island, len(st.pieces))
     d = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
+    if area_weight:
+        d = d + area_weight * _area_charge(norm)
     # the search flattens without flip-free fallbacks; a flipped face counts as badly stretched
     # (|s1^2 - s2^2| doesn't see a flip), so relief cuts go where the layout folds.
     # So does a face shrunk to nothing: |s1^2 - s2^2| of a collapsed face is ~0, yet a
@@ -1104,7 +1138,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
         faces = np.concatenate(parts)
         size_of = np.array([len(p) for p in parts])
         pair = np.repeat(np.arange(len(picked)), size_of)  # sub face -> pick
-        sub = _Sub(V, F, faces, topo, trial, cost)
+        sub = _Sub(V, F, faces, topo, trial, cost, opt.area_weight)
         dist, _, sst = sub.flatten(uopt, pair, len(picked))
         # a union holds if it stays one piece, unflipped, under the target, not overlapping itself
         whole = {}
@@ -1250,9 +1284,9 @@ def _far_paths(graph, F, comp, which):
     return paths
 
 
-def _over_target(V, F, st, target):
+def _over_target(V, F, st, target, area_weight: float = 0.0):
     """[(faces, distortion)] for flattened islands whose distortion exceeds the target."""
-    d, w, island = _face_distortion(V, F, st)
+    d, w, island = _face_distortion(V, F, st, area_weight=area_weight)
     num = np.bincount(island, weights=d * w, minlength=len(st.pieces))
     den = np.bincount(island, weights=w, minlength=len(st.pieces))
     out = []
@@ -1300,7 +1334,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     for i, x in enumerate(pieces):
         lab[x[0]] = i
     geo = face_geometry(V, F)
-    d, w = _layout_distortion(geo, islands.corner_uv(m), lab, P)
+    d, w = _layout_distortion(geo, islands.corner_uv(m), lab, P, opt.area_weight)
     # per island: distortion x area in unwrap's layout (what a union is held to) and area
     dw0 = np.bincount(lab[lab >= 0], weights=(d * w)[lab >= 0], minlength=P)
     ww = np.bincount(lab[lab >= 0], weights=w[lab >= 0], minlength=P)
@@ -1379,9 +1413,10 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
         gm = cut[two] & (pair[f1] >= 0) & (pair[f1] == pair[f2]) & (rl[f1] != rl[f2])
         glue, glue_pair = _longest_runs(V, topo.E, two[gm], pair[f1[gm]])
         if opt.merge_attach:
-            cands = _attached_unions(V, F, geo, picked, piece_of, topo.E, glue, glue_pair)
+            cands = _attached_unions(V, F, geo, picked, piece_of, topo.E, glue, glue_pair, opt.area_weight)
         else:
-            cands = _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_opt, uopt, centroids_all)
+            cands = _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_opt, uopt, centroids_all,
+                                            opt.area_weight)
         for j, x, dq, wq, glued in cands:
             ra, rb = picked[j]
             if P - merges <= stop_at or dq > max(opt.target_distortion,
@@ -1399,12 +1434,13 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
             cut[glued] = False
             merges += 1
     if attached:
-        _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt, centroids_all)
+        _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt, centroids_all, opt.area_weight)
     return topo.E[cut], merges, FlatIslands(list(piece_of.values()), None, None, None, None, None, None, None, None,
                                             checked=True)
 
 
-def _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt, centroids_all):
+def _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt, centroids_all,
+                    area_weight: float = 0.0):
     """The islands grown by attaching (their first part kept as it lay) flattened whole once
     more; a new layout replaces the attached one where it is one piece, flip-free, not
     overlapping itself, and no more distorted. Updates ``piece_of`` in place."""
@@ -1415,7 +1451,7 @@ def _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt,
     owner = np.full(len(F), -1, dtype=np.int64)
     for r in roots:
         owner[piece_of[r][0]] = r
-    sub = _Sub(V, F, faces, topo, cut, np.ones(topo.n_edges))
+    sub = _Sub(V, F, faces, topo, cut, np.ones(topo.n_edges), area_weight)
     st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt, topo=sub.topo, geo=sub.geo)
     if len(st.extra):
         return
@@ -1431,14 +1467,16 @@ def _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt,
     sl = np.full(len(sub.F), -1, dtype=np.int64)
     for q, x in enumerate(group):
         sl[x[0]] = q
-    du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(group))
+    du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(group),
+                                area_weight)
     for q, (x, r) in enumerate(zip(group, rs)):
         wq = float(wu[x[0]].sum())
         if q not in bad and float((du * wu)[x[0]].sum() / max(wq, 1e-300)) <= now_d[r]:
             piece_of[r] = (faces[x[0]], *x[1:])
 
 
-def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_opt, uopt, centroids_all):
+def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_opt, uopt, centroids_all,
+                        area_weight: float = 0.0):
     """merge_islands' unions of a round, each flattened whole (all in one sub-mesh): [(j,
     the union as a piece in F's face ids, its distortion, its weight, the edges glued)] for the
     unions j that come out as one piece, flip-free, not closed up, not overlapping themselves."""
@@ -1447,7 +1485,7 @@ def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_op
     trial = cut.copy()
     trial[glue] = False
     faces = np.flatnonzero(pair >= 0)
-    sub = _Sub(V, F, faces, topo, trial, np.ones(topo.n_edges))
+    sub = _Sub(V, F, faces, topo, trial, np.ones(topo.n_edges), area_weight)
     st = flatten_islands(sub.V, sub.F, sub.topo.E[sub.seam], trial_opt, topo=sub.topo, geo=sub.geo)
     pair_sub = pair[faces]
     size_of = np.bincount(pair_sub, minlength=len(picked))
@@ -1470,7 +1508,8 @@ def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_op
     sl = np.full(len(sub.F), -1, dtype=np.int64)
     for q in range(len(cands)):
         sl[group[q][0]] = q
-    du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(cands))
+    du, wu = _layout_distortion(face_geometry(sub.V, sub.F), st.corner_uv(len(sub.F)), sl, len(cands),
+                                area_weight)
     out = []
     for q, j in enumerate(cands):
         if q not in bad:
@@ -1481,7 +1520,7 @@ def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_op
     return out
 
 
-def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair):
+def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, area_weight: float = 0.0):
     """merge_islands' unions of a round, the bigger island of each kept as it lies and the
     smaller laid out against it (:func:`attach_island`): as :func:`_reflattened_unions` (a union
     it can't make is not made)."""
@@ -1506,7 +1545,7 @@ def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair):
     faces = np.concatenate([x[0] for x in group])
     sl = np.repeat(np.arange(len(group)), [len(x[0]) for x in group])
     corner_uv = np.concatenate([x[2][x[1]] for x in group])
-    du, wu = _layout_distortion(face_geometry(V, F[faces]), corner_uv, sl, len(group))
+    du, wu = _layout_distortion(face_geometry(V, F[faces]), corner_uv, sl, len(group), area_weight)
     out = []
     for q, (j, x, glued) in enumerate(built):
         if proven[q]:
@@ -1666,9 +1705,29 @@ def _longest_runs(V, E, edges, group):
     return edges[keep], group[keep]
 
 
-def _layout_distortion(geo, corner_uv, lab, n):
-    """(m,) per-face |s1^2 - s2^2| of a layout, each island normalised; (m,) weights (3D area,
-    0 where not measured)."""
+def _layout_distortion(geo, corner_uv, lab, n, area_weight: float = 0.0):
+    """(m,) per-face |s1^2 - s2^2| of a layout, each island normalised, plus ``area_weight`` x
+    its area distortion (:func:`_area_charge`); (m,) weights (3D area, 0 where not measured)."""
     norm = normalised_jacobians(geo, np.nan_to_num(corner_uv), lab, n)
     d = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
+    if area_weight:
+        d = d + area_weight * _area_charge(norm)
     return d, np.where(norm.measured, geo.area, 0.0)
+
+
+#: the most _area_charge charges a face (one of zero UV area)
+AREA_CHARGE_CAP = 20.0
+
+
+def _area_charge(norm) -> np.ndarray:
+    """(m,) how far each measured face's texel density strays from its island's: |ln r| with
+    r = |det J| after the island's normalisation (metrics.texel_stretch), at most
+    AREA_CHARGE_CAP (zero UV area); 0 where not measured. Near r = 1 it is max(r, 1/r) - 1, the
+    scorer's area distortion less 1; unlike that measure it is not clipped at 10: a search that
+    cuts a sphere open sees each cut relieve a region squeezed 1000x to 100x, where a clipped
+    charge sees no gain and gives up."""
+    r = np.abs(norm.det)
+    live = norm.measured & (r > 0) & np.isfinite(r)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.minimum(np.abs(np.log(np.where(live, r, 1.0))), AREA_CHARGE_CAP)
+    return np.where(live, a, np.where(norm.measured, AREA_CHARGE_CAP, 0.0))

@@ -36,10 +36,14 @@ from .unwrap import UnwrapOptions, UnwrapReport, snap_degenerate_islands, unwrap
 @dataclass
 class PredictOptions:
     geometric: GeometricOptions = field(default_factory=GeometricOptions)
-    # The seams are searched with ARAP in view (so area stretch gets cuts too); the final map is
-    # LSCM: conformal, so the paper's |s1^2 - s2^2| is lowest, with little area stretch left
-    # (measured on the corpus: median symmetric Dirichlet 4.5 against ARAP's 4.4).
-    unwrap: UnwrapOptions = field(default_factory=lambda: UnwrapOptions(method="lscm"))
+    # The final map is ARAP (LSCM, then as-rigid-as-possible iterations): it keeps areas as
+    # well as angles, so a texture's texel density holds across each island. LSCM alone is
+    # conformal -- the paper's |s1^2 - s2^2| is what it minimises -- and shrinks the ends of
+    # long islands: on the corpus 22.5% of meshes had over 5% of their surface off 2x in texel
+    # density with it, 10.4% with ARAP, and with ARAP and the search charging area stretch
+    # (GeometricOptions.area_weight) 1.7% on 60 of them (docs/predict.md, 2026-12-25).
+    # ``UnwrapOptions(method="lscm")`` (predict --flatten lscm) for the paper's number alone.
+    unwrap: UnwrapOptions = field(default_factory=lambda: UnwrapOptions(method="arap"))
     # best-of-K: a checkpoint's model adds k sampled candidates (seeded, temperature, top-p)
     checkpoint: str | None = None
     k: int = 5
