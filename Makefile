@@ -19,7 +19,7 @@ CONFIG ?= small
 CURATE_FLAGS ?=
 RUN     = runs/$(CONFIG)
 
-.PHONY: install lock test test-slow demo bench table1 corpus-check data pretrain samples pipeline clean
+.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv corpus-check data pretrain samples pipeline clean
 
 install: $(STAMP)
 
@@ -64,6 +64,19 @@ bench: install
 
 table1: install
 	$(BIN)/seamcraft bench ../shared/corpus --methods geometric,xatlas,artist -o bench-out/table1 --limit-s 120
+
+# PartUV (the bench's partuv method) in a venv of its own: it pins trimesh 4.9.0
+PARTUV_VENV ?= .partuv-venv
+partuv: $(PARTUV_VENV)/.installed
+
+$(PARTUV_VENV)/.installed:
+	$(PYTHON) -m venv $(PARTUV_VENV)
+	$(PARTUV_VENV)/bin/pip install -q partuv==0.1.2 scikit-learn
+	touch $@
+
+table1-partuv: install partuv
+	$(BIN)/seamcraft bench ../shared/corpus --methods geometric,xatlas,partuv --partuv-python $(PARTUV_VENV)/bin/python \
+		-o bench-out/table1-partuv --limit-s 120
 
 corpus-check: install
 	$(BIN)/python benchmarks/corpus_unwrap.py ../shared/corpus --out bench-out/corpus

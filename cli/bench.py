@@ -14,7 +14,7 @@ from .common import EXIT_USAGE, ProgressBar, fail, handle_errors
 @click.command("bench")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=str), metavar="DIR_OR_FILES...")
 @click.option("--methods", "methods_spec", default="geometric,xatlas,artist", show_default=True,
-              help="Comma-separated: geometric, xatlas, artist, model:CKPT, blender.")
+              help="Comma-separated: geometric, xatlas, artist, model:CKPT, blender, partuv.")
 @click.option("-o", "--output", "report_dir", required=True, type=click.Path(file_okay=False), metavar="REPORT_DIR",
               help="Report folder (created; a rerun with the same folder resumes).")
 @click.option("--limit-s", default=120.0, show_default=True, type=click.FloatRange(min=0.1),
@@ -30,10 +30,12 @@ from .common import EXIT_USAGE, ProgressBar, fail, handle_errors
 @click.option("--seed", default=0, show_default=True, type=int, help="Seeds random, numpy and torch in each method's process.")
 @click.option("--blender-python", type=click.Path(dir_okay=False), default=None,
               help="A Python with bpy (or a blender binary): enables the blender method (Smart UV Project).")
+@click.option("--partuv-python", type=click.Path(dir_okay=False), default=None,
+              help="A Python with partuv and scikit-learn (make partuv): enables the partuv method.")
 @click.option("--retry-failed", is_flag=True, help="On resume, run again the pairs that failed before (e.g. with a longer --limit-s).")
 @handle_errors
 def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max_faces, min_faces, repeat, seed,
-              blender_python, retry_failed):
+              blender_python, partuv_python, retry_failed):
     """Benchmark seam methods over meshes: distortion, fragments (UV islands), runtime.
 
     Every method runs on every mesh in its own process with a time limit: a crash, a stall or
@@ -47,6 +49,8 @@ def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max
       artist      the mesh's own UVs (meshes without UVs fail with 'no UVs')
       model:CKPT  the learned model: a run folder or RUN/ckpt-<step> (one sample, unwrapped)
       blender     Blender's Smart UV Project (needs --blender-python)
+      partuv      PartUV's CPU core, a part tree from face normals, charts packed by ours
+                  (needs --partuv-python)
 
     REPORT_DIR gets results.csv and results.json (one row per mesh and method, plus the run's
     versions, machine and arguments), report.md (Table 1 per method, ratios to the reference
@@ -61,17 +65,17 @@ def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max
       seamcraft bench a.obj b.glb --methods artist,blender --blender-python ~/bpy/bin/python -o out/
     """
     try:
-        methods = parse_methods(methods_spec, blender_python)
+        methods = parse_methods(methods_spec, blender_python, partuv_python)
         ref = resolve_reference(methods, reference)
     except BenchUsageError as err:
         fail(str(err), EXIT_USAGE)
     if min_faces is not None and max_faces is not None and min_faces > max_faces:
         fail(f"--min-faces {min_faces} is more than --max-faces {max_faces}: no mesh would be benched", EXIT_USAGE)
     config = BenchConfig(methods=methods, reference=ref, limit_s=limit_s, workers=workers, max_faces=max_faces,
-                         min_faces=min_faces, repeat=repeat, seed=seed, blender_python=blender_python, retry_failed=retry_failed,
+                         min_faces=min_faces, repeat=repeat, seed=seed, blender_python=blender_python, partuv_python=partuv_python, retry_failed=retry_failed,
                          arguments={"inputs": list(inputs), "methods": methods_spec, "output": report_dir,
                                     "limit_s": limit_s, "reference": reference, "workers": workers,
-                                    "max_faces": max_faces, "min_faces": min_faces, "repeat": repeat, "seed": seed, "blender_python": blender_python,
+                                    "max_faces": max_faces, "min_faces": min_faces, "repeat": repeat, "seed": seed, "blender_python": blender_python, "partuv_python": partuv_python,
                                     "retry_failed": retry_failed, "argv": sys.argv[1:]})
     with _ProgressReporter() as rep:
         result = run_bench(inputs, report_dir, config, rep)

@@ -47,9 +47,10 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
               help="After unwrapping, glue neighbouring islands back where the union lies flat (docs/predict.md).")
 @click.option("--max-islands", type=click.IntRange(1, None), default=None,
               help="Keep gluing islands, past the distortion slack, until there are at most this many (or none glues flat).")
-@click.option("--flatten", type=click.Choice(["lscm", "arap"]), default="arap", show_default=True,
-              help="Final map: arap (keeps areas and angles: even texel density) or lscm (conformal: the paper's "
-                   "|s1^2-s2^2| alone, more area stretch).")
+@click.option("--flatten", type=click.Choice(["auto", "arap", "lscm"]), default="auto", show_default=True,
+              help="Final map: arap (keeps areas and angles: even texel density), lscm (conformal: the paper's "
+                   "|s1^2-s2^2| alone, more area stretch), or auto: arap up to 20,000 faces, lscm (and no area "
+                   "charge in the search) above, where arap costs the most time.")
 @click.option("--area-weight", default=_G.area_weight, show_default=True, type=click.FloatRange(0.0, None),
               help="How much the search charges area stretch beside angle distortion (0: angles alone, as the paper).")
 @click.option("--packing", type=click.Choice(["nest", "shelf"]), default="nest", show_default=True,
@@ -122,7 +123,9 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                                                       proxy_faces=proxy_faces or _G.proxy_faces,
                                                       proxy_above=_G.proxy_above if proxy_faces else 0,
                                                       copies=copies),
-                          unwrap=UnwrapOptions(method=flatten, packing=packing), checkpoint=checkpoint, k=k, seed=seed,
+                          unwrap=UnwrapOptions(method="arap" if flatten == "auto" else flatten, packing=packing),
+                          texture_max_faces=PredictOptions().texture_max_faces if flatten == "auto" else None,
+                          checkpoint=checkpoint, k=k, seed=seed,
                           temperature=temperature, top_p=top_p, refine=refine, restarts=restarts,
                           stack_copies=stack_copies)
     if checkpoint:

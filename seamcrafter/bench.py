@@ -14,7 +14,9 @@ Methods (``docs/bench.md`` says exactly what each one runs):
   restarts (``predict --restarts N``), ``geometric:flatten=arap`` flattens the final map with
   ARAP (``predict --flatten arap``);
 - ``model:CKPT`` one sample of the learned model (:func:`seamcrafter.sample.sample_uv`), unwrapped;
-- ``blender``    Blender's Smart UV Project in an interpreter with ``bpy``.
+- ``blender``    Blender's Smart UV Project in an interpreter with ``bpy``;
+- ``partuv``     PartUV's CPU core (a part tree from face normals) in an interpreter with
+  ``partuv``, its charts packed by ours.
 
 Results are appended to ``partial.jsonl`` in the report folder one line per (mesh, method) as
 they finish, so a rerun with the same folder resumes; the final files (results.csv,
@@ -94,6 +96,7 @@ class MethodContext:
     checkpoint: str | None = None  # model:CKPT
     blender_python: str | None = None
     options: dict = field(default_factory=dict)
+    partuv_python: str | None = None
 
 
 # A method: (mesh, ctx) -> (uv (m, 3, 2) per-corner UVs for mesh.F, info dict)
@@ -176,9 +179,9 @@ def _geometric(mesh: Mesh, ctx: MethodContext, restarts: int = 0, flatten: str |
     opt = ctx.options.get("geometric")
     if restarts:
         opt = replace(opt or PredictOptions(), restarts=restarts, seed=ctx.seed)
-    if flatten:
+    if flatten:  # that final map whatever the mesh's size (predict --flatten arap|lscm)
         opt = opt or PredictOptions()
-        opt = replace(opt, unwrap=replace(opt.unwrap, method=flatten))
+        opt = replace(opt, unwrap=replace(opt.unwrap, method=flatten), texture_max_faces=None)
     uv, info = predict_uv(mesh, opt)
     return uv, info
 
@@ -238,6 +241,140 @@ for p in me.polygons:
 with open(dst, "w") as fh:
     fh.write("\n".join(out + faces) + "\n")
 '''
+
+
+# Runs inside the interpreter given by --partuv-python (a venv with `pip install partuv
+# scikit-learn`: PartUV pins trimesh 4.9.0, so it can't share ours). PartUV's compiled core alone
+# (its package __init__ imports the learned PartField model: torch, a GPU), on a part tree built
+# from face normals (Ward agglomeration over face adjacency, components bridged); its charts are
+# accepted within the 1.25 distortion threshold. Writes per-corner UVs in our face order (NaN as
+# -1e300: JSON has none), unpacked.
+PARTUV_SCRIPT = r'''
+import json, os, sys, time, types
+
+import numpy as np
+
+src, dst, threshold = sys.argv[1], sys.argv[2], float(sys.argv[3])
+site = [p for p in sys.path if p.endswith("site-packages") and os.path.isdir(os.path.join(p, "partuv"))][0]
+pkg = types.ModuleType("partuv")  # the compiled core alone: the package __init__ pulls in torch
+pkg.__path__ = [os.path.join(site, "partuv")]
+sys.modules["partuv"] = pkg
+from partuv import _core  # noqa: E402
+from scipy.sparse import coo_matrix  # noqa: E402
+from scipy.sparse.csgraph import connected_components  # noqa: E402
+from sklearn.cluster import AgglomerativeClustering  # noqa: E402
+
+V, F = [], []
+with open(src) as fh:
+    for line in fh:
+        if line.startswith("v "):
+            V.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            F.append([int(t) - 1 for t in line.split()[1:4]])
+V, F = np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
+m = len(F)
+n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+# face adjacency across shared edges, components bridged so one tree covers every face
+E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+fid = np.tile(np.arange(m), 3)
+o = np.lexsort((E[:, 1], E[:, 0]))
+E, fid = E[o], fid[o]
+same = np.flatnonzero((E[1:] == E[:-1]).all(axis=1))
+a, b = fid[same], fid[same + 1]
+k, lab = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m)), directed=False)
+if k > 1:
+    reps = np.array([np.flatnonzero(lab == c)[0] for c in range(k)])
+    a, b = np.concatenate([a, reps[:-1]]), np.concatenate([b, reps[1:]])
+conn = coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m))
+conn = conn + conn.T
+t = time.perf_counter()
+tree = {}
+if m > 1:
+    ac = AgglomerativeClustering(n_clusters=1, connectivity=conn, linkage="ward").fit(n)
+    tree = {m + i: {"left": int(l), "right": int(r)} for i, (l, r) in enumerate(ac.children_)}
+cfg = os.path.join(os.path.dirname(dst), "partuv.yaml")
+with open(cfg, "w") as fh:
+    fh.write("unwrap:\n  method: abf\n  pamo: false\n  abf_iters: 5\npipeline:\n  threshold: %r\n  num_omp_threads: 2\n  checkNon2Manifold: true\n" % threshold)
+t_tree = time.perf_counter() - t
+t = time.perf_counter()
+final, parts = _core.pipeline_numpy(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), tree, cfg, threshold, False)
+seconds = time.perf_counter() - t
+# each chart's corners are our vertices cut apart (positions copied exactly), its faces ours in
+# an order of its own: corners are matched to our vertices by position, faces by vertex set
+uv = np.full((m, 3, 2), np.nan)
+at = {p.tobytes(): i for i, p in enumerate(V)}
+face_of = {}
+for i, f in enumerate(F.tolist()):
+    face_of.setdefault(tuple(sorted(f)), i)
+comps = final.components if isinstance(final.components, list) and final.components else [final.to_components()]
+for c in comps:
+    cV, cF, cUV = np.asarray(c.V, dtype=np.float64), np.asarray(c.F, dtype=np.int64), np.asarray(c.UV, dtype=np.float64)
+    ours = np.array([at.get(p.tobytes(), -1) for p in cV], dtype=np.int64)
+    for row, tri in zip(cF.tolist(), ours[cF].tolist()):
+        f = face_of.get(tuple(sorted(tri)))
+        if f is None or -1 in tri:
+            continue
+        for k, v in enumerate(F[f].tolist()):
+            uv[f, k] = cUV[row[tri.index(v)]]
+with open(dst, "w") as fh:
+    json.dump({"seconds": seconds, "tree_seconds": t_tree, "charts": int(final.num_components),
+               "uv": np.where(np.isfinite(uv), uv, -1e300).tolist()}, fh)
+'''
+
+
+def _partuv(mesh: Mesh, ctx: MethodContext):
+    """PartUV's CPU core (normals part tree, threshold 1.25) in --partuv-python, its charts packed
+    by our packer (its output is unpacked: charts overlap at the origin) before scoring."""
+    import json
+
+    from .pack import pack_islands
+    from .topology import uv_islands
+
+    exe = ctx.partuv_python
+    if not exe:
+        raise MethodFailure("no --partuv-python given")
+    with tempfile.TemporaryDirectory(prefix="seamcraft-partuv-") as tmp:
+        src, dst, script = Path(tmp) / "in.obj", Path(tmp) / "out.json", Path(tmp) / "partuv_run.py"
+        lines = ["v %r %r %r" % tuple(p) for p in mesh.V.tolist()]
+        lines += ["f %d %d %d" % (a + 1, b + 1, c + 1) for a, b, c in mesh.F.tolist()]
+        src.write_text("\n".join(lines) + "\n")
+        script.write_text(PARTUV_SCRIPT)
+        t = time.perf_counter()
+        try:
+            proc = subprocess.run([exe, str(script), str(src), str(dst), "1.25"], capture_output=True, text=True,
+                                  timeout=ctx.limit_s, preexec_fn=_die_with_parent, stdin=subprocess.DEVNULL)
+        except subprocess.TimeoutExpired:
+            raise MethodFailure(f"partuv gave no result within {ctx.limit_s:g} s") from None
+        except OSError as exc:
+            raise MethodFailure(f"can't run {exe} ({exc.strerror or exc})") from None
+        wall = time.perf_counter() - t
+        if proc.returncode != 0 or not dst.exists():
+            last = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or [f"exit code {proc.returncode}"]
+            raise MethodFailure(f"partuv failed: {last[0][:200]}")
+        out = json.loads(dst.read_text())
+    uv = np.asarray(out["uv"], dtype=np.float64).reshape(len(mesh.F), 3, 2)
+    uv[uv < -1e299] = np.nan
+    uv[~np.isfinite(uv).all(axis=(1, 2))] = np.nan
+    t = time.perf_counter()
+    n, lab = uv_islands(mesh.F, uv)
+    area = 0.5 * np.linalg.norm(np.cross(mesh.V[mesh.F[:, 1]] - mesh.V[mesh.F[:, 0]],
+                                         mesh.V[mesh.F[:, 2]] - mesh.V[mesh.F[:, 0]]), axis=1)
+    islands = []
+    for i in range(n):
+        faces = np.flatnonzero(lab == i)
+        corner = uv[faces].reshape(-1, 2)
+        keys, Fl = np.unique(corner, axis=0, return_inverse=True)
+        islands.append((faces, keys, Fl.reshape(-1, 3)))
+    placed = pack_islands([(k, Fl, area[f]) for f, k, Fl in islands], method="nest")
+    packed = np.full_like(uv, np.nan)
+    for (faces, _, Fl), p in zip(islands, placed):
+        packed[faces] = p[Fl]
+    pack_s = time.perf_counter() - t
+    return packed, {"charts": out["charts"], "partuv_seconds": out["seconds"], "tree_seconds": out["tree_seconds"],
+                    "pack_seconds": pack_s, "partuv_wall_seconds": wall,
+                    "faces_without_uv": int((~np.isfinite(uv).all(axis=(1, 2))).sum()),
+                    "_runtime_s": out["seconds"] + out["tree_seconds"] + pack_s}
 
 
 def _blender(mesh: Mesh, ctx: MethodContext):
@@ -343,6 +480,7 @@ _METHODS: dict[str, Method] = {
                         prepare=_importer("seamcrafter.predict", "pymeshlab", "igl",
                                           optional=("meshoptimizer._loader",))),
     "blender": Method("blender", _blender),
+    "partuv": Method("partuv", _partuv),
 }
 _BUILTIN = frozenset(_METHODS)
 
@@ -370,7 +508,7 @@ class MethodSpec:
     checkpoint: str | None = None
 
 
-def parse_methods(spec: str, blender_python: str | None = None) -> list[MethodSpec]:
+def parse_methods(spec: str, blender_python: str | None = None, partuv_python: str | None = None) -> list[MethodSpec]:
     """'geometric,xatlas,artist' -> method specs, in order, duplicates dropped.
 
     Raises BenchUsageError for unknown or unavailable methods, SeamcraftError for a missing
@@ -409,6 +547,12 @@ def parse_methods(spec: str, blender_python: str | None = None) -> list[MethodSp
                 raise BenchUsageError("the blender method needs --blender-python PATH (a Python with bpy, or a blender binary)")
             if not (Path(blender_python).is_file() and os.access(blender_python, os.X_OK)):
                 raise SeamcraftError(blender_python, "not an executable file (--blender-python)")
+        if raw == "partuv":
+            if not partuv_python:
+                raise BenchUsageError("the partuv method needs --partuv-python PATH (a Python with partuv and "
+                                      "scikit-learn: make partuv)")
+            if not (Path(partuv_python).is_file() and os.access(partuv_python, os.X_OK)):
+                raise SeamcraftError(partuv_python, "not an executable file (--partuv-python)")
         why = m.available() if m.available else None
         if why:
             raise BenchUsageError(why)
@@ -450,7 +594,7 @@ def _timed_call(mesh: Mesh, spec: MethodSpec, ctx: MethodContext):
     if spec.method.prepare is not None:
         spec.method.prepare()  # normally inherited from the parent; never inside the clock
     _seed(ctx.seed)
-    ctx = MethodContext(ctx.seed, ctx.limit_s, spec.checkpoint, ctx.blender_python, ctx.options)
+    ctx = MethodContext(ctx.seed, ctx.limit_s, spec.checkpoint, ctx.blender_python, ctx.options, ctx.partuv_python)
     t = time.perf_counter()
     uv, info = spec.method.fn(mesh, ctx)
     runtime = time.perf_counter() - t
@@ -583,6 +727,7 @@ class BenchConfig:
     repeat: int = 1
     seed: int = 0
     blender_python: str | None = None
+    partuv_python: str | None = None
     overlap_resolution: int = 1024
     retry_failed: bool = False
     arguments: dict = field(default_factory=dict)  # recorded in the metadata as given
@@ -662,7 +807,8 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
     if config.retry_failed:
         done = {k: r for k, r in done.items() if r.get("status") == "ok"}
     names = [m.name for m in config.methods]
-    ctx = MethodContext(seed=config.seed, limit_s=config.limit_s, blender_python=config.blender_python)
+    ctx = MethodContext(seed=config.seed, limit_s=config.limit_s, blender_python=config.blender_python,
+                        partuv_python=config.partuv_python)
     if config.workers > 1:  # meshes benched at once share the CPUs a mesh's parts would spread over
         from .isolate import cpu_count
         from .predict import PredictOptions
@@ -1118,7 +1264,8 @@ def run_metadata(config: BenchConfig, started: str) -> dict:
         "date": started, "finished": _now(), "seed": config.seed,
         "methods": [m.name for m in config.methods], "reference": config.reference,
         "limit_s": config.limit_s, "workers": config.workers, "max_faces": config.max_faces,
-        "min_faces": config.min_faces, "repeat": config.repeat, "blender_python": config.blender_python, "arguments": config.arguments,
+        "min_faces": config.min_faces, "repeat": config.repeat, "blender_python": config.blender_python,
+        "partuv_python": config.partuv_python, "arguments": config.arguments,
     }
 
 

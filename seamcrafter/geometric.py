@@ -1375,7 +1375,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     centroids_all = V[F].mean(axis=1)
     # a union is tried with the first solve only: one that folds is kept apart (the fallbacks
     # would cost many solves, and measured on five corpus meshes they add one merge in 130)
-    trial_opt = replace(uopt, fallbacks=False)
+    trial_opt = replace(uopt, fallbacks=False, method="lscm")
     slack = opt.final_merge_slack if slack is None else slack
     attached, now_d = set(), {}  # islands last grown by attaching, and their distortion then
     for _round in range(opt.final_merge_rounds):

@@ -44,6 +44,11 @@ class PredictOptions:
     # (GeometricOptions.area_weight) 1.7% on 60 of them (docs/predict.md, 2026-12-25).
     # ``UnwrapOptions(method="lscm")`` (predict --flatten lscm) for the paper's number alone.
     unwrap: UnwrapOptions = field(default_factory=lambda: UnwrapOptions(method="arap"))
+    # ... but meshes of more than this many faces keep the angle-only path (LSCM final map, no
+    # area charge in the search): on the 10 corpus meshes over 20k faces the texture path took
+    # predict from 1.99x xatlas's time to 2.75x, and its distortion from 1.17x to 1.57x
+    # (docs/predict.md, 2026-12-25). None: the texture path whatever the size
+    texture_max_faces: int | None = 20000
     # best-of-K: a checkpoint's model adds k sampled candidates (seeded, temperature, top-p)
     checkpoint: str | None = None
     k: int = 5
@@ -96,6 +101,13 @@ def choose_candidate(scores: list[Scores], names: list[str] | None = None) -> tu
                   f"distortion ({s.distortion:.4f} vs {base.distortion:.4f}) than the geometric one")
 
 
+def _sized(opt: PredictOptions, faces: int) -> PredictOptions:
+    """``opt`` for a mesh of ``faces`` faces: past texture_max_faces, the angle-only path."""
+    if opt.texture_max_faces is not None and faces > opt.texture_max_faces:
+        return replace(opt, unwrap=replace(opt.unwrap, method="lscm"), geometric=replace(opt.geometric, area_weight=0.0))
+    return opt
+
+
 def predict_seams(V: np.ndarray, F: np.ndarray, options: PredictOptions | None = None):
     """Seam edges (k, 2) for the welded mesh V (n, 3), F (m, 3), and what was done (dict)."""
     opt = options or PredictOptions()
@@ -115,7 +127,7 @@ def predict_uv(mesh, options: PredictOptions | None = None):
     ``info["candidates"]`` lists every candidate's scores and ``info["winner"]``/``["why"]``
     say which was kept (:func:`choose_candidate`).
     """
-    opt = options or PredictOptions()
+    opt = _sized(options or PredictOptions(), len(mesh.F))
     t = time.perf_counter()
     g = opt.geometric
     parts = mesh_parts(mesh.F) if g.parts_above and len(mesh.F) > g.parts_above and g.max_islands is None else None

@@ -458,6 +458,38 @@ def test_blender_smart_project_for_real(cli, meshes, tmp_path):
     assert int(got["grid.obj"]["islands"]) == 1
 
 
+def test_partuv_needs_its_interpreter(cli, meshes, tmp_path):
+    from seamcrafter.bench import BenchUsageError, parse_methods
+
+    with pytest.raises(BenchUsageError, match="--partuv-python"):
+        parse_methods("partuv")
+    r = cli("bench", meshes, "--methods", "partuv", "--partuv-python", tmp_path / "nope", "-o", tmp_path / "r")
+    assert r.exit_code == 1 and "not an executable file" in r.output
+
+
+def _partuv_python():
+    exe = os.environ.get("SEAMCRAFT_PARTUV_PYTHON") or str(Path(__file__).resolve().parents[1] / ".partuv-venv" / "bin" / "python")
+    return exe if Path(exe).is_file() else None
+
+
+@pytest.mark.skipif(_partuv_python() is None, reason="no PartUV interpreter (make partuv, or SEAMCRAFT_PARTUV_PYTHON)")
+def test_partuv_charts_for_real_are_packed_and_scored(cli, meshes, shapes, tmp_path):
+    # a noisy sphere: PartUV's charts come back on our faces, every face with a UV, packed
+    # (its own output overlaps at the origin) with no overlap left
+    V, F = shapes.noisy_icosphere(3)
+    ball = shapes.write_obj(tmp_path / "in" / "ball.obj", V, F)
+    out = tmp_path / "report"
+    r = cli("bench", ball, meshes / "grid.obj", "--methods", "partuv", "--partuv-python", _partuv_python(),
+            "-o", out, "--limit-s", "120")
+    assert r.exit_code == 0, r.output
+    got = {row["mesh"]: row for row in read_csv(out / "results.csv")}
+    assert all(row["status"] == "ok" for row in got.values()), got
+    for row in got.values():
+        assert float(row["uv_coverage"]) == 1.0 and float(row["overlap_fraction"]) == 0
+        assert float(row["flipped_fraction"]) == 0 and float(row["area_distortion_worst"]) <= 1.3
+    assert int(got["grid.obj"]["islands"]) == 1 and float(got["grid.obj"]["distortion"]) < 1e-6
+
+
 def test_geometric_runs_through_the_bench(cli, meshes, tmp_path):
     out = tmp_path / "report"
     r = cli("bench", meshes / "cube.obj", meshes / "grid.obj", "--methods", "geometric,artist", "-o", out,

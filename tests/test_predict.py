@@ -1451,3 +1451,23 @@ def test_the_timeline_benchmark_logs_every_task_of_a_chunked_prediction(shapes, 
     assert {t["cost"] for t in chunks} == {float(len(f)) for f in np.split(F, [1280, 2560])}
     assert len({t["pid"] for t in r["tasks"]}) <= 2
     assert "| chunks | 3 |" in timeline.report({"three": r})
+
+
+def test_big_meshes_keep_the_angle_only_path_and_small_ones_get_the_texture_one(shapes):
+    # past texture_max_faces predict lays out with LSCM and no area charge (the texture path
+    # costs big meshes the most time); below it, ARAP and the charge: the same mesh, two sizes
+    # of threshold, the two paths' layouts -- and the texture one keeps texel density closer
+    from dataclasses import replace
+
+    V, F = shapes.noisy_icosphere(3)
+    F = F[V[F].mean(axis=1)[:, 2] > -0.2]  # a cap: open, curved
+    small = PredictOptions()
+    big = replace(small, texture_max_faces=len(F) - 1)
+    angle = replace(small, texture_max_faces=None, unwrap=replace(small.unwrap, method="lscm"),
+                    geometric=replace(small.geometric, area_weight=0.0))
+    uv_t, _ = predict_uv(Mesh(V, F), small)
+    uv_b, _ = predict_uv(Mesh(V, F), big)
+    uv_a, _ = predict_uv(Mesh(V, F), angle)
+    assert np.array_equal(uv_b, uv_a)  # past the threshold: the angle-only path, exactly
+    t, a = evaluate(V, F, uv_t).scores, evaluate(V, F, uv_a).scores
+    assert t.area_distortion_mean < a.area_distortion_mean
