@@ -168,5 +168,5 @@ def _table(records):
                   _fmt(r["overlap_fraction"], ".2%"), _fmt(r["packing_fill"], ".0%"), _fmt(r["seam_length"], ".2f"), f"{r['seconds']['total']:.2f}")
     console = Console()
     if not console.is_terminal:  # piped or captured: don't squeeze the table into 80 columns
-        console = Console(width=max(150, console.width))
+        console = Console(width=max(200, console.width))
     console.print(t)

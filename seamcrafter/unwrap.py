@@ -96,6 +96,9 @@ class UnwrapOptions:
     # a Tutte (+ SLIM) map is kept for a piece only up to this distortion; past it the piece is
     # split instead (measured on makehuman bodies: Tutte + SLIM leaves 1.4-8, LSCM pieces 0.1-0.3)
     fallback_max_distortion: float = 0.5
+    # ... and, with the ARAP method, at most this share of a piece's surface off 2x from its
+    # texel density: past it the piece is split rather than smeared
+    fallback_max_texel_off: float = 0.2
     fallback_max_ratio: float = 8.0  # ... or this x the first solve's median face distortion, if more
     fallback_noise_cap: float = 4.0  # ... but never more than this (a first solve that broken is no noise floor)
     # a map with at most this share of its faces flipped is first untangled locally (the faces
@@ -838,7 +841,14 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
             uv_l = uv_w[w_start[p]:w_start[p + 1]].copy()
             if leftover[p]:
                 _place_leftovers(Vw[w_start[p]:w_start[p + 1]], Fl, uv_l)
-            out[p] = (f, Fl, uv_l, False, int(flipped[p]), level)
+            n_flipped = int(flipped[p])
+            if (level > 0 and opt.method == "arap" and opt.fallbacks and n_flipped == 0
+                    and _texel_off(uv_l, Vw[w_start[p]:w_start[p + 1]], Fl) > opt.fallback_max_texel_off):
+                # the repair's conformal retry of a piece ARAP laid over itself: flat and
+                # flip-free, but smearing a texture over much of it -- counted as a fold, so
+                # that the repair splits it and flattens the halves with ARAP again
+                n_flipped = 1
+            out[p] = (f, Fl, uv_l, False, n_flipped, level)
         else:
             cache = {}
             if ok[p]:  # the batch's solve is the cascade's first attempt: don't redo it
@@ -1710,6 +1720,10 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
             # piece is left to the repair loop
             if k > first and _distortion(uv, Vs, Fs) > _fallback_bar(Vs, Fs, opt, cache, first):
                 continue
+            if k > first and opt.method == "arap" and _texel_off(uv, Vs, Fs) > opt.fallback_max_texel_off:
+                # a fallback that keeps angles but not areas (Tutte's above all) smears a
+                # texture over much of the piece: the repair splits the piece instead
+                continue
             return _orient(uv, Fs), k > first
     # nothing is flip-free: the least bad layout we have, with at least one face flipped so
     # that the repair loop splits the piece
@@ -1720,6 +1734,20 @@ def _flatten_solid(Vs, Fs, opt: UnwrapOptions, level: int = 0, cache=None):
             return _orient(min(flipped, key=lambda uv: (not _sane_stretch(uv, Vs, Fs), _n_flipped(uv, Fs))), Fs), True
         return _flip_smallest(_orient(tried[0], Fs), Fs), True
     return _orient(_planar_projection(Vs), Fs), True
+
+
+def _texel_off(uv, Vs, Fs) -> float:
+    """Share of one piece's 3D area whose UV/3D area ratio is off 2x from the piece's
+    (metrics.texel_stretch's texel_off_2x for the piece alone; zero-UV-area faces are off)."""
+    a3 = face_geometry(Vs, Fs).area
+    auv = np.abs(_signed_areas(uv, Fs))
+    t3, tuv = float(a3.sum()), float(auv.sum())
+    if not (t3 > 0 and tuv > 0):
+        return 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = (auv / tuv) / (a3 / t3)
+    off = ~((r >= 0.5) & (r <= 2.0)) & (a3 > 0)
+    return float(a3[off].sum() / t3)
 
 
 def _fallback_bar(Vs, Fs, opt, cache, first) -> float:

@@ -143,19 +143,23 @@ def test_seam_loop_around_a_torus_tube_leaves_an_annulus_with_no_extra_cut(shape
     V, F = shapes.torus(nu, nv)
     meridian = np.array([[j * nu, ((j + 1) % nv) * nu] for j in range(nv)])
     # kept whole when any flip-free map will do (the ring is Tutte's, stretched ~10x) ...
-    uv, rep, extra = unwrap(V, F, meridian, UnwrapOptions(fallback_max_distortion=np.inf))
+    uv, rep, extra = unwrap(V, F, meridian, UnwrapOptions(fallback_max_distortion=np.inf, fallback_max_texel_off=1.0))
     assert rep.extra_cut_edges == 0 and rep.handle_islands_cut == 0
     assert shapes.island_topology(F, uv) == [(0, 2)]
     ring = evaluate(V, F, uv).scores
     assert ring.islands == 1
     assert ring.flipped_fraction == 0.0
     assert ring.overlap_fraction == 0.0
-    # ... and by default split instead: a few pieces, each far less stretched
+    # ... and by default split instead: pieces each far less stretched, in angles and in
+    # texel density (a conformal retry that kept angles but smeared most of a piece's texture
+    # is split too: 3 pieces at distortion 0.61 with 86% of the surface off 2x before, about
+    # 20 at 0.08 with none off since)
     uv, rep, extra = unwrap(V, F, meridian)
     assert rep.extra_cut_edges == 0 and rep.split_islands >= 1
     s = evaluate(V, F, uv).scores
-    assert 1 < s.islands <= 12
+    assert 1 < s.islands <= 30
     assert s.distortion < ring.distortion / 5
+    assert s.texel_off_2x < 0.05 and s.area_distortion_worst < 1.5
     assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
     # without Tutte fallbacks (what the repair loop uses on parts of islands whose every
     # fallback failed) the ring can't be kept whole even when any distortion would do
@@ -867,3 +871,17 @@ def test_zero_area_faces_stacked_on_an_edge_all_join_the_island_there():
     assert s.flipped_fraction == 0 and s.overlap_fraction == 0
     assert np.allclose(uv[2:, 0], uv[0, 0]) and np.allclose(uv[2:, 1], uv[0, 2])
     assert np.allclose(uv[2:, 2], (uv[0, 0] + uv[0, 2]) / 2)
+
+
+def test_texel_off_of_a_piece_by_hand():
+    # the unit square's two triangles, the second's far corner pulled in to (5/8, 5/8) in UV:
+    # area ratios 8/5 and 2/5 against the piece's (docs/metrics.md), the second off 2x: half
+    from seamcrafter.unwrap import _texel_off
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 3], [1, 2, 3]])
+    uv = np.array([[0, 0], [1, 0], [0.625, 0.625], [0, 1]], dtype=float)
+    assert _texel_off(uv, V, F) == pytest.approx(0.5)
+    assert _texel_off(V[:, :2], V, F) == 0.0
+    uv[2] = [0.5, 0.5]  # the second collapsed: off, and the first at 2x exactly is not
+    assert _texel_off(uv, V, F) == pytest.approx(0.5)
