@@ -431,6 +431,8 @@ def curate_mesh(path, options: CurateOptions) -> dict:
         "nonmanifold_edges": nonmanifold,
         "artist_distortion": _finite_or_none(s.distortion),
         "symmetric_dirichlet": _finite_or_none(s.symmetric_dirichlet),
+        "texel_off_2x": _finite_or_none(s.texel_off_2x),
+        "area_distortion_worst": _finite_or_none(s.area_distortion_worst),
         "flipped_fraction": float(s.flipped_fraction),
         "uv_coverage": coverage,
         "overlap_fraction": float(s.overlap_fraction),
@@ -602,6 +604,8 @@ STAT_FIELDS = (  # (name, type) of the stats struct; docs/curated-format.md says
     ("zero_area_uv_share", "float64"), ("islands_per_face", "float64"), ("seam_length", "float64"),
     ("merged_vertices", "int64"), ("collapsed_faces", "int64"), ("degenerate_faces", "int64"),
     ("duplicate_faces", "int64"), ("kept_faces", "int64"), ("unreferenced_vertices", "int64"),
+    # texel stretch of the artist layout (since 2026-12-25: chunks written before lack them)
+    ("texel_off_2x", "float64"), ("area_distortion_worst", "float64"),
 )
 
 

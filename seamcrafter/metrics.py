@@ -279,7 +279,8 @@ def texel_stretch(geo: FaceGeometry, norm: Normalised, island: np.ndarray, n_isl
     has = i_area > 0
     return {
         "texel_off_2x": float(area[off].sum() / total) if total > 0 else nan,
-        "area_distortion_worst": float((i_ad[has] / i_area[has]).max()) if has.any() else nan,
+        # (a mean of values clipped at 10 can round a hair past it)
+        "area_distortion_worst": float(min((i_ad[has] / i_area[has]).max(), AREA_DISTORTION_CLIP)) if has.any() else nan,
         "area_distortion_mean": float(i_ad[has].sum() / i_area[has].sum()) if has.any() else nan,
         "symmetric_dirichlet": float((sd * area).sum() / total) if total > 0 else nan,
     }
