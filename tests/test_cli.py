@@ -642,13 +642,23 @@ def test_a_rerun_removes_the_temp_files_of_a_killed_run_but_not_a_live_runs(cli,
 # ----------------------------------------------------------------------------------------------
 
 
+def _default_sigint():  # pragma: no cover - runs in the forked child
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _seamcraft(*args, **kwargs):
+    """``seamcraft ARGS`` as a child process, with SIGINT at its default disposition: a suite
+    run in the background by a shell without job control (``make test &``, CI) inherits SIGINT
+    ignored, and a command started that way rightly ignores Ctrl-C -- the Ctrl-C tests saw exit
+    0 there."""
     import subprocess
     import sys
 
     exe = Path(sys.executable).with_name("seamcraft")
     return subprocess.Popen([str(exe), *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            **kwargs)
+                            preexec_fn=_default_sigint, **kwargs)
 
 
 def _processes_of_group(pgid):
