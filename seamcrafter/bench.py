@@ -323,11 +323,38 @@ with open(dst, "w") as fh:
 '''
 
 
+def _write_plain_obj(path: Path, mesh: Mesh) -> None:
+    """The welded mesh as an OBJ of v and f lines only (what a peer's script reads back)."""
+    lines = ["v %r %r %r" % tuple(p) for p in mesh.V.tolist()]
+    lines += ["f %d %d %d" % (a + 1, b + 1, c + 1) for a, b, c in mesh.F.tolist()]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _run_peer(name: str, cmd: list, dst: Path, limit_s: float) -> float:
+    """Run a peer's interpreter (``cmd``) that must write ``dst``: its wall seconds; a timeout, a
+    failure to start, a non-zero exit or no ``dst`` is a MethodFailure naming ``name``. The peer
+    dies with the bench's child (PR_SET_PDEATHSIG)."""
+    t = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=limit_s,
+                              preexec_fn=_die_with_parent, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        raise MethodFailure(f"{name} gave no result within {limit_s:g} s") from None
+    except OSError as exc:
+        raise MethodFailure(f"can't run {cmd[0]} ({exc.strerror or exc})") from None
+    wall = time.perf_counter() - t
+    if proc.returncode != 0 or not dst.exists():
+        last = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or [f"exit code {proc.returncode}"]
+        raise MethodFailure(f"{name} failed: {last[0][:200]}")
+    return wall
+
+
 def _partuv(mesh: Mesh, ctx: MethodContext):
     """PartUV's CPU core (normals part tree, threshold 1.25) in --partuv-python, its charts packed
     by our packer (its output is unpacked: charts overlap at the origin) before scoring."""
     import json
 
+    from .metrics import face_geometry
     from .pack import pack_islands
     from .topology import uv_islands
 
@@ -336,30 +363,16 @@ def _partuv(mesh: Mesh, ctx: MethodContext):
         raise MethodFailure("no --partuv-python given")
     with tempfile.TemporaryDirectory(prefix="seamcraft-partuv-") as tmp:
         src, dst, script = Path(tmp) / "in.obj", Path(tmp) / "out.json", Path(tmp) / "partuv_run.py"
-        lines = ["v %r %r %r" % tuple(p) for p in mesh.V.tolist()]
-        lines += ["f %d %d %d" % (a + 1, b + 1, c + 1) for a, b, c in mesh.F.tolist()]
-        src.write_text("\n".join(lines) + "\n")
+        _write_plain_obj(src, mesh)
         script.write_text(PARTUV_SCRIPT)
-        t = time.perf_counter()
-        try:
-            proc = subprocess.run([exe, str(script), str(src), str(dst), "1.25"], capture_output=True, text=True,
-                                  timeout=ctx.limit_s, preexec_fn=_die_with_parent, stdin=subprocess.DEVNULL)
-        except subprocess.TimeoutExpired:
-            raise MethodFailure(f"partuv gave no result within {ctx.limit_s:g} s") from None
-        except OSError as exc:
-            raise MethodFailure(f"can't run {exe} ({exc.strerror or exc})") from None
-        wall = time.perf_counter() - t
-        if proc.returncode != 0 or not dst.exists():
-            last = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or [f"exit code {proc.returncode}"]
-            raise MethodFailure(f"partuv failed: {last[0][:200]}")
+        wall = _run_peer("partuv", [exe, str(script), str(src), str(dst), "1.25"], dst, ctx.limit_s)
         out = json.loads(dst.read_text())
     uv = np.asarray(out["uv"], dtype=np.float64).reshape(len(mesh.F), 3, 2)
     uv[uv < -1e299] = np.nan
     uv[~np.isfinite(uv).all(axis=(1, 2))] = np.nan
     t = time.perf_counter()
     n, lab = uv_islands(mesh.F, uv)
-    area = 0.5 * np.linalg.norm(np.cross(mesh.V[mesh.F[:, 1]] - mesh.V[mesh.F[:, 0]],
-                                         mesh.V[mesh.F[:, 2]] - mesh.V[mesh.F[:, 0]]), axis=1)
+    area = face_geometry(mesh.V, mesh.F).area
     islands = []
     for i in range(n):
         faces = np.flatnonzero(lab == i)
@@ -385,27 +398,14 @@ def _blender(mesh: Mesh, ctx: MethodContext):
     angle, margin = float(opts.get("angle_limit_deg", 66.0)), float(opts.get("island_margin", 0.0))
     with tempfile.TemporaryDirectory(prefix="seamcraft-blender-") as tmp:
         src, dst, script = Path(tmp) / "in.obj", Path(tmp) / "out.obj", Path(tmp) / "smart_project.py"
-        lines = ["v %r %r %r" % tuple(p) for p in mesh.V.tolist()]
-        lines += ["f %d %d %d" % (a + 1, b + 1, c + 1) for a, b, c in mesh.F.tolist()]
-        src.write_text("\n".join(lines) + "\n")
+        _write_plain_obj(src, mesh)
         script.write_text(BLENDER_SCRIPT)
         tail = [str(src), str(dst), repr(angle), repr(margin)]
         if Path(exe).name.lower().startswith("blender"):
             cmd = [exe, "-b", "--factory-startup", "--python", str(script), "--"] + tail
         else:
             cmd = [exe, str(script)] + tail
-        t = time.perf_counter()
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=ctx.limit_s,
-                                  preexec_fn=_die_with_parent, stdin=subprocess.DEVNULL)
-        except subprocess.TimeoutExpired:
-            raise MethodFailure(f"blender gave no result within {ctx.limit_s:g} s") from None
-        except OSError as exc:
-            raise MethodFailure(f"can't run {exe} ({exc.strerror or exc})") from None
-        wall = time.perf_counter() - t
-        if proc.returncode != 0 or not dst.exists():
-            last = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or [f"exit code {proc.returncode}"]
-            raise MethodFailure(f"blender failed: {last[0][:200]}")
+        wall = _run_peer("blender", cmd, dst, ctx.limit_s)
         uv, seconds, version = _read_corner_obj(dst, mesh.F)
     return uv, {"smart_project_seconds": seconds, "blender_wall_seconds": wall, "blender": version,
                 "angle_limit_deg": angle, "island_margin": margin, "_runtime_s": seconds}
