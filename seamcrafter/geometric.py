@@ -723,13 +723,12 @@ class _Sub:
         each group, area-weighted; per-face distortion (f,); FlatIslands)."""
         st = flatten_islands(self.V, self.F, self.topo.E[self.seam], uopt, topo=self.topo, geo=self.geo,
                              links=self.links)
-        d, w, _ = _face_distortion(self.V, self.F, st, self.geo, self.area_weight)
+        d, w, _, d0 = _face_distortion(self.V, self.F, st, self.geo, self.area_weight, angle_part=True)
         num = np.bincount(group, weights=d * w, minlength=n)
         den = np.bincount(group, weights=w, minlength=n)
         if self.area_weight:
             # the angle part alone, per group: a cut that relieves angles counts as a gain even
             # while the area part, slow to move on a closed surface cut open, hides it
-            d0, _, _ = _face_distortion(self.V, self.F, st, self.geo)
             self.angle_part = np.where(den > 0, np.bincount(group, weights=d0 * w, minlength=n) / np.maximum(den, 1e-300), 0.0)
         else:
             self.angle_part = None
@@ -1030,18 +1029,18 @@ def _relief_paths(sub, want, taken, stretch):
     return out
 
 
-def _face_distortion(V, F, st, geo=None, area_weight: float = 0.0):
+def _face_distortion(V, F, st, geo=None, area_weight: float = 0.0, angle_part: bool = False):
     """Per-face |s1^2 - s2^2| (0 where not measured) plus ``area_weight`` x its area
-    distortion (:func:`_area_charge`), weights (3D area), island labels.
+    distortion (:func:`_area_charge`), weights (3D area), island labels; with ``angle_part``
+    also the per-face charge without the area term (from the same flattening's Jacobians).
     geo: face_geometry(V, F), if the caller has it."""
     m = len(F)
     uv = st.corner_uv(m)
     island = st.island_of_face(m)
     geo = face_geometry(V, F) if geo is None else geo
     norm = normalised_jacobians(geo, np.nan_to_num(uv), island, len(st.pieces))
-    d = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
-    if area_weight:
-        d = d + area_weight * _area_charge(norm)
+    d0 = np.where(norm.measured, np.abs(norm.s1**2 - norm.s2**2), 0.0)
+    d = d0 + area_weight * _area_charge(norm) if area_weight else d0
     # the search flattens without flip-free fallbacks; a flipped face counts as badly stretched
     # (|s1^2 - s2^2| doesn't see a flip), so relief cuts go where the layout folds.
     # So does a face shrunk to nothing: |s1^2 - s2^2| of a collapsed face is ~0, yet a
@@ -1050,8 +1049,12 @@ def _face_distortion(V, F, st, geo=None, area_weight: float = 0.0):
     # a protrusion shrinks most at its tip, and a relief cut from the tip opens all of it.
     with np.errstate(divide="ignore", invalid="ignore"):
         decades = np.where(norm.det > 0, np.log10(COLLAPSE_DET / np.maximum(norm.det, 1e-300)), 10.0)
-    d = np.where(norm.measured & (norm.det < COLLAPSE_DET), FLIP_DISTORTION + np.clip(decades, 0.0, 10.0), d)
+    collapsed = norm.measured & (norm.det < COLLAPSE_DET)
+    charge = FLIP_DISTORTION + np.clip(decades, 0.0, 10.0)
+    d = np.where(collapsed, charge, d)
     w = np.where(norm.measured, geo.area, 0.0)
+    if angle_part:
+        return d, w, island, np.where(collapsed, charge, d0)
     return d, w, island
 
 
