@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from seamcrafter import layout as LAYOUT
+from seamcrafter import parts as PARTS
 from seamcrafter import predict as P
 from seamcrafter.geometric import GeometricOptions, decimate_to, edge_costs, geometric_seams, trace_edges
 from seamcrafter.mesh import Mesh, load_mesh
@@ -52,7 +54,7 @@ from seamcrafter.unwrap import UnwrapOptions, _bad_pieces, _signed_areas, _untan
 
 def chunk_meshes(mesh, which):
     """(index, chunk Mesh, share of the mesh's faces) for the chunks ``predict`` would make."""
-    chunks = P.part_chunks(mesh.F, GeometricOptions()) or [np.arange(len(mesh.F))]
+    chunks = PARTS.part_chunks(mesh.F, GeometricOptions()) or [np.arange(len(mesh.F))]
     for k in which if which else range(len(chunks)):
         faces = chunks[k]
         verts, Fl = np.unique(mesh.F[faces], return_inverse=True)
@@ -62,7 +64,7 @@ def chunk_meshes(mesh, which):
 def current(mc, g, proxy, opt):
     t = time.perf_counter()
     edges, _, flat = geometric_seams(mc.V, mc.F, g, return_flat=True, proxy=proxy)
-    uv, *_ = P._unwrap_merged(mc, edges, flat, replace(opt, geometric=g))
+    uv, *_ = LAYOUT.unwrap_merged(mc, edges, flat, replace(opt, geometric=g))
     return time.perf_counter() - t, evaluate(mc.V, mc.F, uv).scores
 
 
@@ -219,7 +221,7 @@ def pinned(mc, g, proxy, opt, anchors_only=False, unfold_rounds=0, cut_loose=Fal
     keep, Fp = proxy
     gp = replace(g, proxy_above=0, split_overlapping_after=None)
     edges_p, _, flat_p = geometric_seams(V[keep], Fp, gp, return_flat=True, proxy=None)
-    _, _, all_p, _, isl_p = P._unwrap_merged(Mesh(V=V[keep], F=Fp), edges_p, flat_p, replace(opt, geometric=gp))
+    _, _, all_p, _, isl_p = LAYOUT.unwrap_merged(Mesh(V=V[keep], F=Fp), edges_p, flat_p, replace(opt, geometric=gp))
     topo = edge_topology(F)
     edges = trace_edges(V, F, topo, keep[all_p], edge_costs(V, F, topo, g)) if len(all_p) else np.zeros((0, 2), np.int64)
     uo = UnwrapOptions(method="lscm", fallbacks=False)
@@ -309,7 +311,7 @@ def main(argv=None):
     which = [int(c) for c in a.chunks.split(",") if c]
     rows = []
     for k, mc, share in chunk_meshes(mesh, which):
-        g = P.chunk_options(opt.geometric, share, len(mesh.F)) if share < 1 else opt.geometric
+        g = PARTS.chunk_options(opt.geometric, share, len(mesh.F)) if share < 1 else opt.geometric
         proxy = decimate_to(mc.V, mc.F, max(1, int(round(opt.geometric.proxy_faces * share))))
         if proxy is None:
             continue

@@ -861,7 +861,7 @@ def test_max_islands_keeps_gluing_past_the_slack(shapes):
     """The cube's six faces: with the default slack the glued strips stay undistorted (3 or
     more islands); asked for at most 2, merging goes on past the slack and gets there (every
     union lies flat without a fold, at the price of distortion)."""
-    from seamcrafter.predict import _merge_final
+    from seamcrafter.layout import merge_final
     from seamcrafter.unwrap import unwrap
 
     V, F, names = shapes.cube()
@@ -870,7 +870,7 @@ def test_max_islands_keeps_gluing_past_the_slack(shapes):
     for cap in (None, 2):
         opt = PredictOptions(geometric=GeometricOptions(max_islands=cap))
         uv, rep, _, islands = unwrap(V, F, seams, opt.unwrap, return_islands=True)
-        uv, rep, edges, merges, _ = _merge_final(Mesh(V, F), uv, rep, islands, opt)
+        uv, rep, edges, merges, _ = merge_final(Mesh(V, F), uv, rep, islands, opt)
         s = evaluate(V, F, uv).scores
         assert s.flipped_fraction == 0.0 and s.overlap_fraction == 0.0
         assert s.islands == rep.islands == 6 - merges
@@ -976,7 +976,7 @@ def _parts(shapes, levels, spacing=3.0):
 def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
     from dataclasses import replace
 
-    from seamcrafter.predict import part_chunks
+    from seamcrafter.parts import part_chunks
 
     # parts of 80, 1280, 80, 80, 1280, 80 faces, chunks closed at 1000 faces: [80, 1280] and
     # [80, 80, 1280]; the last 80 is too few for a chunk of its own and joins the one before
@@ -1018,7 +1018,7 @@ def test_part_chunks_are_runs_of_whole_parts_in_face_order(shapes):
 
 def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(shapes):
     from seamcrafter.geometric import mesh_creases, search_creases
-    from seamcrafter.predict import _chunk_proxy, chunk_options, half_proxy, part_chunks, proxy_halves
+    from seamcrafter.parts import _chunk_proxy, chunk_options, half_proxy, part_chunks, proxy_halves
     from seamcrafter.topology import edge_lookup
 
     V, F = _parts(shapes, [3, 2, 3, 2, 3])
@@ -1035,7 +1035,7 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
     assert (edge_lookup(edge_topology(F).E, len(V))(info["seam_edges"]) >= 0).all()
     # each chunk got exactly the seams the generator and the merge give it alone, with its
     # share of the budget, its part of its half's proxy and of the creases judged on that half
-    from seamcrafter.predict import _unwrap_merged
+    from seamcrafter.layout import unwrap_merged
 
     chunks = part_chunks(F, g)
     halves = proxy_halves(F, chunks, g)
@@ -1052,7 +1052,7 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
         opt = PredictOptions(geometric=chunk_options(g, len(faces) / len(F), len(F)))
         edges, _, flat = geometric_seams(sub.V, sub.F, opt.geometric, return_flat=True, proxy=_chunk_proxy(proxy, verts),
                                          creases=creases[verts])
-        _, _, edges, _, islands = _unwrap_merged(sub, edges, flat, opt)
+        _, _, edges, _, islands = unwrap_merged(sub, edges, flat, opt)
         mine = {e for e in seams if e[0] in set(verts.tolist())}
         assert {tuple(e) for e in np.sort(verts[edges], axis=1).tolist()} == mine
         total += len(islands.pieces)
@@ -1062,7 +1062,7 @@ def test_a_mesh_of_many_parts_gets_the_same_result_with_any_number_of_workers(sh
 def _pack_marked(monkeypatch, in_parent):
     """predict's packing of all the chunks' islands, marking ``in_parent`` (a list) while it runs."""
     import seamcrafter.pack as pack
-    import seamcrafter.predict as predict
+    import seamcrafter.parts as parts_mod
 
     real_pack = pack.pack_islands
 
@@ -1073,12 +1073,12 @@ def _pack_marked(monkeypatch, in_parent):
         finally:
             in_parent.pop()
 
-    monkeypatch.setattr(predict, "pack_islands", parent_pack)
+    monkeypatch.setattr(parts_mod, "pack_islands", parent_pack)
 
 
 def test_the_chunks_islands_are_packed_together_turned_as_their_chunks_turned_them(shapes, monkeypatch):
     import seamcrafter.pack as pack
-    import seamcrafter.predict as predict
+    import seamcrafter.parts as parts_mod
 
     V, F = _parts(shapes, [2, 2, 2, 2])
     opt = PredictOptions(geometric=GeometricOptions(parts_above=500, parts_faces=300), workers=1)
@@ -1092,14 +1092,14 @@ def test_the_chunks_islands_are_packed_together_turned_as_their_chunks_turned_th
     # every island's rotation was found once, in its chunk; none again when all are packed
     assert searched and not any(searched)
     # ... and the layout is the one a fresh search of every rotation gives
-    monkeypatch.setattr(predict, "pack_islands", lambda islands, rotations=None, **kw: real_pack(islands, **kw))
+    monkeypatch.setattr(parts_mod, "pack_islands", lambda islands, rotations=None, **kw: real_pack(islands, **kw))
     uv_fresh, _ = predict_uv(Mesh(V, F), opt)
     assert np.array_equal(uv, uv_fresh)
 
 
 def test_the_chunks_raster_their_islands_for_the_final_packing(shapes, monkeypatch):
     import seamcrafter.pack as pack
-    import seamcrafter.predict as predict
+    import seamcrafter.parts as parts_mod
 
     V, F = _parts(shapes, [2, 2, 2, 2])
     opt = PredictOptions(geometric=GeometricOptions(parts_above=500, parts_faces=300), workers=1)
@@ -1113,14 +1113,14 @@ def test_the_chunks_raster_their_islands_for_the_final_packing(shapes, monkeypat
     assert [p for p, _ in rastered] == [False] * 4
     assert sum(n for _, n in rastered) == info["unwrap"]["islands"]
     # ... and the layout is the one the packing makes rastering them itself, on that texel
-    monkeypatch.setattr(predict, "pack_islands", lambda islands, masks=None, **kw: real_pack(islands, **kw))
+    monkeypatch.setattr(parts_mod, "pack_islands", lambda islands, masks=None, **kw: real_pack(islands, **kw))
     uv_here, _ = predict_uv(Mesh(V, F), opt)
     assert np.array_equal(uv, uv_here)
 
 
 def test_small_meshes_are_searched_with_arap_whatever_the_search_method(shapes):
     from seamcrafter.geometric import search_flattening
-    from seamcrafter.predict import chunk_options
+    from seamcrafter.parts import chunk_options
 
     g = GeometricOptions(search_method="lscm", search_arap_below=1000)
     assert [search_flattening(g, n) for n in (1, 1000, 1001)] == ["arap", "arap", "lscm"]
@@ -1142,7 +1142,7 @@ def test_small_meshes_are_searched_with_arap_whatever_the_search_method(shapes):
 def test_mid_sized_meshes_are_relieved_by_the_lscm_ranking_first_then_by_arap(shapes, monkeypatch):
     import seamcrafter.geometric as geometric
     from seamcrafter.geometric import lscm_first
-    from seamcrafter.predict import chunk_options
+    from seamcrafter.parts import chunk_options
 
     g = GeometricOptions()  # ARAP at most 1,000 faces; LSCM first above 500
     assert [lscm_first(g, n) for n in (1, 500, 501, 1000, 1001)] == [False, False, True, True, False]
@@ -1175,7 +1175,7 @@ def test_mid_sized_meshes_are_relieved_by_the_lscm_ranking_first_then_by_arap(sh
 
 def test_a_mesh_in_parts_is_decimated_in_two_halves_each_to_its_share(shapes):
     from seamcrafter.geometric import decimate_to
-    from seamcrafter.predict import half_proxy, part_chunks, proxy_halves
+    from seamcrafter.parts import half_proxy, part_chunks, proxy_halves
 
     # parts of 1280, 320, 1280, 320, 1280 faces in chunks [1280], [1600], [1600]: the first half
     # ends with the chunk that reaches half the faces (2,240): chunks 0-1 (2,880), then chunk 2
@@ -1202,11 +1202,11 @@ def test_a_chunk_starts_once_its_own_half_is_decimated(shapes, monkeypatch, tmp_
     # is searched meanwhile, by the other process; and the result is one process's
     import time
 
-    import seamcrafter.predict as predict
+    import seamcrafter.parts as parts_mod
 
     V, F = _parts(shapes, [3, 2, 3, 2, 3])
     g = GeometricOptions(parts_above=2000, parts_faces=1000, proxy_above=3000, proxy_faces=1500)
-    real_proxy, real_seams = predict.half_proxy, predict.geometric_seams
+    real_proxy, real_seams = parts_mod.half_proxy, parts_mod.geometric_seams
     log = tmp_path / "starts"
 
     def slow_first(V_, F_, faces, opt):
@@ -1219,8 +1219,8 @@ def test_a_chunk_starts_once_its_own_half_is_decimated(shapes, monkeypatch, tmp_
             fh.write(f"{time.perf_counter()}\n")
         return real_seams(*a, **k)
 
-    monkeypatch.setattr(predict, "half_proxy", slow_first)
-    monkeypatch.setattr(predict, "geometric_seams", logged)
+    monkeypatch.setattr(parts_mod, "half_proxy", slow_first)
+    monkeypatch.setattr(parts_mod, "geometric_seams", logged)
     t0 = time.perf_counter()
     uv2, info2 = predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=2))
     started = sorted(float(t) - t0 for t in log.read_text().split())
@@ -1233,12 +1233,12 @@ def test_a_half_whose_decimation_fails_leaves_its_chunks_to_decimate_themselves(
     # MeshLab failing on the first half: its chunks are searched as a mesh that size is (here:
     # whole, under proxy_above), the second half's on its proxy; a valid layout either way,
     # the same with any number of workers
-    import seamcrafter.predict as predict
+    import seamcrafter.parts as parts_mod
 
     V, F = _parts(shapes, [3, 2, 3, 2, 3])
     g = GeometricOptions(parts_above=2000, parts_faces=1000, proxy_above=3000, proxy_faces=1500)
-    real = predict.half_proxy
-    monkeypatch.setattr(predict, "half_proxy", lambda V_, F_, faces, opt: None if len(faces) == 2880 else real(V_, F_, faces, opt))
+    real = parts_mod.half_proxy
+    monkeypatch.setattr(parts_mod, "half_proxy", lambda V_, F_, faces, opt: None if len(faces) == 2880 else real(V_, F_, faces, opt))
     runs = [predict_uv(Mesh(V, F), PredictOptions(geometric=g, workers=w)) for w in (1, 2)]
     (uv, info), (uv2, info2) = runs
     assert np.array_equal(uv, uv2) and np.array_equal(info["seam_edges"], info2["seam_edges"])
@@ -1249,7 +1249,7 @@ def test_a_half_whose_decimation_fails_leaves_its_chunks_to_decimate_themselves(
 
 
 def test_chunk_options_share_the_budget_but_not_the_noise_rule():
-    from seamcrafter.predict import chunk_options
+    from seamcrafter.parts import chunk_options
 
     g = GeometricOptions(work_faces=100_000, noise_islands=200, parts_budget=2.0)
     c = chunk_options(g, 0.1)
