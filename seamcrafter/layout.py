@@ -2,7 +2,7 @@
 
 :func:`unwrap_merged` takes a mesh's seam edges to a flip-free, overlap-free layout
 (:func:`seamcrafter.unwrap.unwrap`), then glues neighbouring islands back where the union lies
-flat (:func:`seamcrafter.geometric.merge_islands`, :func:`merge_final`) and packs again. Both the
+flat (:func:`seamcrafter.merge.merge_islands`, :func:`merge_final`) and packs again. Both the
 whole-mesh path (:func:`seamcrafter.predict.predict_uv`) and each chunk of a mesh predicted in
 parts (:mod:`seamcrafter.parts`) end here.
 """
@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .geometric import merge_islands
+from .merge import merge_islands
 from .topology import edge_topology
 from .unwrap import unwrap
 

@@ -202,15 +202,15 @@ def test_an_island_far_over_the_target_takes_more_cuts_per_flattening(shapes, mo
     # an open hemisphere flattened whole by ARAP is ~20x over the target: with extra cuts per
     # decade over it, the relief makes about as many cuts in fewer flattenings (the default
     # search ranks by LSCM, which reads it nearer the target: the rule then adds no cut)
-    import seamcrafter.geometric as geometric
+    import seamcrafter.relief as relief
 
     V, F = shapes.icosphere(3)
     keep = V[F].mean(axis=1)[:, 2] > 0.0
     used, F = np.unique(F[keep], return_inverse=True)
     V, F = V[used], F.reshape(-1, 3)
     calls = []
-    flatten = geometric._Sub.flatten
-    monkeypatch.setattr(geometric._Sub, "flatten", lambda self, *a: calls.append(1) or flatten(self, *a))
+    flatten = relief._Sub.flatten
+    monkeypatch.setattr(relief._Sub, "flatten", lambda self, *a: calls.append(1) or flatten(self, *a))
     runs = {}
     for per_decade in (0.0, 2.0):
         calls.clear()
@@ -712,7 +712,7 @@ def _cube_six(shapes):
 
 @pytest.mark.parametrize("attach", [True, False])
 def test_six_cube_faces_merge_into_fewer_islands_that_stay_undistorted(shapes, attach):
-    from seamcrafter.geometric import merge_islands
+    from seamcrafter.merge import merge_islands
     from seamcrafter.unwrap import unwrap
 
     V, F, uv, islands, opt = _cube_six(shapes)
@@ -733,7 +733,7 @@ def test_six_cube_faces_merge_into_fewer_islands_that_stay_undistorted(shapes, a
 
 @pytest.mark.parametrize("attach", [True, False])
 def test_a_merged_layout_is_reused_as_it_is(shapes, attach):
-    from seamcrafter.geometric import merge_islands
+    from seamcrafter.merge import merge_islands
     from seamcrafter.unwrap import unwrap
 
     V, F, uv, islands, opt = _cube_six(shapes)
@@ -749,7 +749,7 @@ def test_a_merged_layout_is_reused_as_it_is(shapes, attach):
 def test_two_halves_of_a_folded_sheet_are_glued_back_flat(shapes, attach):
     """A grid folded 179 degrees about x = 4, its halves apart: glued, the sheet is developable
     and unfolds without distortion or overlap, so the merge is made."""
-    from seamcrafter.geometric import merge_islands
+    from seamcrafter.merge import merge_islands
     from seamcrafter.unwrap import unwrap
 
     V, F = shapes.grid(8, 8)
@@ -775,7 +775,7 @@ def test_an_island_attached_to_a_flat_neighbour_keeps_its_layout_and_lies_flat(s
     island's layout is kept as it was), one UV per vertex, distortion 0. With a slit into the
     left island ending on the cut's middle vertex, it is glued along one edge of the cut only
     (past that vertex the left island meets the cut in two corners)."""
-    from seamcrafter.geometric import attach_island
+    from seamcrafter.merge import attach_island
     from seamcrafter.metrics import face_geometry
     from seamcrafter.unwrap import flatten_islands
 
@@ -815,7 +815,7 @@ def test_an_island_filling_a_hole_of_another_is_glued_in_all_round(shapes, attac
     """A flat 6 x 6 grid cut around its middle 2 x 2 cells: a square island in a hole of the
     other. Their shared seam is a closed loop; glued (attached along all of it but one edge,
     whose two sides then meet in the same corners), the layout is one flat island again."""
-    from seamcrafter.geometric import merge_islands
+    from seamcrafter.merge import merge_islands
     from seamcrafter.unwrap import unwrap
 
     V, F = shapes.grid(6, 6)
@@ -839,7 +839,7 @@ def test_an_island_filling_a_hole_of_another_is_glued_in_all_round(shapes, attac
 def test_halves_that_would_close_up_are_not_glued(shapes, attach):
     """An icosphere cut at its equator: its two hemispheres glued make a closed surface, which
     would have to be cut open again -- no merge."""
-    from seamcrafter.geometric import merge_islands
+    from seamcrafter.merge import merge_islands
     from seamcrafter.unwrap import unwrap
 
     V, F = shapes.icosphere(2)
@@ -1337,7 +1337,7 @@ def test_a_zero_area_sliver_reads_the_bend_between_the_faces_beside_it(bent):
 
 
 def test_faces_wound_alike_are_told_from_faces_wound_against_each_other():
-    from seamcrafter.geometric import _wound_alike
+    from seamcrafter.merge import _wound_alike
 
     for F, alike in (([[0, 1, 2], [0, 2, 3]], True), ([[0, 1, 2], [0, 3, 2]], False)):
         topo = edge_topology(np.array(F))
@@ -1404,7 +1404,9 @@ def test_crease_merges_glue_a_cube_cut_along_its_edges_into_one_flat_net(shapes)
     # a cube cut along its 12 edges is 6 flat squares; every pair of neighbours glues flat, and
     # greedy gluing (a round of disjoint pairs at a time) ends in a spanning tree of the faces:
     # one of the cube's nets, which all unfold without overlap -- 5 merges, distortion 0
-    from seamcrafter.geometric import _Budget, _merge_across_creases, edge_costs
+    from seamcrafter.geometric import edge_costs
+    from seamcrafter.merge import _merge_across_creases
+    from seamcrafter.relief import _Budget
     from seamcrafter.unwrap import UnwrapOptions, flatten_islands
 
     V, F, _ = shapes.cube()
