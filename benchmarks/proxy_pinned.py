@@ -48,8 +48,10 @@ from seamcrafter.geometric import GeometricOptions, decimate_to, edge_costs, geo
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate, face_geometry
 from seamcrafter.pack import pack_islands
+from seamcrafter.repair import _bad_pieces
+from seamcrafter.solvers import _signed_areas, _untangle
 from seamcrafter.topology import edge_topology
-from seamcrafter.unwrap import UnwrapOptions, _bad_pieces, _signed_areas, _untangle, flatten_islands
+from seamcrafter.unwrap import UnwrapOptions, flatten_islands
 
 
 def chunk_meshes(mesh, which):

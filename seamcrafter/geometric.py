@@ -26,6 +26,7 @@ from .decimate import decimate_to
 from .merge import _merge_across_creases
 from .metrics import face_geometry
 from .relief import _Budget, _loop_joining_paths, _relieve
+from .solvers import _signed_areas
 from .ties import exact_sum_costs
 from .tolerances import TOL
 from .topology import (
@@ -37,7 +38,7 @@ from .topology import (
     shortest_edge_paths,
     weighted_graph,
 )
-from .unwrap import UnwrapOptions, _signed_areas, flatten_islands
+from .unwrap import UnwrapOptions, flatten_islands
 
 
 @dataclass

@@ -16,12 +16,13 @@ import numpy as np
 from .charge import _layout_distortion
 from .metrics import face_geometry
 from .relief import _Sub
+from .solvers import _signed_areas
 from .ties import tie_key
 from .topology import (
     _components,
     edge_topology,
 )
-from .unwrap import _signed_areas, flatten_islands
+from .unwrap import flatten_islands
 
 if TYPE_CHECKING:
     from .geometric import GeometricOptions
@@ -47,7 +48,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
     not faces, is what a small union's flattening costs: on a 322-face hard-surface prop, 70
     one-union flattenings were 1.2 s of its 1.7 s). A pair is tried once, with its islands as
     they are when its turn comes -- grown by earlier merges, as one at a time would have it."""
-    from .unwrap import _certainly_injective, _overlapping_pieces
+    from .repair import _certainly_injective, _overlapping_pieces
 
     if not (crease & seam).any():  # no crease is cut: nothing to glue (and no mesh to flatten)
         return 0
@@ -282,7 +283,7 @@ def _relax_attached(V, F, topo, cut, piece_of, attached, now_d, trial_opt, uopt,
     """The islands grown by attaching (their first part kept as it lay) flattened whole once
     more; a new layout replaces the attached one where it is one piece, flip-free, not
     overlapping itself, and no more distorted. Updates ``piece_of`` in place."""
-    from .unwrap import _bad_pieces
+    from .repair import _bad_pieces
 
     roots = sorted(attached)
     faces = np.sort(np.concatenate([piece_of[r][0] for r in roots]))
@@ -318,7 +319,7 @@ def _reflattened_unions(V, F, topo, cut, glue, glue_pair, pair, picked, trial_op
     """merge_islands' unions of a round, each flattened whole (all in one sub-mesh): [(j,
     the union as a piece in F's face ids, its distortion, its weight, the edges glued)] for the
     unions j that come out as one piece, flip-free, not closed up, not overlapping themselves."""
-    from .unwrap import _bad_pieces
+    from .repair import _bad_pieces
 
     trial = cut.copy()
     trial[glue] = False
@@ -362,7 +363,7 @@ def _attached_unions(V, F, geo, picked, piece_of, E, glue, glue_pair, area_weigh
     """merge_islands' unions of a round, the bigger island of each kept as it lies and the
     smaller laid out against it (:func:`attach_island`): as :func:`_reflattened_unions` (a union
     it can't make is not made)."""
-    from .unwrap import _certainly_injective
+    from .repair import _certainly_injective
 
     built = []
     for j, (ra, rb) in enumerate(picked):

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .copies import copy_pieces, find_copies, mesh_parts
+from .cutting import snap_degenerate_islands
 from .geometric import (
     GeometricOptions,
     decimate_to,
@@ -41,7 +42,7 @@ from .geometric import (
 from .layout import unwrap_merged
 from .metrics import face_geometry
 from .pack import NEST_MAX_ISLANDS, island_masks, nest_texel, pack_islands
-from .unwrap import UnwrapReport, snap_degenerate_islands
+from .unwrap import UnwrapReport
 
 if TYPE_CHECKING:
     from .predict import PredictOptions

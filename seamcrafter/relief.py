@@ -293,10 +293,10 @@ def _loop_joining_paths(sub, st, lab, want):
 
 def _split_overlapping(sub, st, lab, check, uopt):
     """{island j: [its parts' faces, sub-mesh ids]} for each ``check``-ed island j of ``sub``
-    whose flip-free layout in ``st`` overlaps itself, split in two (``unwrap._split_faces``:
+    whose flip-free layout in ``st`` overlaps itself, split in two (``repair._split_faces``:
     between the two overlapping faces farthest apart on the surface, as unwrap's repair
     splits); the cut is made in ``sub.seam``."""
-    from .unwrap import _bad_pieces, _split_faces
+    from .repair import _bad_pieces, _split_faces
 
     group, owner = [], []
     for x in st.pieces:

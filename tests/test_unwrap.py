@@ -253,7 +253,7 @@ def test_flatten_islands_given_the_topology_and_geometry_is_the_same(shapes):
 def test_holes_are_filled_so_tutte_is_flip_free(shapes):
     # a 6 x 6 grid with its middle 2 x 2 cells removed: an annulus. Filling the hole adds one
     # vertex and a fan of 8 faces; Tutte's map of the filled disk folds none of the faces.
-    from seamcrafter.unwrap import _filled, _n_flipped, _tutte
+    from seamcrafter.solvers import _filled, _n_flipped, _tutte
 
     V, F = shapes.grid(6)
     V[:, 2] = 0.1 * ((V[:, 0] - 3) ** 2 + (V[:, 1] - 3) ** 2)
@@ -276,7 +276,7 @@ def test_holes_are_filled_so_tutte_is_flip_free(shapes):
 def test_injectivity_proof_accepts_clean_layouts_and_rejects_overlaps(shapes):
     # a strip of 40 x 2 cells laid out along an arc: through 300 degrees it is injective;
     # through 450 degrees every triangle is still positive but the strip overlaps itself
-    from seamcrafter.unwrap import _certainly_injective
+    from seamcrafter.repair import _certainly_injective
 
     V, F = shapes.grid(40, 2)
     piece = (np.arange(len(F)), F)
@@ -304,7 +304,7 @@ def test_injectivity_proof_accepts_clean_layouts_and_rejects_overlaps(shapes):
 
 
 def test_injectivity_proof_names_overlapping_faces(shapes):
-    from seamcrafter.unwrap import _certainly_injective
+    from seamcrafter.repair import _certainly_injective
 
     # a fan of 8 positive triangles around boundary vertex 0, 50 degrees each: 400 degrees in
     # all, so its first face (sector 50-100) and its last (400-450, i.e. 40-90) overlap
@@ -337,7 +337,7 @@ def test_injectivity_proof_names_overlapping_faces(shapes):
 
 
 def test_injectivity_proof_tells_a_vertex_wound_twice_apart_from_what_only_a_raster_could_show(shapes):
-    from seamcrafter.unwrap import _certainly_injective
+    from seamcrafter.repair import _certainly_injective
 
     # an interior vertex whose 8 positive faces turn 90 degrees each: 720 degrees around it
     k = np.arange(8)
@@ -364,7 +364,7 @@ def test_injectivity_proof_tells_a_vertex_wound_twice_apart_from_what_only_a_ras
 def test_an_island_overlapping_below_a_pixel_of_the_shared_check_is_caught_alone(shapes):
     from dataclasses import replace
 
-    from seamcrafter.unwrap import _bad_pieces, _certainly_injective
+    from seamcrafter.repair import _bad_pieces, _certainly_injective
 
     # the spiral above, its turns lying over one another on a band 0.004 wide (a thousandth of
     # its width), rastered with 30 big bow ties (two triangles meeting at a vertex: no overlap,
@@ -400,7 +400,7 @@ def test_an_island_overlapping_below_a_pixel_of_the_shared_check_is_caught_alone
 
 
 def _fold(shapes, vertex, to):
-    from seamcrafter.unwrap import _signed_areas
+    from seamcrafter.solvers import _signed_areas
 
     V, F = shapes.grid(10)
     uv = V[:, :2].copy()
@@ -410,7 +410,7 @@ def _fold(shapes, vertex, to):
 
 
 def test_untangle_relays_an_interior_fold_and_keeps_the_rest(shapes):
-    from seamcrafter.unwrap import _signed_areas, _untangle
+    from seamcrafter.solvers import _signed_areas, _untangle
 
     # vertex (5, 5) of a 10 x 10 grid dragged past its neighbour (7, 5): its faces fold over
     V, F, uv = _fold(shapes, 5 * 11 + 5, (7.5, 5.2))
@@ -425,7 +425,7 @@ def test_untangle_relays_an_interior_fold_and_keeps_the_rest(shapes):
 
 
 def test_untangle_straightens_a_folded_boundary(shapes):
-    from seamcrafter.unwrap import _signed_areas, _untangle
+    from seamcrafter.solvers import _signed_areas, _untangle
 
     # boundary vertex (5, 0) pulled up through the row above: the boundary folds over itself
     V, F, uv = _fold(shapes, 5, (5.0, 1.6))
@@ -435,7 +435,7 @@ def test_untangle_straightens_a_folded_boundary(shapes):
 
 
 def test_untangle_refuses_what_is_not_a_local_fold(shapes):
-    from seamcrafter.unwrap import _untangle
+    from seamcrafter.solvers import _untangle
 
     V, F = shapes.grid(10)
     mirrored = V[:, :2] * [-1.0, 1.0]  # every face flipped: nothing local about it
@@ -444,9 +444,9 @@ def test_untangle_refuses_what_is_not_a_local_fold(shapes):
 
 
 def test_split_with_balance_gives_each_side_a_quarter_of_the_faces(shapes):
+    from seamcrafter.repair import _split_faces
     from seamcrafter.topology import edge_topology as _et
     from seamcrafter.topology import face_links
-    from seamcrafter.unwrap import _split_faces
 
     # a 40 x 2 strip whose first 36 columns are squeezed into 4 units and last 4 stretched
     # over 36: the bisector of its two ends (x = 20) leaves the far end's side ~1.6 columns
@@ -470,8 +470,8 @@ def test_a_split_between_mirror_image_seeds_is_the_same_under_any_last_bit(shape
     # ULP of noise on the coordinates (another machine's kernel) used to put it on the side its
     # last bit favoured. Path lengths are exact sums now (ties.exact_sum_costs): the tie
     # stands, and the split puts the face on the same side for every noise
+    from seamcrafter.repair import _split_faces
     from seamcrafter.topology import face_links
-    from seamcrafter.unwrap import _split_faces
 
     n = 9
     V = np.array([[i, 0.0, 0.0] for i in range(n + 1)] + [[i + 0.5, 1.0, 0.0] for i in range(n)])
@@ -495,7 +495,8 @@ def test_a_split_between_mirror_image_seeds_is_the_same_under_any_last_bit(shape
 def test_a_repair_round_splits_an_island_at_each_separate_overlap_site(shapes):
     """An island the proof shows wound at two places far apart is split at both in one round
     (split_sites), not at one a round; a second pair of faces touching the first is no new site."""
-    from seamcrafter.unwrap import UnwrapReport, _more_sites, _repair_round, flatten_islands
+    from seamcrafter.repair import _more_sites, _repair_round
+    from seamcrafter.unwrap import UnwrapReport, flatten_islands
 
     V, F = shapes.grid(40, 2)  # x = column: faces of columns 9 | 10 and 29 | 30 meet across a line
     cen = V[F].mean(axis=1)
@@ -523,8 +524,8 @@ def test_a_repair_round_splits_an_island_at_each_separate_overlap_site(shapes):
 
 
 def test_a_boundary_fan_wound_past_2pi_is_slit_in_the_middle():
+    from seamcrafter.repair import _slit_wound_fans
     from seamcrafter.topology import edge_lookup, edge_topology, face_links
-    from seamcrafter.unwrap import _slit_wound_fans
 
     # 8 triangles fan around boundary vertex 0, 50 degrees each (400 in all), ringed by a strip
     # so that rim vertices 2..8 are interior: the middle of the fan is edge (0, 5)
@@ -557,8 +558,9 @@ def test_a_boundary_fan_wound_past_2pi_is_slit_in_the_middle():
 def test_only_islands_up_to_slit_max_faces_are_slit_bigger_ones_are_split():
     """The 400-degree fan ringed by a strip (above), as a repair round finds it: slit and kept
     whole while it has at most slit_max_faces faces, split in two otherwise."""
+    from seamcrafter.repair import _repair_round
     from seamcrafter.topology import edge_topology, face_links
-    from seamcrafter.unwrap import UnwrapReport, _repair_round
+    from seamcrafter.unwrap import UnwrapReport
 
     th = np.radians(50.0 * np.arange(1, 10))
     rim = np.stack([np.cos(th), np.sin(th)], axis=1)
@@ -583,7 +585,8 @@ def test_only_islands_up_to_slit_max_faces_are_slit_bigger_ones_are_split():
 def test_a_piece_that_came_apart_becomes_two_keeping_its_layout(shapes):
     """A cut through a strip of faces (as a cut along a non-manifold edge does to the other
     sheets on it) leaves one piece in two parts: each becomes a piece, with the same UVs."""
-    from seamcrafter.unwrap import _connected_parts, _split_disconnected, flatten_islands
+    from seamcrafter.repair import _connected_parts, _split_disconnected
+    from seamcrafter.unwrap import flatten_islands
 
     V, F = shapes.grid(6, 1)  # one row of 12 triangles
     st = flatten_islands(V, F, np.zeros((0, 2), dtype=np.int64), UnwrapOptions(method="lscm"))
@@ -608,8 +611,8 @@ def test_connected_parts_of_many_pieces_match_a_plain_component_search(shapes):
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
+    from seamcrafter.repair import _connected_parts, _connected_parts_many, _LinkIndex
     from seamcrafter.topology import face_links
-    from seamcrafter.unwrap import _connected_parts, _connected_parts_many, _LinkIndex
 
     V, F = shapes.icosphere(3)
     topo = edge_topology(F)
@@ -641,7 +644,7 @@ def test_connected_parts_of_many_pieces_match_a_plain_component_search(shapes):
 
 
 def test_a_noisy_surface_is_rough_a_smooth_or_creased_one_is_not(shapes):
-    from seamcrafter.unwrap import _rough
+    from seamcrafter.flatten import _rough
 
     V, F = shapes.icosphere(3)  # neighbouring faces ~5 degrees apart
     assert not _rough(V, F)
@@ -657,7 +660,9 @@ def test_a_noisy_surface_is_rough_a_smooth_or_creased_one_is_not(shapes):
 
 
 def test_fallback_bar_on_a_rough_piece_reads_the_noise_at_each_faces_scale(shapes):
-    from seamcrafter.unwrap import FLATTEN_LEVELS, UnwrapOptions, _distortion, _fallback_bar, _lscm
+    from seamcrafter.flatten import FLATTEN_LEVELS, _distortion, _fallback_bar
+    from seamcrafter.solvers import _lscm
+    from seamcrafter.unwrap import UnwrapOptions
 
     V, F = shapes.icosphere(3)
     keep = V[F].mean(axis=1)[:, 2] < 0.6  # a sphere with a small hole: its conformal map
@@ -686,7 +691,7 @@ def _t_junction_square():
 
 
 def test_a_t_junction_is_closed_for_the_solve_by_splitting_the_face_across_it():
-    from seamcrafter.unwrap import _solve_faces
+    from seamcrafter.flatten import _solve_faces
 
     V, F = _t_junction_square()
     S, src, (J, t) = _solve_faces(V, F, np.array([False, False, False, True]))
@@ -703,7 +708,7 @@ def test_a_t_junction_sliver_neither_cracks_nor_overlaps_the_layout():
     # left out of the solve, the sliver would leave a free slit between f2 and the faces at m;
     # closed, the flat square lays out in one piece, m on the edge a-b but for a hair
     # (SLIVER_LIFT of it) towards the faces at m, so the sliver is positive in the layout
-    from seamcrafter.unwrap import SLIVER_LIFT
+    from seamcrafter.flatten import SLIVER_LIFT
 
     V, F = _t_junction_square()
     uv, rep, _ = unwrap(V, F, np.zeros((0, 2), dtype=np.int64))
@@ -761,7 +766,8 @@ def test_a_layout_overlapping_at_two_places_gives_a_split_site_for_each(shapes):
     in each of its two loops, and nowhere flips. The raster's seeds name both crossings: the
     first to split at, and one pair in each loop for the repair to split at in the same round."""
     from seamcrafter.metrics import face_geometry
-    from seamcrafter.unwrap import _bad_pieces, _signed_areas
+    from seamcrafter.repair import _bad_pieces
+    from seamcrafter.solvers import _signed_areas
 
     n = 240
     V, F = shapes.grid(n, 1)  # vertex (i, j): j * (n + 1) + i
@@ -786,7 +792,8 @@ def test_a_layout_overlapping_at_two_places_gives_a_split_site_for_each(shapes):
     assert (fa, fb) == tuple(sites[0])
     # the repair splits at one place in its first round (one split often lets the others go),
     # and at every place from round raster_sites_from_round (1) on
-    from seamcrafter.unwrap import UnwrapReport, _repair_round, flatten_islands
+    from seamcrafter.repair import _repair_round
+    from seamcrafter.unwrap import UnwrapReport, flatten_islands
 
     st = flatten_islands(V, F, np.zeros((0, 2), dtype=np.int64), UnwrapOptions(method="lscm"))
     for round_no, n_parts in ((0, 2), (1, 3)):
@@ -800,7 +807,8 @@ def test_a_patch_crushed_to_a_flip_is_cut_off_not_the_island_halved(shapes):
     neighbour's edge: two faces flip and those about them are crushed. The repair cuts that
     patch (the crushed faces and one ring) off the island, and the rest, whole, flattens flat
     again; with crushed_max_share 0 it halves the island instead."""
-    from seamcrafter.unwrap import UnwrapReport, _crushed_region, _LinkIndex, _repair_round, flatten_islands
+    from seamcrafter.repair import _crushed_region, _LinkIndex, _repair_round
+    from seamcrafter.unwrap import UnwrapReport, flatten_islands
 
     V, F = shapes.grid(12, 12)
     for share, n_parts in ((0.1, 2), (0.0, 2)):
@@ -812,7 +820,7 @@ def test_a_patch_crushed_to_a_flip_is_cut_off_not_the_island_halved(shapes):
         w = Fl[np.argwhere(F == v)[0][0], np.argwhere(F == v)[0][1]]
         w7 = Fl[np.argwhere(F == v + 1)[0][0], np.argwhere(F == v + 1)[0][1]]
         uv[w] = uv[w7] + 0.3 * (uv[w7] - uv[w])
-        from seamcrafter.unwrap import _signed_areas
+        from seamcrafter.solvers import _signed_areas
         flipped = np.flatnonzero(_signed_areas(uv, Fl) <= 0)
         assert 1 <= len(flipped) <= 6
         piece = (faces, Fl, uv, True, len(flipped), 0)
@@ -835,7 +843,7 @@ def test_a_patch_crushed_to_a_flip_is_cut_off_not_the_island_halved(shapes):
 
 def test_the_overlap_raster_of_pieces_that_cover_no_pixel_centre_finds_nothing():
     # zero-area pieces (a face collapsed to a segment) give the rasteriser spans, all empty
-    from seamcrafter.unwrap import _overlapping_pieces
+    from seamcrafter.repair import _overlapping_pieces
 
     corner_uv = np.array([[[0.0, 0.0], [1.0, 1.0], [0.5, 0.5]], [[2.0, 2.0], [3.0, 3.0], [2.5, 2.5]]])
     assert _overlapping_pieces(corner_uv, [(np.array([0]),), (np.array([1]),)], 64) == {}
@@ -876,7 +884,7 @@ def test_zero_area_faces_stacked_on_an_edge_all_join_the_island_there():
 def test_texel_off_of_a_piece_by_hand():
     # the unit square's two triangles, the second's far corner pulled in to (5/8, 5/8) in UV:
     # area ratios 8/5 and 2/5 against the piece's (docs/metrics.md), the second off 2x: half
-    from seamcrafter.unwrap import _texel_off
+    from seamcrafter.flatten import _texel_off
 
     V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
     F = np.array([[0, 1, 3], [1, 2, 3]])
