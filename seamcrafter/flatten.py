@@ -167,7 +167,25 @@ def _flatten_pieces(V, pieces, wedge_of_corner, wedge_vertex, degenerate, opt, l
             ell = np.linalg.norm(Vw[sv][t.E[:, 0]] - Vw[sv][t.E[:, 1]], axis=1)
             e_piece = w_piece[sv][t.E[:, 0]]
             mean_edge = np.bincount(e_piece, weights=ell, minlength=P) / np.maximum(np.bincount(e_piece, minlength=P), 1)
-            uv_a = _arap(Vw[sv], Fs_l, start, opt.arap_iterations, scale=mean_edge[w_piece[sv]])
+            conformal = np.zeros(P, dtype=bool)
+            if opt.conformal_max_area_distortion is not None:
+                conformal = ok & (_area_distortion_grouped(lscm_w, Vw, Fs, sp_face, P) <= opt.conformal_max_area_distortion)
+            solve = ~conformal[w_piece[sv]]
+            uv_a = lscm_w[sv].copy()
+            if solve.any():
+                keep_f = ~conformal[sp_face]
+                if solve.all():
+                    Vg, Fg, sg, scg = Vw[sv], Fs_l, start, mean_edge[w_piece[sv]]
+                else:  # the pieces that need it, alone
+                    gidx = np.flatnonzero(solve)
+                    remap = np.full(len(sv), -1, dtype=np.int64)
+                    remap[gidx] = np.arange(len(gidx))
+                    Vg, Fg, sg, scg = Vw[sv][gidx], remap[Fs_l[keep_f]], start[gidx], mean_edge[w_piece[sv][gidx]]
+                uv_g = _arap(Vg, Fg, sg, opt.arap_iterations, scale=scg)
+                if uv_g is not None:
+                    uv_a[solve] = uv_g
+                else:
+                    uv_a = None
             if uv_a is None:
                 ok[:] = False  # per piece, as before, finds which piece broke the solve
             else:
@@ -251,6 +269,22 @@ def _lscm_blocks(Vw, Fs, face_piece, pin_of, pieces):
         elif len(group) > 1:
             todo += [group[: len(group) // 2], group[len(group) // 2:]]
     return out
+
+
+def _area_distortion_grouped(uv, Vs, Fs, face_piece, P):
+    """(P,) each piece's area distortion as metrics.texel_stretch measures an island's: the
+    area-weighted mean of max(r, 1/r) over its faces, r = (UV area / piece's UV area) / (3D
+    area / piece's 3D area), clipped at 10 (inf for a piece with no area in UV or 3D)."""
+    a3 = face_geometry(Vs, Fs).area
+    auv = np.nan_to_num(np.abs(_signed_areas(uv, Fs)))
+    t3 = np.bincount(face_piece, weights=a3, minlength=P)
+    tuv = np.bincount(face_piece, weights=auv, minlength=P)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = (auv / tuv[face_piece]) / (a3 / t3[face_piece])
+        d = np.minimum(np.maximum(r, 1.0 / r), 10.0)
+    d = np.where(np.isfinite(d), d, 10.0)
+    mean = np.bincount(face_piece, weights=np.where(a3 > 0, d * a3, 0.0), minlength=P) / np.maximum(t3, 1e-300)
+    return np.where((t3 > 0) & (tuv > 0), mean, np.inf)
 
 
 def _batch_pins(Vw, Fs, w_piece, ok):

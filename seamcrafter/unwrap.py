@@ -42,6 +42,15 @@ from .topology import (
 @dataclass
 class UnwrapOptions:
     arap_iterations: int = 20
+    # ... but a piece whose LSCM map already keeps areas -- its area distortion (PartUV's form,
+    # metrics.texel_stretch: the area-weighted mean of max(r, 1/r), r each face's UV/3D area
+    # ratio relative to the piece's) at most this -- keeps that map, conformal and so lower in
+    # the paper's distortion; ARAP's free boundary is also what lays a piece over itself, for
+    # the repair to split (None: ARAP for every piece). On the corpus against ARAP everywhere
+    # (one run each, 2026-12-25), 1.05 / 1.1: distortion lower on 158 / 160 of 222 meshes (median
+    # per-mesh ratio 0.977 / 0.961), islands the same, worst island's area distortion <= 1.25 on
+    # 198 / 197 meshes (199 before), meshes > 5% off 2x 9 / 10 (9), time x0.68 / x0.81 per mesh
+    conformal_max_area_distortion: float | None = 1.05
     slim_iterations: int = 20
     # SLIM costs ~0.25 s per iteration per 50k faces: islands bigger than this get fewer
     # iterations (slim_iterations x slim_max_faces face-iterations in all, at least 3) -- a

@@ -893,3 +893,46 @@ def test_texel_off_of_a_piece_by_hand():
     assert _texel_off(V[:, :2], V, F) == 0.0
     uv[2] = [0.5, 0.5]  # the second collapsed: off, and the first at 2x exactly is not
     assert _texel_off(uv, V, F) == pytest.approx(0.5)
+
+
+def test_area_distortion_of_pieces_by_hand():
+    # the unit square's two triangles (3D areas 1/2), the second's far corner pulled in to
+    # (5/8, 5/8) in UV: UV areas 1/2 and 1/8, ratios to the piece's (5/8 : 1) 1.6 and 0.4, so
+    # max(r, 1/r) 1.6 and 2.5, mean 2.05; the same square laid flat: 1; a collapsed face: 10
+    from seamcrafter.flatten import _area_distortion_grouped
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 3], [1, 2, 3]])
+    uv = np.array([[0, 0], [1, 0], [0.625, 0.625], [0, 1]], dtype=float)
+    Vs = np.concatenate([V, V, V])
+    uvs = np.concatenate([uv, V[:, :2], np.array([[0, 0], [1, 0], [0.5, 0.5], [0, 1]])])
+    Fs = np.concatenate([F, F + 4, F + 8])
+    d = _area_distortion_grouped(uvs, Vs, Fs, np.repeat([0, 1, 2], 2), 3)
+    assert d[0] == pytest.approx(2.05) and d[1] == pytest.approx(1.0)
+    # third: UV areas 1/2 and 0 -> ratios 2 and 0: (2 + 10) / 2
+    assert d[2] == pytest.approx(6.0)
+
+
+def test_a_piece_whose_conformal_map_keeps_areas_keeps_it(shapes):
+    # a developable piece (z = f(x) over a grid: planar strips) flattens isometrically under
+    # LSCM, area distortion 1: with conformal_max_area_distortion it keeps that map, exactly the
+    # LSCM-only one; a hemisphere's conformal map shrinks its rim, so it still gets ARAP
+    from seamcrafter.unwrap import flatten_islands
+
+    V, F = shapes.grid(8)
+    V = V.astype(float)
+    V[:, 2] = 0.08 * V[:, 0] ** 2
+    none = np.zeros((0, 2), dtype=np.int64)
+    kept = flatten_islands(V, F, none, UnwrapOptions(conformal_max_area_distortion=1.05)).pieces[0][2]
+    lscm_only = flatten_islands(V, F, none, UnwrapOptions(arap_iterations=0)).pieces[0][2]
+    arap = flatten_islands(V, F, none, UnwrapOptions()).pieces[0][2]
+    assert np.array_equal(kept, lscm_only) and not np.array_equal(kept, arap)
+
+    Vh, Fh = shapes.icosphere(3)
+    keep = Vh[Fh].mean(axis=1)[:, 2] > 0.0
+    used, Fh = np.unique(Fh[keep], return_inverse=True)
+    Vh, Fh = Vh[used], Fh.reshape(-1, 3)
+    kept = flatten_islands(Vh, Fh, none, UnwrapOptions(conformal_max_area_distortion=1.05)).pieces[0][2]
+    arap = flatten_islands(Vh, Fh, none, UnwrapOptions()).pieces[0][2]
+    lscm_only = flatten_islands(Vh, Fh, none, UnwrapOptions(arap_iterations=0)).pieces[0][2]
+    assert np.array_equal(kept, arap) and not np.array_equal(kept, lscm_only)
