@@ -630,7 +630,11 @@ def _flatten_with(name, Vs, Fs, opt, cache):
         uv = None if uvf is None else uvf[: len(Vs)]
     elif name == "arap":
         start = _flatten_with("lscm", Vs, Fs, opt, cache)
-        if start is not None and opt.arap_iterations > 0:
+        if (start is not None and opt.conformal_max_area_distortion is not None and np.isfinite(start).all()
+                and _area_distortion_grouped(start, Vs, Fs, np.zeros(len(Fs), dtype=np.int64), 1)[0]
+                <= opt.conformal_max_area_distortion):
+            uv = start  # its conformal map keeps areas already (as _flatten_pieces decides)
+        elif start is not None and opt.arap_iterations > 0:
             # ARAP's local-global iterations don't rescale well: started from a layout smaller
             # or larger than the surface they stall far from the isometry. Match areas first.
             uv = _arap(Vs, Fs, _area_matched(start, Vs, Fs), opt.arap_iterations)

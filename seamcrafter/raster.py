@@ -58,12 +58,17 @@ def _edge_table(tri_px):
     return table
 
 
+# twice the pixel-space area under which a triangle covers no pixel centre (see spans)
+SLIVER_PX2 = 1e-9
+
+
 def spans(tri_px: np.ndarray, resolution: int):
     """Covered pixel runs of each triangle, row by row.
 
     tri_px (t, 3, 2) triangles in pixel coordinates. Yields chunks of
     (triangle index (s,), row (s,), first column (s,), end column (s,) exclusive), non-empty
-    runs only. Zero-area and non-finite triangles cover nothing.
+    runs only. Zero-area (twice the area under SLIVER_PX2 pixels) and non-finite triangles cover
+    nothing.
     """
     tri_px = np.asarray(tri_px, dtype=np.float64)
     t = len(tri_px)
@@ -71,6 +76,13 @@ def spans(tri_px: np.ndarray, resolution: int):
         return
     ys = tri_px[:, :, 1]
     valid = np.isfinite(tri_px).all(axis=(1, 2))
+    # a sliver of next to no area (a zero-area face laid along an edge, off it by rounding)
+    # covers nothing either: it could only catch the centres its edge passes through exactly,
+    # which the face beside it owns (a 45-degree edge through a row of centres: 1 px of
+    # "overlap" on a square and a face laid on its diagonal)
+    with np.errstate(invalid="ignore", over="ignore"):
+        e1, e2 = tri_px[:, 1] - tri_px[:, 0], tri_px[:, 2] - tri_px[:, 0]
+        valid &= np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > SLIVER_PX2
     r0 = np.ceil(np.where(valid, ys.min(axis=1), 0) - 0.5).astype(np.int64)
     r1 = np.ceil(np.where(valid, ys.max(axis=1), 0) - 0.5).astype(np.int64)  # exclusive
     r0 = np.clip(r0, 0, resolution)

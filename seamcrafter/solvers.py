@@ -99,6 +99,21 @@ def _arap(Vs, Fs, uv0, iterations, scale=None):
     return uv
 
 
+def _slim(Vs, Fs, uv0, iterations):
+    """``iterations`` of SLIM (symmetric Dirichlet) from the flip-free uv0 (n, 2), which sets the
+    scale (its area should match the surface's); None when the solve fails."""
+    import igl
+
+    try:
+        data = igl.slim_precompute(np.asfortranarray(Vs), np.asfortranarray(Fs.astype(np.int32)),
+                                   np.asfortranarray(uv0), igl.MappingEnergyType.SYMMETRIC_DIRICHLET,
+                                   np.zeros(0, dtype=np.int32), np.zeros((0, 2)), 0.0)
+        uv = np.asarray(igl.slim_solve(data, int(iterations)), dtype=np.float64)[:, :2]
+    except Exception:
+        return None
+    return uv if uv.shape == uv0.shape and np.isfinite(uv).all() else None
+
+
 def _far_boundary_pair(Vs, Fs):
     t = edge_topology(Fs)
     bv = np.unique(t.E[t.face_count == 1])

@@ -25,11 +25,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .cutting import _attach_degenerate_faces, _make_disks, snap_degenerate_islands
-from .flatten import _flatten_piece, _flatten_pieces, _reusable, _solve_faces
+from .flatten import _area_distortion_grouped, _flatten_piece, _flatten_pieces, _reusable, _solve_faces
 from .metrics import face_geometry
 from .pack import pack_islands
 from .raster import layout_transform
 from .repair import _bad_pieces, _certainly_injective, _overlapping_pieces, _overlaps_alone, _repair_round, _split_seeds
+from .solvers import _area_matched, _n_flipped, _orient, _slim
 from .topology import (
     cut_wedges,
     edge_lookup,
@@ -51,6 +52,14 @@ class UnwrapOptions:
     # per-mesh ratio 0.977 / 0.961), islands the same, worst island's area distortion <= 1.25 on
     # 198 / 197 meshes (199 before), meshes > 5% off 2x 9 / 10 (9), time x0.68 / x0.81 per mesh
     conformal_max_area_distortion: float | None = 1.05
+    # once no island flips or overlaps, an island whose area distortion is still over this
+    # (PartUV's bar for a chart: 1.25) gets relax_iterations of SLIM from its layout (symmetric
+    # Dirichlet: areas and angles together), kept where that leaves it flip-free, not
+    # overlapping itself and less distorted in area; islands of more than relax_max_faces are
+    # left as they are (None: none relaxed; the "lscm" method never relaxes: angles alone)
+    relax_above_area_distortion: float | None = 1.25
+    relax_iterations: int = 8
+    relax_max_faces: int = 5000
     slim_iterations: int = 20
     # SLIM costs ~0.25 s per iteration per 50k faces: islands bigger than this get fewer
     # iterations (slim_iterations x slim_max_faces face-iterations in all, at least 3) -- a
@@ -254,6 +263,41 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
                        verified=verified, loops=loops if len(extra) == 0 else None)
 
 
+def _relax_area(V, flat, wedge_of_corner, wedge_vertex, degenerate, area, m, opt: UnwrapOptions, centroids, tried: set):
+    """``flat`` with each flip-free island whose area distortion is over
+    ``relax_above_area_distortion`` (at most ``relax_max_faces`` faces, none degenerate, not
+    looked at before: ``tried``, updated) relaxed by SLIM's symmetric Dirichlet iterations from
+    its layout, where that keeps it flip-free, not overlapping itself and lowers its area
+    distortion."""
+    todo = []
+    for i, (faces, Fl, uv_l, _fb, n_flipped, _level) in enumerate(flat):
+        key = (len(faces), int(faces[0]), int(faces[-1]), id(uv_l))
+        if key in tried or n_flipped or len(faces) < 2 or len(faces) > opt.relax_max_faces or degenerate[faces].any():
+            continue
+        tried.add(key)
+        Vl = V[wedge_vertex[np.unique(wedge_of_corner[faces])]]
+        if len(Vl) != len(uv_l):
+            continue
+        before = float(_area_distortion_grouped(uv_l, Vl, Fl, np.zeros(len(Fl), dtype=np.int64), 1)[0])
+        if not before > opt.relax_above_area_distortion:
+            continue
+        uv = _slim(Vl, Fl, _area_matched(uv_l, Vl, Fl), opt.relax_iterations)
+        if uv is None:
+            continue
+        uv = _orient(uv, Fl)
+        if _n_flipped(uv, Fl) or not _area_distortion_grouped(uv, Vl, Fl, np.zeros(len(Fl), dtype=np.int64), 1)[0] < before:
+            continue
+        todo.append((i, (faces, Fl, uv, *flat[i][3:])))
+    if not todo:
+        return flat
+    bad = _bad_pieces([x for _, x in todo], area, m, opt, centroids)
+    flat = list(flat)
+    for k, (i, x) in enumerate(todo):
+        if k not in bad:
+            flat[i] = x
+    return flat
+
+
 def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
            reuse: FlatIslands | None = None, return_islands: bool = False, rotations: dict | None = None):
     """Cut a mesh along seams and compute a packed, flip-free UV map.
@@ -287,6 +331,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
     final_attempts = 6
     # islands kept from one packing attempt to the next keep their rotation
     rotations = {} if rotations is None else rotations
+    relaxed: set = set()  # pieces _relax_area has looked at
     for attempt in range(final_attempts):
         for _round in range(opt.max_split_rounds + 1):
             if not unchecked:
@@ -301,6 +346,8 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
                 break
             flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
                 V, F, flat, bad, _round, links, joined, degenerate, opt, rep, m)
+        if opt.relax_above_area_distortion is not None and opt.method == "arap":  # (LSCM: angles alone)
+            flat = _relax_area(V, flat, wedge_of_corner, wedge_vertex, degenerate, area, m, opt, centroids, relaxed)
         # pack, then look once more at the final layout: its pixel grid falls differently, and
         # an overlap smaller than a pixel of the check may show there
         t0p = time.perf_counter()

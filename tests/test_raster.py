@@ -124,3 +124,19 @@ def test_coverage_of_random_triangles_matches_a_point_in_triangle_count():
         want += ((s1 > 0) & (s2 > 0) & (s3 > 0)) | ((s1 < 0) & (s2 < 0) & (s3 < 0))
     assert np.array_equal(got, want)
     assert want.sum() > 100  # the triangles do cover the grid
+
+
+def test_a_sliver_of_next_to_no_area_covers_nothing():
+    # a 8 x 8 px square of two triangles whose diagonal runs through the pixel centres
+    # (i + 1/2, i + 1/2), and a face laid along that diagonal off it by rounding: the sliver
+    # catches no centre (the square's faces own them); a thin triangle of real area still does
+    from seamcrafter.raster import coverage_counts
+
+    a, b, c, d = [0.5, 0.5], [8.5, 0.5], [8.5, 8.5], [0.5, 8.5]
+    square = np.array([[a, b, c], [a, c, d]], dtype=float)
+    for off in (1e-13, -1e-13):  # (below the diagonal it would catch the centres on it)
+        sliver = np.array([[a, [4.5, 4.5 + off], c]])
+        counts = coverage_counts(np.concatenate([square, sliver]), 16)
+        assert counts.max() == 1 and counts.sum() == coverage_counts(square, 16).sum()
+    thin = np.array([[a, [4.5, 4.0], c]])  # area 2 px^2 below the diagonal
+    assert coverage_counts(np.concatenate([square, thin]), 16).max() == 2

@@ -925,7 +925,7 @@ def test_a_piece_whose_conformal_map_keeps_areas_keeps_it(shapes):
     none = np.zeros((0, 2), dtype=np.int64)
     kept = flatten_islands(V, F, none, UnwrapOptions(conformal_max_area_distortion=1.05)).pieces[0][2]
     lscm_only = flatten_islands(V, F, none, UnwrapOptions(arap_iterations=0)).pieces[0][2]
-    arap = flatten_islands(V, F, none, UnwrapOptions()).pieces[0][2]
+    arap = flatten_islands(V, F, none, UnwrapOptions(conformal_max_area_distortion=None)).pieces[0][2]
     assert np.array_equal(kept, lscm_only) and not np.array_equal(kept, arap)
 
     Vh, Fh = shapes.icosphere(3)
@@ -933,6 +933,34 @@ def test_a_piece_whose_conformal_map_keeps_areas_keeps_it(shapes):
     used, Fh = np.unique(Fh[keep], return_inverse=True)
     Vh, Fh = Vh[used], Fh.reshape(-1, 3)
     kept = flatten_islands(Vh, Fh, none, UnwrapOptions(conformal_max_area_distortion=1.05)).pieces[0][2]
-    arap = flatten_islands(Vh, Fh, none, UnwrapOptions()).pieces[0][2]
+    arap = flatten_islands(Vh, Fh, none, UnwrapOptions(conformal_max_area_distortion=None)).pieces[0][2]
     lscm_only = flatten_islands(Vh, Fh, none, UnwrapOptions(arap_iterations=0)).pieces[0][2]
     assert np.array_equal(kept, arap) and not np.array_equal(kept, lscm_only)
+
+
+def test_an_island_stretched_in_area_is_relaxed_flip_free(shapes):
+    # a flat 6 x 6 grid laid out with u = x (1 + x / 3): flip-free, its area scale 1 to 5 across
+    # it, area distortion far over 1.25; SLIM's iterations take it towards the isometry
+    from seamcrafter.flatten import _area_distortion_grouped
+    from seamcrafter.solvers import _n_flipped
+    from seamcrafter.unwrap import _relax_area
+
+    V, F = shapes.grid(6)
+    V = V.astype(float)
+    uv = np.stack([V[:, 0] * (1 + V[:, 0] / 3), V[:, 1]], axis=1)
+    one = np.zeros(len(F), dtype=np.int64)
+    before = _area_distortion_grouped(uv, V, F, one, 1)[0]
+    assert before > 1.25
+    piece = (np.arange(len(F)), F, uv, False, 0, 0)
+    area = np.full(len(F), 0.5)
+    args = (F, np.arange(len(V)), np.zeros(len(F), dtype=bool), area, len(F), UnwrapOptions(), V[F].mean(axis=1))
+    (relaxed,) = _relax_area(V, [piece], *args, set())
+    after = _area_distortion_grouped(relaxed[2], V, F, one, 1)[0]
+    assert after < before - 0.1 and _n_flipped(relaxed[2], F) == 0
+    # under the bar, or folded (the repair's job), or looked at before: left as it is
+    assert _relax_area(V, [piece], *args[:5], UnwrapOptions(relax_above_area_distortion=10.0), args[6], set())[0] is piece
+    folded = (piece[0], F, uv, False, 1, 0)
+    assert _relax_area(V, [folded], *args, set())[0] is folded
+    seen = set()
+    _relax_area(V, [piece], *args, seen)
+    assert _relax_area(V, [piece], *args, seen)[0] is piece
