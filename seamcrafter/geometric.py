@@ -8,6 +8,9 @@ Few islands first, then just enough cuts to bring distortion down:
    worst-stretched vertex to the island's boundary along the cheapest edge path;
 3. ``unwrap`` then splits only islands that would overlap themselves, and packs.
 
+Step 2's relief cuts are :mod:`seamcrafter.relief`, the merges (of the search and after unwrap)
+:mod:`seamcrafter.merge`, and what the search charges a layout :mod:`seamcrafter.charge`.
+
 Cut costs make seams follow sharp creases and concave regions, where they are least visible:
 an edge costs its length times a weight that is 1 on a flat surface and falls towards 0.1 on
 sharp creases, concave ones cheaper still.

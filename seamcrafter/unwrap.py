@@ -9,12 +9,19 @@
 2. **make disks**: an island that is closed (no boundary) or has handles (genus > 0) can't be
    flattened; it gets a minimal cut graph (dual spanning tree, pruned), or for a closed sphere
    the shortest path between two far-apart vertices. Islands with holes are left as they are;
-3. **flatten** each island: LSCM (two pinned boundary vertices far apart), then ARAP from that
-   start; if faces flip, fall back to LSCM alone, then to Tutte + SLIM (flip-free by
-   construction on a disk). Mirrored results are mirrored back;
-4. **pack**: each island scaled so its UV area equals its 3D area (uniform texel density),
-   rotated to its smallest bounding rectangle, shelf-packed, and the whole layout fitted to
-   the unit square with a gap between islands.
+3. **flatten** each island: LSCM (two pinned boundary vertices far apart), kept where it
+   already holds areas, else ARAP from that start; if faces flip, fall back to LSCM alone, then
+   to Tutte + SLIM (flip-free by construction on a disk). Mirrored results are mirrored back;
+4. **repair**: islands that flip or overlap themselves are split and flattened again, round by
+   round; then an island still stretched in area gets a few SLIM iterations (``_relax_area``);
+5. **pack**: each island scaled so its UV area equals its 3D area (uniform texel density),
+   rotated to its smallest bounding rectangle, packed, and the whole layout fitted to the unit
+   square with a gap between islands.
+
+The stages live in their own modules: :mod:`seamcrafter.cutting` (1-2), :mod:`seamcrafter.flatten`
+and :mod:`seamcrafter.solvers` (3), :mod:`seamcrafter.repair` (4), :mod:`seamcrafter.pack` (5);
+this module holds the options, the report, and :func:`flatten_islands` (1-3) and :func:`unwrap`
+(1-5).
 """
 
 from __future__ import annotations
@@ -50,7 +57,8 @@ class UnwrapOptions:
     # the repair to split (None: ARAP for every piece). On the corpus against ARAP everywhere
     # (one run each, 2026-12-25), 1.05 / 1.1: distortion lower on 158 / 160 of 222 meshes (median
     # per-mesh ratio 0.977 / 0.961), islands the same, worst island's area distortion <= 1.25 on
-    # 198 / 197 meshes (199 before), meshes > 5% off 2x 9 / 10 (9), time x0.68 / x0.81 per mesh
+    # 198 / 197 meshes (199 before), meshes > 5% off 2x 9 / 10 (9); the time ratio to xatlas
+    # the same (6.93x with the relax below, bench-out/stretch-v5; 6.9x before)
     conformal_max_area_distortion: float | None = 1.05
     # once no island flips or overlaps, an island whose area distortion is still over this
     # (PartUV's bar for a chart: 1.25) gets relax_iterations of SLIM from its layout (symmetric
