@@ -1,7 +1,7 @@
 """predict on the corpus meshes over 20k faces with options overridden, each mesh in a fresh process.
 
     python benchmarks/big_options.py NAME [corpus] [p.texture_max_faces=None] [g.area_weight=0.0]
-        [u.conformal_max_area_distortion=1.05] ... [--out DIR]
+        [u.conformal_max_area_distortion=1.05] ... [--only helmet,tea_set] [--out DIR]
 
 ``p.X=V`` sets ``PredictOptions.X``, ``g.X=V`` ``GeometricOptions.X``, ``u.X=V`` ``UnwrapOptions.X``
 (V: an int, a float, None or a string). The meshes run one after another (their times compare
@@ -67,12 +67,15 @@ def main() -> None:
     ap.add_argument("name")
     ap.add_argument("rest", nargs="*", help="[corpus] then X.option=value overrides")
     ap.add_argument("--out", default="bench-out/big-options")
-    a = ap.parse_args()
+    ap.add_argument("--only", default="", help="comma-separated substrings: only the meshes whose names hold one")
+    a = ap.parse_intermixed_args()
     corpus = Path(a.rest[0]) if a.rest and "=" not in a.rest[0] else DEFAULT_CORPUS
     overrides = [x for x in a.rest if "=" in x]
     from seamcrafter.mesh import load_mesh
 
-    meshes = [p for p in sorted(corpus.glob("*.obj")) if len(load_mesh(p).F) >= MIN_FACES]
+    only = [x for x in a.only.split(",") if x]
+    meshes = [p for p in sorted(corpus.glob("*.obj")) if (not only or any(x in p.name for x in only))
+              and len(load_mesh(p).F) >= MIN_FACES]
     rows = []
     for p in meshes:
         r = subprocess.run([sys.executable, __file__, "--child", str(p), *overrides], capture_output=True, text=True,
