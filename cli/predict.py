@@ -50,7 +50,8 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--flatten", type=click.Choice(["auto", "arap", "lscm"]), default="auto", show_default=True,
               help="Final map: arap (keeps areas and angles: even texel density), lscm (conformal: the paper's "
                    "|s1^2-s2^2| alone, more area stretch), or auto: arap up to 20,000 faces, lscm (and no area "
-                   "charge in the search) above, where arap costs the most time.")
+                   "charge in the search) above, where arap costs the most time -- islands there that smear a "
+                   "texture still relaxed by ARAP where that stays flip-free and overlap-free.")
 @click.option("--area-weight", default=_G.area_weight, show_default=True, type=click.FloatRange(0.0, None),
               help="How much the search charges area stretch beside angle distortion (0: angles alone, as the paper).")
 @click.option("--packing", type=click.Choice(["nest", "shelf"]), default="nest", show_default=True,

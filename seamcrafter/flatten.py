@@ -271,6 +271,20 @@ def _lscm_blocks(Vw, Fs, face_piece, pin_of, pieces):
     return out
 
 
+def _texel_off_grouped(uv, Vs, Fs, face_piece, P):
+    """``_texel_off`` piece by piece: (P,) share of each piece's 3D area off 2x from its texel
+    density (zero-UV-area faces are off; 1 for a piece with no area)."""
+    a3 = face_geometry(Vs, Fs).area
+    auv = np.nan_to_num(np.abs(_signed_areas(uv, Fs)))
+    t3 = np.bincount(face_piece, weights=a3, minlength=P)
+    tuv = np.bincount(face_piece, weights=auv, minlength=P)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = (auv / tuv[face_piece]) / (a3 / t3[face_piece])
+    off = ~((r >= 0.5) & (r <= 2.0)) & (a3 > 0)
+    share = np.bincount(face_piece, weights=np.where(off, a3, 0.0), minlength=P)
+    return np.where((t3 > 0) & (tuv > 0), share / np.maximum(t3, 1e-300), 1.0)
+
+
 def _area_distortion_grouped(uv, Vs, Fs, face_piece, P):
     """(P,) each piece's area distortion as metrics.texel_stretch measures an island's: the
     area-weighted mean of max(r, 1/r) over its faces, r = (UV area / piece's UV area) / (3D

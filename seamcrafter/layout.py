@@ -37,6 +37,10 @@ def unwrap_merged(mesh, edges, flat, opt: PredictOptions, merge: bool = True, ro
     merging = merge and opt.geometric.final_merge
     # a layout the merge packs again is packed the quick way (the final packing comes after it)
     first = replace(opt.unwrap, packing="shelf") if merging else opt.unwrap
+    if merging and first.relax_with == "arap":
+        # relaxed only once the merge is done: a union glued from relaxed islands smeared again
+        # (a makehuman body: 26% -> 61% of its surface off 2x)
+        first = replace(first, relax_with="none")
     uv, rep, extra, islands = unwrap(mesh.V, mesh.F, edges, first, reuse=reusable_flat(flat, opt),
                                      return_islands=True, rotations=rotations)
     edges = np.concatenate([edges, extra]) if len(extra) else edges

@@ -93,7 +93,10 @@ def choose_candidate(scores: list[Scores], names: list[str] | None = None) -> tu
 def _sized(opt: PredictOptions, faces: int) -> PredictOptions:
     """``opt`` for a mesh of ``faces`` faces: past texture_max_faces, the angle-only path."""
     if opt.texture_max_faces is not None and faces > opt.texture_max_faces:
-        return replace(opt, unwrap=replace(opt.unwrap, method="lscm"), geometric=replace(opt.geometric, area_weight=0.0))
+        # ... its islands that smear a texture still relaxed by ARAP, once the final merge is done
+        relax = "arap" if opt.unwrap.relax_with != "none" and opt.unwrap.relax_above_area_distortion is not None else "none"
+        return replace(opt, unwrap=replace(opt.unwrap, method="lscm", relax_with=relax),
+                       geometric=replace(opt.geometric, area_weight=0.0))
     return opt
 
 

@@ -32,12 +32,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .cutting import _attach_degenerate_faces, _make_disks, snap_degenerate_islands
-from .flatten import _area_distortion_grouped, _flatten_piece, _flatten_pieces, _reusable, _solve_faces
+from .flatten import (
+    _area_distortion_grouped,
+    _flatten_piece,
+    _flatten_pieces,
+    _reusable,
+    _solve_faces,
+    _texel_off,
+    _texel_off_grouped,
+)
 from .metrics import face_geometry
 from .pack import pack_islands
 from .raster import layout_transform
 from .repair import _bad_pieces, _certainly_injective, _overlapping_pieces, _overlaps_alone, _repair_round, _split_seeds
-from .solvers import _area_matched, _n_flipped, _orient, _slim
+from .solvers import _arap, _area_matched, _n_flipped, _orient, _slim
 from .topology import (
     cut_wedges,
     edge_lookup,
@@ -68,6 +76,13 @@ class UnwrapOptions:
     relax_above_area_distortion: float | None = 1.25
     relax_iterations: int = 8
     relax_max_faces: int = 5000
+    # ... by "slim" (the arap method only: the lscm method keeps angles alone), or by "arap"
+    # (arap_iterations of ARAP from the layout, islands of any size, either method: predict's
+    # angle-only path for big meshes, whose LSCM islands can smear a texture), or "none"
+    relax_with: str = "slim"
+    # ... ARAP only for islands with more than this share of their surface off 2x in texel
+    # density (the scorer's bar for a mesh: texel_off_2x 5%)
+    relax_above_texel_off: float = 0.05
     slim_iterations: int = 20
     # SLIM costs ~0.25 s per iteration per 50k faces: islands bigger than this get fewer
     # iterations (slim_iterations x slim_max_faces face-iterations in all, at least 3) -- a
@@ -273,29 +288,56 @@ def flatten_islands(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, option
 
 def _relax_area(V, flat, wedge_of_corner, wedge_vertex, degenerate, area, m, opt: UnwrapOptions, centroids, tried: set):
     """``flat`` with each flip-free island whose area distortion is over
-    ``relax_above_area_distortion`` (at most ``relax_max_faces`` faces, none degenerate, not
-    looked at before: ``tried``, updated) relaxed by SLIM's symmetric Dirichlet iterations from
-    its layout, where that keeps it flip-free, not overlapping itself and lowers its area
-    distortion."""
-    todo = []
-    for i, (faces, Fl, uv_l, _fb, n_flipped, _level) in enumerate(flat):
+    ``relax_above_area_distortion`` (with SLIM at most ``relax_max_faces`` faces; with ARAP more
+    than ``relax_above_texel_off`` of it off 2x; none degenerate, not looked at before:
+    ``tried``, updated) relaxed from its layout by SLIM's symmetric Dirichlet iterations or
+    ARAP's (``relax_with``; all the islands in one block-diagonal solve), where that keeps it
+    flip-free, not overlapping itself, and lowers its area distortion (and, with ARAP, its
+    share off 2x)."""
+    if not (opt.relax_with == "arap" or (opt.relax_with == "slim" and opt.method == "arap")):
+        return flat  # (SLIM trades angles for areas: not with the lscm method, angles alone)
+    looked = []  # (index in flat, Vl) of the pieces to measure
+    for i, (faces, _Fl, uv_l, _fb, n_flipped, _level) in enumerate(flat):
         key = (len(faces), int(faces[0]), int(faces[-1]), id(uv_l))
-        if key in tried or n_flipped or len(faces) < 2 or len(faces) > opt.relax_max_faces or degenerate[faces].any():
+        too_big = opt.relax_with == "slim" and len(faces) > opt.relax_max_faces
+        if key in tried or n_flipped or len(faces) < 2 or too_big or degenerate[faces].any():
             continue
         tried.add(key)
         Vl = V[wedge_vertex[np.unique(wedge_of_corner[faces])]]
-        if len(Vl) != len(uv_l):
-            continue
-        before = float(_area_distortion_grouped(uv_l, Vl, Fl, np.zeros(len(Fl), dtype=np.int64), 1)[0])
-        if not before > opt.relax_above_area_distortion:
-            continue
-        uv = _slim(Vl, Fl, _area_matched(uv_l, Vl, Fl), opt.relax_iterations)
+        if len(Vl) == len(uv_l):
+            looked.append((i, Vl))
+    if not looked:
+        return flat
+    # measured all at once: the pieces share no vertex
+    before, off = _piece_stretch([flat[i][2] for i, _ in looked], [Vl for _, Vl in looked], [flat[i][1] for i, _ in looked])
+    want = before > opt.relax_above_area_distortion
+    if opt.relax_with == "arap":
+        want &= off > opt.relax_above_texel_off
+    cands = [(i, Vl, before[k], off[k]) for k, (i, Vl) in enumerate(looked) if want[k]]
+    if not cands:
+        return flat
+    starts = [_area_matched(flat[i][2], Vl, flat[i][1]) for i, Vl, _, _ in cands]
+    if opt.relax_with == "arap":
+        # one solve for all: the pieces share no vertex, each at its own scale (_arap)
+        nv = np.cumsum([0] + [len(Vl) for _, Vl, _, _ in cands])
+        Vs = np.concatenate([Vl for _, Vl, _, _ in cands])
+        Fs = np.concatenate([flat[i][1] + nv[k] for k, (i, _, _, _) in enumerate(cands)])
+        scale = np.concatenate([np.full(len(Vl), _mean_edge(Vl, flat[i][1])) for i, Vl, _, _ in cands])
+        uv_all = _arap(Vs, Fs, np.concatenate(starts), opt.arap_iterations, scale=scale)
+        solved = [None] * len(cands) if uv_all is None else [uv_all[nv[k]:nv[k + 1]] for k in range(len(cands))]
+    else:
+        solved = [_slim(Vl, flat[i][1], st, opt.relax_iterations) for (i, Vl, _, _), st in zip(cands, starts)]
+    todo = []
+    for (i, Vl, before, off), uv in zip(cands, solved):
         if uv is None:
             continue
+        Fl = flat[i][1]
         uv = _orient(uv, Fl)
         if _n_flipped(uv, Fl) or not _area_distortion_grouped(uv, Vl, Fl, np.zeros(len(Fl), dtype=np.int64), 1)[0] < before:
             continue
-        todo.append((i, (faces, Fl, uv, *flat[i][3:])))
+        if opt.relax_with == "arap" and not _texel_off(uv, Vl, Fl) < off:
+            continue
+        todo.append((i, (flat[i][0], Fl, uv, *flat[i][3:])))
     if not todo:
         return flat
     bad = _bad_pieces([x for _, x in todo], area, m, opt, centroids)
@@ -304,6 +346,22 @@ def _relax_area(V, flat, wedge_of_corner, wedge_vertex, degenerate, area, m, opt
         if k not in bad:
             flat[i] = x
     return flat
+
+
+def _piece_stretch(uvs, Vls, Fls):
+    """(area distortion (P,), share off 2x (P,)) of pieces given as lists of uv (n, 2), Vl (n, 3)
+    and Fl (f, 3), in one pass (``_area_distortion_grouped``, ``_texel_off_grouped``)."""
+    nv = np.cumsum([0] + [len(v) for v in Vls])
+    F = np.concatenate([f + nv[k] for k, f in enumerate(Fls)])
+    piece = np.repeat(np.arange(len(Fls)), [len(f) for f in Fls])
+    uv, V = np.concatenate(uvs), np.concatenate(Vls)
+    return _area_distortion_grouped(uv, V, F, piece, len(Fls)), _texel_off_grouped(uv, V, F, piece, len(Fls))
+
+
+def _mean_edge(Vl, Fl) -> float:
+    """The mean edge length of a piece (Vl (n, 3), Fl (f, 3)), each edge once."""
+    E = edge_topology(Fl).E
+    return float(np.linalg.norm(Vl[E[:, 0]] - Vl[E[:, 1]], axis=1).mean()) if len(E) else 1.0
 
 
 def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: UnwrapOptions | None = None,
@@ -354,8 +412,10 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
                 break
             flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
                 V, F, flat, bad, _round, links, joined, degenerate, opt, rep, m)
-        if opt.relax_above_area_distortion is not None and opt.method == "arap":  # (LSCM: angles alone)
+        if opt.relax_above_area_distortion is not None:
+            t_relax = time.perf_counter()
             flat = _relax_area(V, flat, wedge_of_corner, wedge_vertex, degenerate, area, m, opt, centroids, relaxed)
+            rep.seconds["relax"] = rep.seconds.get("relax", 0.0) + time.perf_counter() - t_relax
         # pack, then look once more at the final layout: its pixel grid falls differently, and
         # an overlap smaller than a pixel of the check may show there
         t0p = time.perf_counter()
@@ -400,7 +460,7 @@ def unwrap(V: np.ndarray, F: np.ndarray, seam_edges: np.ndarray, options: Unwrap
         flat, unchecked, wedge_of_corner, wedge_vertex = _repair_round(
             V, F, flat, bad, opt.voronoi_split_rounds + 1, links, joined, degenerate, opt, rep, m, force_split=True,
             isolate=attempt >= final_attempts // 2)
-    rep.seconds["repair"] = time.perf_counter() - t - t_pack
+    rep.seconds["repair"] = time.perf_counter() - t - t_pack - rep.seconds.get("relax", 0.0)
     rep.seconds["pack"] = t_pack
     n_isl = len(flat)
     rep.islands = int(n_isl) - snap_degenerate_islands(V, F, corner_uv)

@@ -1,5 +1,7 @@
 """unwrap.unwrap: cut along seams, make disks, flatten, pack -- judged by metrics.evaluate."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -964,3 +966,23 @@ def test_an_island_stretched_in_area_is_relaxed_flip_free(shapes):
     seen = set()
     _relax_area(V, [piece], *args, seen)
     assert _relax_area(V, [piece], *args, seen)[0] is piece
+
+
+def test_an_island_smearing_its_texture_is_relaxed_by_arap_on_the_angle_only_path(shapes):
+    # the same stretched grid under the lscm method: SLIM never runs there (angles alone), but
+    # relax_with="arap" (predict's path for big meshes) takes it towards the isometry, and
+    # lowers the share of it off 2x in texel density
+    from seamcrafter.flatten import _area_distortion_grouped, _texel_off
+    from seamcrafter.unwrap import _relax_area
+
+    V, F = shapes.grid(6)
+    V = V.astype(float)
+    uv = np.stack([V[:, 0] * (1 + V[:, 0] / 3), V[:, 1]], axis=1)
+    piece = (np.arange(len(F)), F, uv, False, 0, 0)
+    one = np.zeros(len(F), dtype=np.int64)
+    args = (F, np.arange(len(V)), np.zeros(len(F), dtype=bool), np.full(len(F), 0.5), len(F))
+    lscm = UnwrapOptions(method="lscm")
+    assert _relax_area(V, [piece], *args, lscm, V[F].mean(axis=1), set())[0] is piece
+    (relaxed,) = _relax_area(V, [piece], *args, replace(lscm, relax_with="arap"), V[F].mean(axis=1), set())
+    assert _texel_off(uv, V, F) > 0.05 and _texel_off(relaxed[2], V, F) < _texel_off(uv, V, F)
+    assert _area_distortion_grouped(relaxed[2], V, F, one, 1)[0] < _area_distortion_grouped(uv, V, F, one, 1)[0]
