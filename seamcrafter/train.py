@@ -107,23 +107,6 @@ def autocast_for(device: torch.device, dtype: str):
 # ----------------------------------------------------------------------------------------------
 
 
-def param_groups(model: torch.nn.Module, weight_decay: float) -> list[dict]:
-    """AdamW groups: decay on weight matrices; none on biases, norm gains and embedding tables
-    (shrinking an embedding row toward 0 only penalises rare tokens; norms and biases are
-    offsets and scales, not capacity)."""
-    decay, no_decay, seen = [], [], set()
-    for module in model.modules():
-        for p in module.parameters(recurse=False):
-            if not p.requires_grad or id(p) in seen:
-                continue
-            seen.add(id(p))
-            if p.ndim < 2 or isinstance(module, torch.nn.Embedding) or "norm" in type(module).__name__.lower():
-                no_decay.append(p)
-            else:
-                decay.append(p)
-    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
-
-
 def lr_at(step: int, t) -> float:
     """Learning rate for optimiser step ``step`` (0-based): linear warmup over ``warmup_steps``,
     then cosine from ``lr`` down to ``min_lr`` at ``max_steps``."""
@@ -403,7 +386,9 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
 
     torch.manual_seed(t.seed)  # identical initial weights on every rank
     model = SeamCrafter(cfg.model).to(dist.device)
-    optimizer = torch.optim.AdamW(param_groups(model, t.weight_decay), lr=t.lr, betas=(t.beta1, t.beta2),
+    # (the model's own groups: Linear weights decay; biases, norms and every embedding -- token,
+    # slot, position, the branch embedding -- do not; a frozen encoder has no group at all)
+    optimizer = torch.optim.AdamW(model.param_groups(t.weight_decay), lr=t.lr, betas=(t.beta1, t.beta2),
                                   **({"fused": True} if dist.device.type == "cuda" else {}))
     step, batches = 0, 0
     if state is not None:

@@ -17,7 +17,7 @@ import torch
 
 from seamcrafter.config import ConfigError, RunConfig, load_config, parse_override
 from seamcrafter.data import EpochBatches, SeamDataset, collate, crop_tokens, load_split, shard_batches
-from seamcrafter.train import checkpoints_in, load_model, lr_at, param_groups, read_metrics, resolve_checkpoint, train
+from seamcrafter.train import checkpoints_in, load_model, lr_at, read_metrics, resolve_checkpoint, train
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = Path(os.environ.get("SEAMCRAFT_CORPUS", ROOT.parent / "shared" / "corpus"))
@@ -116,7 +116,7 @@ def test_no_weight_decay_on_norms_biases_and_embeddings():
     from seamcrafter.model import SeamCrafter
 
     model = SeamCrafter(tiny().model)
-    decay, no_decay = param_groups(model, 0.1)
+    decay, no_decay = model.param_groups(0.1)  # what train() gives AdamW
     assert decay["weight_decay"] == 0.1 and no_decay["weight_decay"] == 0.0
     ids_decay = {id(p) for p in decay["params"]}
     ids_none = {id(p) for p in no_decay["params"]}
@@ -128,6 +128,9 @@ def test_no_weight_decay_on_norms_biases_and_embeddings():
                 assert id(p) in ids_none, (type(m).__name__, name)
             elif isinstance(m, torch.nn.Linear) and name == "weight":
                 assert id(p) in ids_decay
+            else:  # a bare parameter: the branch embedding (2, d), which a rank rule would decay
+                assert id(p) in ids_none, (type(m).__name__, name)
+    assert id(model.branch_emb) in ids_none and model.branch_emb.ndim == 2
 
 
 # ----------------------------------------------------------------------------------------------
@@ -355,3 +358,34 @@ def test_a_tiny_model_overfits_one_mesh_and_samples_its_seams_back(tmp_path):
     edges = sample_seams(mesh, tmp_path / "run", k=1, seed=0, temperature=0.0)[0]
     recall, precision = edge_recall_precision(edges, artist_seams(mesh))
     assert recall >= 0.9 and precision >= 0.8
+
+
+def test_a_reloaded_checkpoint_scores_the_validation_loss_its_run_logged(tokens_dir, tmp_path):
+    # the weights a checkpoint holds are the ones that made the logged val_loss: reloaded alone
+    # and evaluated the same way, the same number
+    from seamcrafter.tokenizer import Vocab
+    from seamcrafter.train import Dist, _vocab_bins, evaluate_loss, model_max_len
+
+    run = tmp_path / "run"
+    cfg = tiny("train.max_steps=3", "train.eval_interval=3", "train.ckpt_interval=3")
+    train(cfg, tokens_dir, run)
+    logged = read_metrics(run)[-1]
+    model, got_cfg, _ = load_model(run)
+    vocab = Vocab(bins=_vocab_bins(got_cfg))
+    ds = SeamDataset(load_split(tokens_dir, "val"), vocab, got_cfg.data, model_max_len(got_cfg.model),
+                     seed=got_cfg.train.seed, train=False)
+    again = evaluate_loss(model, ds, got_cfg, Dist(), vocab.pad)
+    assert logged["step"] == 3 and again == pytest.approx(logged["val_loss"], rel=1e-6)
+
+
+def test_train_gives_adamw_the_models_own_groups(tokens_dir, tmp_path, monkeypatch):
+    # one rule for what decays (SeamCrafter.param_groups), not a second one in train(): the
+    # second decayed the branch embedding, a bare (2, d) parameter
+    from seamcrafter.model import SeamCrafter
+
+    calls = []
+    real = SeamCrafter.param_groups
+    monkeypatch.setattr(SeamCrafter, "param_groups", lambda self, wd: calls.append(wd) or real(self, wd))
+    cfg = tiny("train.max_steps=1", "train.eval_interval=0")
+    train(cfg, tokens_dir, tmp_path / "run")
+    assert calls == [cfg.train.weight_decay]
