@@ -133,6 +133,23 @@ def test_encode_shapes_and_branch_order():
     assert not torch.allclose(cond[:, le:], cond2[:, le:])
 
 
+def test_every_position_s_logits_depend_on_each_point_cloud():
+    # the condition reaches every token's prediction, through either branch: a decoder whose
+    # cross-attention ignored the point clouds (or one branch of them) fails here
+    torch.manual_seed(0)
+    m = SeamCrafter(tiny()).eval()
+    g, t = clouds(1)
+    tokens = canonical_tokens(3)  # (1, T)
+    with torch.no_grad():
+        base = m(tokens, g, t)
+        g2, t2 = g.clone(), t.clone()
+        g2[:, :, :3] = g2[:, :, :3] * 0.8 + 0.05
+        t2[:, :, :3] = t2[:, :, :3] * 0.8 + 0.05
+        for other in (m(tokens, g2, t), m(tokens, g, t2)):
+            moved = (other - base).abs().amax(dim=-1)[0]  # (T,) per position
+            assert (moved > 1e-5).all(), moved
+
+
 # ----------------------------------------------------------------------------------------------
 # decoder: causality and the KV cache
 # ----------------------------------------------------------------------------------------------
