@@ -389,3 +389,34 @@ def test_train_gives_adamw_the_models_own_groups(tokens_dir, tmp_path, monkeypat
     cfg = tiny("train.max_steps=1", "train.eval_interval=0")
     train(cfg, tokens_dir, tmp_path / "run")
     assert calls == [cfg.train.weight_decay]
+
+
+def test_two_micro_batches_of_one_step_as_one_batch_of_two(tmp_path):
+    # gradient accumulation: a step over two micro-batches of one item each moves the weights as
+    # one batch of both items does -- when the items hold as many tokens (a mesh and its copy,
+    # no augmentation, no dropout), each micro-batch's mean loss halved sums to the batch's mean.
+    # (Adam's first step does not see a gradient's scale, only its direction: the weights check
+    # that both micro-batches' gradients count, the logged loss that they are averaged)
+    from seamcrafter.curate import curate
+    from seamcrafter.tokenizer import tokenize_curated
+
+    src = (CORPUS / f"{MESHES[0]}.obj").read_text(encoding="utf-8", errors="replace")
+    (tmp_path / "a.obj").write_text(src, encoding="utf-8")
+    (tmp_path / "b.obj").write_text(src + "\n# a copy\n", encoding="utf-8")  # another file, the same mesh
+    curate([tmp_path / "a.obj", tmp_path / "b.obj"], tmp_path / "curated")
+    tokenize_curated(tmp_path / "curated", tmp_path / "tokens", val_fraction=0.0)
+    common = ["train.max_steps=1", "train.eval_interval=0", "data.augment=false", "model.decoder.dropout=0.0",
+              "train.warmup_steps=0"]
+    train(tiny(*common, "train.batch_size=2", "train.grad_accum=1"), tmp_path / "tokens", tmp_path / "one")
+    train(tiny(*common, "train.batch_size=1", "train.grad_accum=2"), tmp_path / "tokens", tmp_path / "two")
+    wa = load_model(tmp_path / "one")[0].state_dict()
+    wb = load_model(tmp_path / "two")[0].state_dict()
+    torch.manual_seed(tiny(*common).train.seed)  # the initial weights, as train() makes them
+    from seamcrafter.model import SeamCrafter
+
+    w0 = SeamCrafter(tiny(*common).model).state_dict()
+    moved = max(float((wa[k] - w0[k]).abs().max()) for k in wa)
+    assert moved > 1e-4  # the step did something
+    assert all(torch.allclose(wa[k], wb[k], atol=1e-6) for k in wa)
+    ra, rb = read_metrics(tmp_path / "one")[-1], read_metrics(tmp_path / "two")[-1]
+    assert rb["loss"] == pytest.approx(ra["loss"], rel=1e-5)
