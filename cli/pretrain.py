@@ -84,7 +84,7 @@ def _reporter(quiet: bool):
                 else:
                     console.print(rec["event"], highlight=False)
                 return
-            val = f" val {rec['val_loss']:.4f}" if "val_loss" in rec else ""
+            val = f" val {_val_text(rec)}" if "val_loss" in rec else ""
             console.print(f"step {rec['step']} loss {rec['loss']:.4f}{val} lr {rec['lr']:.2e} "
                           f"{rec['tokens_per_s']:.0f} tok/s", highlight=False)
 
@@ -106,8 +106,19 @@ def _reporter(quiet: bool):
                 prog.console.print(rec["event"])
             return
         if "val_loss" in rec:
-            last["val"] = f"{rec['val_loss']:.4f}"
+            last["val"] = _val_text(rec)
         prog.update(task["id"], completed=rec["step"],
                     description=f"loss {rec['loss']:.4f} val {last['val']} {rec['tokens_per_s']:.0f} tok/s")
 
     return rich_rec, prog.stop
+
+
+def _val_text(rec: dict) -> str:
+    """The validation loss, and beside it the loss with another mesh's condition and the
+    geometry-free baseline's (seamcrafter.diagnostics), where logged."""
+    parts = [f"{rec['val_loss']:.4f}"]
+    if rec.get("val_loss_shuffled") is not None:
+        parts.append(f"shuffled {rec['val_loss_shuffled']:.4f}")
+    if rec.get("baseline_loss") is not None:
+        parts.append(f"baseline {rec['baseline_loss']:.4f}")
+    return parts[0] + (f" ({', '.join(parts[1:])})" if len(parts) > 1 else "")

@@ -8,7 +8,9 @@ rendezvous come from the environment torchrun sets); only rank 0 writes files.
 A run folder holds::
 
     RUN/config.json            the fully resolved config (also in every checkpoint)
-    RUN/metrics.jsonl          one line per log step: step, loss, lr, tokens_per_s, [val_loss]
+    RUN/metrics.jsonl          one line per log step: step, loss, lr, tokens_per_s, and at each
+                               validation val_loss, val_loss_shuffled, val_slot_loss, baseline_loss,
+                               baseline_slot_loss (seamcrafter.diagnostics)
     RUN/ckpt-<step>/           model.safetensors, config.json, state.json, optimizer.pt
     RUN/latest                 the name of the newest checkpoint folder
 
@@ -290,22 +292,87 @@ def _to(batch: dict, device) -> dict:
 @torch.no_grad()
 def evaluate_loss(model, dataset, cfg: RunConfig, dist: Dist, pad: int) -> float:
     """Token-weighted mean loss over (up to eval_batches per rank of) the val split, all ranks."""
+    return evaluate_diagnostics(model, dataset, cfg, dist, pad, shuffled=False)["val_loss"]
+
+
+@torch.no_grad()
+def evaluate_diagnostics(model, dataset, cfg: RunConfig, dist: Dist, pad: int, shuffled: bool = True) -> dict:
+    """The validation numbers over (up to eval_batches per rank of) the val split, all ranks:
+    {"val_loss": token-weighted mean loss, "val_slot_loss": {slot: mean loss}
+    (seamcrafter.diagnostics.SLOTS), and with ``shuffled`` "val_loss_shuffled": the same
+    sequences scored against another mesh's point clouds (each item's clouds taken from the
+    next item evaluated on this rank; None with fewer than two)}."""
     from .data import collate, shard_batches
-    from .model import loss as loss_fn
+    from .diagnostics import SLOTS, target_slots
 
     was = model.training
     model.eval()
-    total, count = 0.0, 0.0
-    for keys in shard_batches(len(dataset), cfg.train.batch_size, dist.rank, dist.world, cfg.train.eval_batches):
-        b = _to(collate([dataset[k] for k in keys], pad), dist.device)
-        with autocast_for(dist.device, cfg.train.dtype):
-            logits = model(b["tokens"], b["geometry"], b["topology"])
-        n = b["n_tokens"]
-        total += float(loss_fn(logits.float(), b["targets"], pad)) * n
-        count += n
+    bins = pad - 2
+    keys = [k for batch in shard_batches(len(dataset), cfg.train.batch_size, dist.rank, dist.world,
+                                         cfg.train.eval_batches) for k in batch]
+    items = [dataset[k] for k in keys]
+    passes = [("val", items)]
+    if shuffled and len(items) >= 2:
+        others = items[1:] + items[:1]
+        passes.append(("shuffled", [{**it, "geometry": o["geometry"], "topology": o["topology"]}
+                                    for it, o in zip(items, others)]))
+    sums = {name: [0.0, 0.0] for name, _ in passes}
+    slot_sum, slot_n = np.zeros(len(SLOTS)), np.zeros(len(SLOTS))
+    B = cfg.train.batch_size
+    for name, its in passes:
+        for s in range(0, len(its), B):
+            b = _to(collate(its[s:s + B], pad), dist.device)
+            with autocast_for(dist.device, cfg.train.dtype):
+                logits = model(b["tokens"], b["geometry"], b["topology"])
+            tgt = b["targets"][:, 1:]
+            ce = torch.nn.functional.cross_entropy(logits[:, :-1].float().reshape(-1, logits.size(-1)), tgt.reshape(-1),
+                                                   ignore_index=pad, reduction="none").view(tgt.shape)
+            counted = tgt != pad
+            sums[name][0] += float(ce[counted].sum())
+            sums[name][1] += float(counted.sum())
+            if name == "val":
+                ce_np = ce.cpu().numpy()
+                for r in range(len(ce_np)):
+                    sl = target_slots(b["tokens"][r].cpu().numpy(), b["targets"][r].cpu().numpy(), bins)
+                    ok = sl >= 0
+                    np.add.at(slot_sum, sl[ok], ce_np[r][ok])
+                    np.add.at(slot_n, sl[ok], 1.0)
     model.train(was)
-    total, count = _reduce_sum(dist, [total, count])
-    return total / max(count, 1.0)
+    flat = [v for name, _ in passes for v in sums[name]] + slot_sum.tolist() + slot_n.tolist()
+    flat = _reduce_sum(dist, flat)
+    out = {"val_loss": flat[0] / max(flat[1], 1.0)}
+    k = 2 * len(passes)
+    if len(passes) > 1:
+        out["val_loss_shuffled"] = flat[2] / max(flat[3], 1.0)
+    elif shuffled:
+        out["val_loss_shuffled"] = None
+    ss, sn = np.asarray(flat[k:k + len(SLOTS)]), np.asarray(flat[k + len(SLOTS):])
+    out["val_slot_loss"] = {SLOTS[i]: float(ss[i] / sn[i]) for i in range(len(SLOTS)) if sn[i] > 0}
+    return out
+
+
+def baseline_losses(train_rows, val_ds, cfg: RunConfig, dist: Dist, bins: int) -> dict:
+    """The geometry-free baseline (seamcrafter.diagnostics.CopyBaseline) fitted on the train
+    split's sequences, scored on the validation targets ``evaluate_diagnostics`` scores (this
+    rank's items; all ranks summed): {"baseline_loss", "baseline_slot_loss"}."""
+    from .data import shard_batches
+    from .diagnostics import SLOTS, CopyBaseline
+
+    base = CopyBaseline(bins=bins).fit([r.tokens for r in train_rows])
+    keys = [k for batch in shard_batches(len(val_ds), cfg.train.batch_size, dist.rank, dist.world,
+                                         cfg.train.eval_batches) for k in batch]
+    nll_sum, n, slot_sum, slot_n = 0.0, 0.0, np.zeros(len(SLOTS)), np.zeros(len(SLOTS))
+    for k in keys:
+        it = val_ds[k]
+        nll, slot = base.target_nll(it["tokens"].numpy(), it["targets"].numpy())
+        nll_sum += float(nll.sum())
+        n += len(nll)
+        np.add.at(slot_sum, slot, nll)
+        np.add.at(slot_n, slot, 1.0)
+    flat = _reduce_sum(dist, [nll_sum, n] + slot_sum.tolist() + slot_n.tolist())
+    ss, sn = np.asarray(flat[2:2 + len(SLOTS)]), np.asarray(flat[2 + len(SLOTS):])
+    return {"baseline_loss": flat[0] / max(flat[1], 1.0),
+            "baseline_slot_loss": {SLOTS[i]: float(ss[i] / sn[i]) for i in range(len(SLOTS)) if sn[i] > 0}}
 
 
 def prepare_run_dir(run_dir, resume: bool) -> Path | None:
@@ -381,7 +448,8 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
 
     vocab = Vocab(bins=_vocab_bins(cfg))
     max_len = model_max_len(cfg.model)
-    train_ds = SeamDataset(load_split(tokens_dir, "train"), vocab, cfg.data, max_len, seed=t.seed, train=True)
+    train_rows = load_split(tokens_dir, "train")
+    train_ds = SeamDataset(train_rows, vocab, cfg.data, max_len, seed=t.seed, train=True)
     val_ds = SeamDataset(load_split(tokens_dir, "val", required=False), vocab, cfg.data, max_len, seed=t.seed, train=False)
 
     torch.manual_seed(t.seed)  # identical initial weights on every rank
@@ -419,8 +487,11 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
                                          generator=torch.Generator().manual_seed(t.seed))
     stream = iter(loader)
     n_params = sum(p.numel() for p in raw_model.parameters())
+    baseline = {}
     if not len(val_ds):
         report({"event": f"{tokens_dir} has no val split: no validation loss"})
+    else:  # what a model that never looks at the mesh reaches (seamcrafter.diagnostics)
+        baseline = baseline_losses(train_rows, val_ds, cfg, dist, vocab.bins)
     report({"event": "start", "step": step, "stop": stop, "max_steps": t.max_steps, "params": n_params,
             "train_meshes": len(train_ds), "val_meshes": len(val_ds), "world": dist.world, "device": str(dist.device)})
 
@@ -456,14 +527,17 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
         do_eval = (t.eval_interval > 0 and step % t.eval_interval == 0) or step == stop
         do_log = step % t.log_interval == 0 or do_eval or step == stop
         if do_eval and len(val_ds):
-            val_loss = evaluate_loss(raw_model, val_ds, cfg, dist, vocab.pad)  # no DDP collectives in eval
+            # (no DDP collectives in eval)
+            diag = evaluate_diagnostics(raw_model, val_ds, cfg, dist, vocab.pad)
+            val_loss = diag["val_loss"]
         if do_log:
             elapsed = time.perf_counter() - window_t0
             loss_sum, tok_sum = _reduce_sum(dist, [sum(window_losses), float(window_tokens)])
             rec = {"step": step, "loss": loss_sum / (len(window_losses) * dist.world), "lr": lr,
                    "tokens_per_s": tok_sum / max(elapsed, 1e-9), "time": time.time()}
             if do_eval and len(val_ds):
-                rec["val_loss"] = val_loss
+                rec.update(diag)
+                rec.update(baseline)
             if dist.main:
                 with open(run / "metrics.jsonl", "a", encoding="utf-8") as fh:
                     fh.write(json.dumps(rec) + "\n")
@@ -544,11 +618,20 @@ def plot_metrics(run_dir, out_png=None) -> Path:
     if not recs:
         raise CheckpointError(Path(run_dir) / "metrics.jsonl", "no metrics to plot")
     out = Path(out_png) if out_png else Path(run_dir) / "loss.png"
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
-    ax.plot([r["step"] for r in recs], [r["loss"] for r in recs], lw=1, alpha=0.7, label="train loss")
     val = [r for r in recs if r.get("val_loss") is not None]
+    slots = next((r for r in reversed(val) if r.get("val_slot_loss")), None)
+    fig, axes = plt.subplots(1, 2 if slots else 1, figsize=(11.0 if slots else 6.4, 4.0), dpi=100, squeeze=False)
+    ax = axes[0, 0]
+    ax.plot([r["step"] for r in recs], [r["loss"] for r in recs], lw=1, alpha=0.7, label="train loss")
     if val:
         ax.plot([r["step"] for r in val], [r["val_loss"] for r in val], "o-", ms=3, label="val loss")
+    shuf = [r for r in val if r.get("val_loss_shuffled") is not None]
+    if shuf:
+        ax.plot([r["step"] for r in shuf], [r["val_loss_shuffled"] for r in shuf], "s--", ms=3,
+                label="val loss, another mesh's condition")
+    base = next((r["baseline_loss"] for r in val if r.get("baseline_loss") is not None), None)
+    if base is not None:
+        ax.axhline(base, color="tab:red", lw=1, ls="--", label="geometry-free baseline")
     try:  # the chance level: a uniform guess over the run's vocabulary
         vocab = json.loads((Path(run_dir) / "config.json").read_text())["model"]["bins"] + 3
         ax.axhline(math.log(vocab), color="grey", lw=0.8, ls=":", label=f"uniform over {vocab} tokens")
@@ -558,7 +641,19 @@ def plot_metrics(run_dir, out_png=None) -> Path:
     ax.set_ylabel("next-token cross-entropy (nats)")
     ax.set_title(f"{Path(run_dir).name}: pretraining loss")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
+    if slots:  # per slot at the last validation, the model beside the baseline
+        ax2 = axes[0, 1]
+        names = list(slots["val_slot_loss"])
+        x = np.arange(len(names))
+        ax2.bar(x - 0.2, [slots["val_slot_loss"][n] for n in names], 0.4, label=f"model, step {slots['step']}")
+        bl = slots.get("baseline_slot_loss") or {}
+        ax2.bar(x + 0.2, [bl.get(n, np.nan) for n in names], 0.4, label="geometry-free baseline", color="tab:red")
+        ax2.set_xticks(x, names)
+        ax2.set_ylabel("val loss per slot (nats)")
+        ax2.set_title("per slot: the segment's yzx coordinates, then EOS")
+        ax2.grid(alpha=0.3, axis="y")
+        ax2.legend(fontsize=8)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")

@@ -5,6 +5,7 @@ code, so the loader reads exactly what ``seamcraft tokenize`` writes.
 """
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -420,3 +421,33 @@ def test_two_micro_batches_of_one_step_as_one_batch_of_two(tmp_path):
     assert all(torch.allclose(wa[k], wb[k], atol=1e-6) for k in wa)
     ra, rb = read_metrics(tmp_path / "one")[-1], read_metrics(tmp_path / "two")[-1]
     assert rb["loss"] == pytest.approx(ra["loss"], rel=1e-5)
+
+
+def test_each_validation_logs_the_shuffled_loss_the_baseline_and_the_slots(tokens_dir, tmp_path, monkeypatch):
+    from seamcrafter.diagnostics import SLOTS
+    from seamcrafter.model import SeamCrafter
+    from seamcrafter.tokenizer import Vocab
+    from seamcrafter.train import Dist, _vocab_bins, evaluate_diagnostics, model_max_len
+
+    big_val = make_tokens(tmp_path / "tok", MESHES, 0.7)  # two val meshes: one's condition for the other's
+    run = tmp_path / "run"
+    cfg = tiny("train.max_steps=2", "train.eval_interval=2")
+    train(cfg, big_val, run)
+    rec = read_metrics(run)[-1]
+    assert rec["val_loss_shuffled"] is not None and rec["val_loss_shuffled"] != rec["val_loss"]
+    assert set(rec["val_slot_loss"]) == set(SLOTS) and set(rec["baseline_slot_loss"]) == set(SLOTS)
+    assert np.isfinite(rec["baseline_loss"]) and 0 < rec["baseline_loss"] < math.log(1027)
+    # the slots' means, weighted by their targets, make the loss: a check on the bookkeeping
+    assert min(rec["val_slot_loss"].values()) <= rec["val_loss"] <= max(rec["val_slot_loss"].values())
+    pytest.importorskip("matplotlib")
+    from seamcrafter.train import plot_metrics
+
+    assert plot_metrics(run).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # a model that ignores its condition scores the swapped pairs exactly as the true ones
+    model, got, _ = load_model(run)
+    vocab = Vocab(bins=_vocab_bins(got))
+    ds = SeamDataset(load_split(big_val, "val"), vocab, got.data, model_max_len(got.model), seed=got.train.seed, train=False)
+    real = SeamCrafter.encode
+    monkeypatch.setattr(SeamCrafter, "encode", lambda self, g, t: real(self, g * 0, t * 0))
+    d = evaluate_diagnostics(model, ds, got, Dist(), vocab.pad)
+    assert d["val_loss_shuffled"] == pytest.approx(d["val_loss"], rel=1e-6)
