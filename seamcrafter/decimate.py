@@ -1,6 +1,6 @@
 """The search proxy's decimation: a coarser copy of a mesh whose vertices are a subset of its own.
 
-:func:`decimate_to` makes it. Until session 31 it was MeshLab's quadric edge collapse alone
+:func:`decimate_to` makes it. Until 2026-12-18 (e9eb006) it was MeshLab's quadric edge collapse alone
 (pymeshlab, :func:`meshlab_collapse`), which keeps the topology, the boundary and the normals, at
 20-40 us a collapse: 0.7 s of CPU for the tea set's 40k faces (a sixth of predict's work there),
 13.6 s for a 327k-face scan (half of it).
@@ -21,7 +21,7 @@ it is installed (:func:`fast_collapse`):
 
 Without meshoptimizer, or where it fails, MeshLab collapses the whole mesh. meshoptimizer to
 twice the target and MeshLab the rest was measured too, and not kept: on a noisy sphere the
-search then made 428 islands where either alone makes 30-40 (docs/predict.md, session 31).
+search then made 428 islands where either alone makes 30-40 (docs/predict.md, 2026-12-18, e9eb006).
 """
 
 from __future__ import annotations

@@ -150,7 +150,7 @@ class GeometricOptions:
     # ... and in at most this many chunks (0: any number), of a 32nd of its faces then: a scene
     # of hundreds of parts in chunks of 300 (scene_179f5b 148, the dutch ship 119) took 12-16%
     # longer and came out more distorted (0.037 against 0.040, 0.027 against 0.031) than in 32.
-    # Meshes of up to 32 x parts_faces faces are never affected (docs/predict.md, session 29)
+    # Meshes of up to 32 x parts_faces faces are never affected (docs/predict.md, 2026-12-18, 5db0ffc)
     parts_max_chunks: int = 32
     # parts of at least copies_min_faces faces that are copies of an earlier part (moved, turned,
     # mirrored or scaled; seamcrafter.copies) are not searched: they get that part's seams and
