@@ -134,8 +134,7 @@ class CopyBaseline:
             slot.append(b)
         nll = np.concatenate(nll) if nll else np.zeros(0)
         slot = np.concatenate(slot) if slot else np.zeros(0, dtype=np.int64)
-        per = {SLOTS[s]: float(nll[slot == s].mean()) for s in range(len(SLOTS)) if (slot == s).any()}
-        return (float(nll.mean()) if len(nll) else float("nan")), per
+        return (float(nll.mean()) if len(nll) else float("nan")), slot_means(nll, slot)
 
 
 def slot_means(nll: np.ndarray, slot: np.ndarray) -> dict:

@@ -271,15 +271,23 @@ def _lscm_blocks(Vw, Fs, face_piece, pin_of, pieces):
     return out
 
 
-def _texel_off_grouped(uv, Vs, Fs, face_piece, P):
-    """``_texel_off`` piece by piece: (P,) share of each piece's 3D area off 2x from its texel
-    density (zero-UV-area faces are off; 1 for a piece with no area)."""
+def _piece_area_ratios(uv, Vs, Fs, face_piece, P):
+    """Per face of pieces laid out in uv (n, 2) over Vs (n, 3), Fs (f, 3), face_piece (f,) in
+    0..P-1: (3D areas (f,), r (f,) the UV/3D area ratio relative to its piece's, each piece's 3D
+    and UV area (P,), (P,)). A NaN UV area counts as zero."""
     a3 = face_geometry(Vs, Fs).area
     auv = np.nan_to_num(np.abs(_signed_areas(uv, Fs)))
     t3 = np.bincount(face_piece, weights=a3, minlength=P)
     tuv = np.bincount(face_piece, weights=auv, minlength=P)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = (auv / tuv[face_piece]) / (a3 / t3[face_piece])
+    return a3, r, t3, tuv
+
+
+def _texel_off_grouped(uv, Vs, Fs, face_piece, P):
+    """``_texel_off`` piece by piece: (P,) share of each piece's 3D area off 2x from its texel
+    density (zero-UV-area faces are off; 1 for a piece with no area)."""
+    a3, r, t3, tuv = _piece_area_ratios(uv, Vs, Fs, face_piece, P)
     off = ~((r >= 0.5) & (r <= 2.0)) & (a3 > 0)
     share = np.bincount(face_piece, weights=np.where(off, a3, 0.0), minlength=P)
     return np.where((t3 > 0) & (tuv > 0), share / np.maximum(t3, 1e-300), 1.0)
@@ -289,12 +297,8 @@ def _area_distortion_grouped(uv, Vs, Fs, face_piece, P):
     """(P,) each piece's area distortion as metrics.texel_stretch measures an island's: the
     area-weighted mean of max(r, 1/r) over its faces, r = (UV area / piece's UV area) / (3D
     area / piece's 3D area), clipped at 10 (inf for a piece with no area in UV or 3D)."""
-    a3 = face_geometry(Vs, Fs).area
-    auv = np.nan_to_num(np.abs(_signed_areas(uv, Fs)))
-    t3 = np.bincount(face_piece, weights=a3, minlength=P)
-    tuv = np.bincount(face_piece, weights=auv, minlength=P)
+    a3, r, t3, tuv = _piece_area_ratios(uv, Vs, Fs, face_piece, P)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = (auv / tuv[face_piece]) / (a3 / t3[face_piece])
         d = np.minimum(np.maximum(r, 1.0 / r), 10.0)
     d = np.where(np.isfinite(d), d, 10.0)
     mean = np.bincount(face_piece, weights=np.where(a3 > 0, d * a3, 0.0), minlength=P) / np.maximum(t3, 1e-300)

@@ -28,6 +28,14 @@ if TYPE_CHECKING:
     from .geometric import GeometricOptions
 
 
+def _root(parent: np.ndarray, x: int) -> int:
+    """The root of x in the union-find forest ``parent`` (halving the path on the way)."""
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
 def _wound_alike(F, c1, c2) -> np.ndarray:
     """(k,) True where the two faces of a two-face edge (corners c1, c2 owning its half-edges)
     run it in opposite directions: wound alike, so a flattening may keep them glued. (An edge
@@ -73,10 +81,7 @@ def _merge_across_creases(V, F, topo, seam, crease, cost, opt, uopt, budget) -> 
     parent = np.arange(P)
 
     def root(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
+        return _root(parent, x)
 
     faces_of = {i: x[0] for i, x in enumerate(st.pieces)}
     ranked = np.argsort(-tie_key(shared), kind="stable")
@@ -204,10 +209,7 @@ def merge_islands(V, F, uv, islands, opt: GeometricOptions, uopt, work: float | 
     parent = np.arange(P)
 
     def root(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
+        return _root(parent, x)
 
     piece_of = dict(enumerate(pieces))
     left = (opt.final_merge_work * m + opt.work_faces) if work is None else work
