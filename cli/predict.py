@@ -63,6 +63,8 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @click.option("--seed", default=0, show_default=True, type=int, help="Sampling seed (with --checkpoint).")
 @click.option("--temperature", default=1.0, show_default=True, type=click.FloatRange(0.0, None), help="Sampling temperature (0: greedy).")
 @click.option("--top-p", default=0.95, show_default=True, type=click.FloatRange(0.0, 1.0, min_open=True), help="Nucleus sampling.")
+@click.option("--vertex-constrained/--unconstrained", default=True, show_default=True,
+              help="With --checkpoint: every sampled endpoint a mesh vertex (each coordinate masked to the values a vertex allows), or the model's raw softmax.")
 @click.option("--refine/--no-refine", default=True, show_default=True,
               help="With --checkpoint: also refine each model sample by the geometric search (both are candidates).")
 @click.option("--restarts", default=0, show_default=True, type=click.IntRange(0, 64),
@@ -77,7 +79,7 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 @weld_option
 @handle_errors
 def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts, split_after, search_flatten,
-                search_arap_below, proxy_faces, copies, stack_copies, merge, max_islands, flatten, area_weight, packing, checkpoint, k, seed, temperature, top_p, refine,
+                search_arap_below, proxy_faces, copies, stack_copies, merge, max_islands, flatten, area_weight, packing, checkpoint, k, seed, temperature, top_p, vertex_constrained, refine,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png.
@@ -127,7 +129,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                           unwrap=UnwrapOptions(method="arap" if flatten == "auto" else flatten, packing=packing),
                           texture_max_faces=PredictOptions().texture_max_faces if flatten == "auto" else None,
                           checkpoint=checkpoint, k=k, seed=seed,
-                          temperature=temperature, top_p=top_p, refine=refine, restarts=restarts,
+                          temperature=temperature, top_p=top_p, vertex_constrained=vertex_constrained,
+                          refine=refine, restarts=restarts,
                           stack_copies=stack_copies)
     if checkpoint:
         from seamcrafter.train import resolve_checkpoint

@@ -28,17 +28,20 @@ from .common import EXIT_USAGE, fail, handle_errors
 @click.option("--tokens", "tokens_dir", type=click.Path(), default=None, help="The TOKENS folder that defines --split for a curated --data.")
 @click.option("--limit", default=0, type=click.IntRange(0, None), help="At most this many meshes (0: all).")
 @click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True)
+@click.option("--vertex-constrained/--unconstrained", default=True, show_default=True,
+              help="Mask each coordinate to the values a mesh vertex allows (every endpoint a vertex), or sample the model's raw softmax.")
 @click.option("--score", is_flag=True, help="Also unwrap each candidate and record its scores (islands, distortion, ...).")
 @click.option("--json", "as_json", is_flag=True, help="Print each index record as JSON.")
 @handle_errors
 def sample_cmd(checkpoint, inputs, out_dir, k, seed, temperature, top_p, max_tokens, split, tokens_dir, limit, device,
-               score, as_json):
+               vertex_constrained, score, as_json):
     """Sample K candidate seam sets per mesh from a checkpoint and write them as seams files.
 
     Each candidate is decoded, mapped back to the mesh's own coordinates and projected onto its
     edges, so OUT/<name>.c<j>.seams.json works with `seamcraft unwrap MESH --seams` and
     `seamcraft score MESH --seams`. OUT/index.jsonl lists mesh, candidate, seed, n_segments,
-    n_edges, path (and recall/precision against the artist seams where the mesh has UVs; with
+    n_edges, path, on_vertex (the share of its endpoints on a mesh vertex; every one by default,
+    where each coordinate is masked to the values a vertex allows) (and recall/precision against the artist seams where the mesh has UVs; with
     --score, the islands and distortion of the UV map unwrap makes from the candidate).
 
     \b
@@ -50,7 +53,8 @@ def sample_cmd(checkpoint, inputs, out_dir, k, seed, temperature, top_p, max_tok
 
     if split is not None and tokens_dir is None and not (len(inputs) == 1 and is_tokens_folder(inputs[0])):
         fail("--split needs a TOKENS folder as --data, or --tokens TOKENS for a curated --data", EXIT_USAGE)
-    opts = SampleOptions(k=k, seed=seed, temperature=temperature, top_p=top_p, max_tokens=max_tokens, device=device)
+    opts = SampleOptions(k=k, seed=seed, temperature=temperature, top_p=top_p, max_tokens=max_tokens, device=device,
+                         vertex_constrained=vertex_constrained)
 
     def report(rec):
         if as_json:

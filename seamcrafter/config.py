@@ -78,6 +78,9 @@ class TrainConfig:
     eval_batches: int = 8  # micro-batches of the val split per validation (0: all of it)
     ckpt_interval: int = 500  # steps between checkpoints (and always at the end)
     keep_checkpoints: int = 3  # newest checkpoints kept (0: all)
+    # the softmax renormalised over the coordinates a mesh vertex allows given the endpoint's
+    # earlier ones (seamcrafter.vertex_constraint); validation reports both losses either way
+    vertex_softmax: bool = False
 
 
 def _model_config_cls():

@@ -105,13 +105,17 @@ class SeamDataset(torch.utils.data.Dataset):
     tokens (T,) long, targets (T,) long, geometry (N_g, 6) float32, topology (N_t, 6) float32."""
 
     def __init__(self, examples: list[Example], vocab, cfg: DataConfig, max_len: int, seed: int = 0,
-                 train: bool = True):
+                 train: bool = True, vertex_masks: bool = False):
         self.examples = examples
         self.vocab = vocab
         self.cfg = cfg
         self.max_len = int(max_len)
         self.seed = int(seed)
         self.train = train  # False: no augmentation, prefix crop (validation is repeatable)
+        # each item also gets "allowed" (T, vocab) bool: the tokens the vertex-constrained
+        # softmax allows for each position's target (seamcrafter.vertex_constraint.target_masks)
+        self.vertex_masks = vertex_masks
+        self._home = {}  # i -> the unaugmented mesh's vertex home bins (they don't change)
 
     def __len__(self) -> int:
         return len(self.examples)
@@ -120,24 +124,53 @@ class SeamDataset(torch.utils.data.Dataset):
         epoch, i = key if isinstance(key, tuple) else (0, key)
         ex = self.examples[i]
         rng = np.random.default_rng([self.seed, int(epoch), int(i)])
-        V, tokens = ex.V, ex.tokens
+        V, tokens, homes = ex.V, ex.tokens, None
         if self.train and self.cfg.augment:
-            V, tokens = self.augmented(ex, rng)
+            V, tokens, homes = self.augmented(ex, rng)
         geometry = sample_surface(V, ex.F, self.cfg.geometry_points, rng)
         topology = sample_topology(V, ex.F, self.cfg.topology_points, rng)
         tokens, targets = crop_tokens(tokens, self.max_len, self.vocab, self.cfg.crop if self.train else "prefix", rng)
-        return {"tokens": torch.from_numpy(tokens), "targets": torch.from_numpy(targets),
+        item = {"tokens": torch.from_numpy(tokens), "targets": torch.from_numpy(targets),
                 "geometry": torch.from_numpy(geometry), "topology": torch.from_numpy(topology)}
+        if self.vertex_masks:
+            from .vertex_constraint import VertexSet, target_masks
+
+            if homes is None:
+                homes = self.homes(i)
+            item["allowed"] = torch.from_numpy(target_masks(tokens, VertexSet(homes, self.vocab.bins), self.vocab))
+        return item
+
+    def homes(self, i: int) -> np.ndarray:
+        """Mesh i's vertex home bins (k, 3) yzx, as stored (unaugmented)."""
+        from .tokenizer import vertex_home_bins
+
+        if i not in self._home:
+            ex = self.examples[i]
+            self._home[i] = vertex_home_bins(ex.V, ex.F, self.vocab.bins)
+        return self._home[i]
 
     def augmented(self, ex: Example, rng: np.random.Generator):
-        """(V', tokens'): the mesh and its seam tokens under one random similarity."""
-        from .tokenizer import decode_tokens, encode_segments
+        """(V', tokens', home bins'): the mesh and its seam tokens under one random similarity.
+
+        Each moved endpoint is snapped to the moved mesh's nearest vertex and written at that
+        vertex's home bin (:func:`seamcrafter.tokenizer.vertex_home_bins`), as the tokenizer
+        writes an unaugmented mesh's: re-quantising the moved bin centre instead could land a
+        bin beside the vertex, a token no vertex-constrained softmax allows."""
+        from .tokenizer import _Projector, _yzx, decode_tokens, dequantise, encode_segments, quantise
 
         c = self.cfg
         T = fit_unit_cube(random_similarity(rng, c.rotation_step_deg, (c.scale_min, c.scale_max), c.translate), ex.V)
         segments = decode_tokens(ex.tokens, self.vocab)
-        moved = np.clip(T.apply(segments), -1.0, 1.0)  # bin centres may sit half a bin past the mesh
-        return T.apply(ex.V), np.asarray(encode_segments(moved, self.vocab), dtype=np.int64)
+        V = T.apply(ex.V)
+        proj = _Projector(V, ex.F, self.vocab.bins)
+        home, _, _ = proj.homes(proj.used)  # (u, 3) xyz bins of the used vertices
+        if len(segments):
+            _, nearest = proj.tree.query(T.apply(segments.reshape(-1, 3)))
+            moved = dequantise(home[nearest], self.vocab.bins).reshape(-1, 2, 3)
+        else:
+            moved = segments
+        homes = np.unique(np.concatenate([_yzx(home), _yzx(quantise(V[proj.used], self.vocab.bins))]), axis=0)
+        return V, np.asarray(encode_segments(moved, self.vocab), dtype=np.int64), homes
 
 
 def collate(items: list[dict], pad: int) -> dict:
@@ -149,10 +182,16 @@ def collate(items: list[dict], pad: int) -> dict:
     for b, it in enumerate(items):
         tokens[b, : len(it["tokens"])] = it["tokens"]
         targets[b, : len(it["targets"])] = it["targets"]
-    return {"tokens": tokens, "targets": targets,
-            "geometry": torch.stack([it["geometry"] for it in items]),
-            "topology": torch.stack([it["topology"] for it in items]),
-            "n_tokens": int((targets[:, 1:] != pad).sum())}
+    out = {"tokens": tokens, "targets": targets,
+           "geometry": torch.stack([it["geometry"] for it in items]),
+           "topology": torch.stack([it["topology"] for it in items]),
+           "n_tokens": int((targets[:, 1:] != pad).sum())}
+    if all("allowed" in it for it in items):  # (B, T, V); padding allows everything
+        allowed = torch.ones((len(items), T, items[0]["allowed"].size(-1)), dtype=torch.bool)
+        for b, it in enumerate(items):
+            allowed[b, : len(it["allowed"])] = it["allowed"]
+        out["allowed"] = allowed
+    return out
 
 
 class EpochBatches(torch.utils.data.Sampler):

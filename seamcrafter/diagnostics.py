@@ -10,6 +10,11 @@
   targets is what a model that ignores its condition can reach with this much context.
 - **The loss with the condition swapped** (``val_loss_shuffled``): each validation sequence
   scored against another mesh's point clouds. A model that reads its condition loses here.
+- **The vertex-constrained losses** (``val_loss_vertex``, ``baseline_loss_vertex``): the
+  model's and the baseline's distributions renormalised over the coordinates a mesh vertex
+  allows given the endpoint's earlier ones (seamcrafter.vertex_constraint). The mask reads the
+  mesh, so both drop far below the full-softmax numbers; the model beats the masked baseline
+  only with what it learned beyond the mask.
 - **Per-slot losses**: the mean loss of the targets in each slot of a segment (``y0 z0 x0 y1
   z1 x1``: yzx order, first then second endpoint) and of EOS.
 
@@ -100,8 +105,13 @@ class CopyBaseline:
         self.weights = w
         return self
 
-    def target_nll(self, tokens: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(nll (k,), slot (k,)) of one sequence's counted targets (as :func:`target_slots`)."""
+    def target_nll(self, tokens: np.ndarray, targets: np.ndarray, allowed: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """(nll (k,), slot (k,)) of one sequence's counted targets (as :func:`target_slots`).
+
+        ``allowed`` (T, V) bool (seamcrafter.vertex_constraint.target_masks): the distribution
+        at each position renormalised over the tokens allowed there -- the baseline the
+        vertex-constrained loss is compared with (the mask reads the mesh; the rest does not)."""
         tokens = np.asarray(tokens, dtype=np.int64)
         slots = target_slots(tokens, targets, self.bins)
         out_nll, out_slot = [], []
@@ -120,9 +130,24 @@ class CopyBaseline:
                 p = w[0] * (t == prev) + w[1] * (t == other) + w[2] * self.unigram[s, t]
                 if at_start:
                     p *= 1.0 - self.p_eos  # a segment starts where the sequence could have ended
+            if allowed is not None:
+                p /= max(self._mass(allowed[k], tokens, pos, at_start), 1e-300)
             out_nll.append(-np.log(max(p, 1e-300)))
             out_slot.append(s)
         return np.asarray(out_nll), np.asarray(out_slot, dtype=np.int64)
+
+    def _mass(self, row: np.ndarray, tokens: np.ndarray, pos: int, at_start: bool) -> float:
+        """The probability the baseline gives the tokens ``row`` (V,) allows at position pos."""
+        s = (pos - 1) % 6
+        prev = int(tokens[pos - 6]) if pos - 6 >= 1 else -1
+        other = int(tokens[pos - 3]) if s >= 3 else -1
+        w = self.weights[s]
+        ok = row[: self.bins]
+        mix = w[2] * float(self.unigram[s][ok].sum())
+        mix += w[0] * (prev >= 0 and bool(ok[prev])) + w[1] * (other >= 0 and bool(ok[other]))
+        if at_start:
+            return self.p_eos * bool(row[self.bins + 1]) + (1.0 - self.p_eos) * mix
+        return mix
 
     def nll(self, items) -> tuple[float, dict]:
         """Mean NLL over the counted targets of ``items`` ((tokens, targets) pairs) and the mean

@@ -35,6 +35,11 @@ class ModelConfig:
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
     bins: int = 1024  # coordinate quantisation bins (the tokenizer's B)
     freeze_geometry_encoder: bool = False
+    # beyond the paper: the topology branch's embedded points themselves (its vertex and edge
+    # samples, Fourier features of xyz and the normal, before the VecSet compression) are appended
+    # to the condition, so the decoder can look up the vertices near the coordinates it has
+    # emitted -- l FPS latents can't place a vertex to a bin (docs/training.md, 2026-12-25)
+    point_memory: bool = False
 
     # the special tokens are the tokenizer's (one vocabulary: seamcrafter.tokenizer.Vocab)
     @property
@@ -69,14 +74,18 @@ class ModelConfig:
         return {
             "bins": self.bins,
             "freeze_geometry_encoder": self.freeze_geometry_encoder,
+            "point_memory": self.point_memory,
             "encoder": self.encoder.to_dict(),
             "decoder": self.decoder.to_dict(),
         }
 
 
-def loss(logits: torch.Tensor, tokens: torch.Tensor, pad: int) -> torch.Tensor:
+def loss(logits: torch.Tensor, tokens: torch.Tensor, pad: int, allowed: torch.Tensor | None = None) -> torch.Tensor:
     """Mean next-token cross-entropy: logits (B, T, V) at t against tokens (B, T) at t+1,
-    PAD targets ignored."""
+    PAD targets ignored. ``allowed`` (B, T, V) bool: the softmax at t renormalised over the
+    tokens allowed there (the vertex-constrained loss, seamcrafter.vertex_constraint)."""
+    if allowed is not None:
+        logits = logits.masked_fill(~allowed, float("-inf"))
     return F.cross_entropy(
         logits[:, :-1].reshape(-1, logits.size(-1)).float(), tokens[:, 1:].reshape(-1), ignore_index=pad
     )
@@ -99,7 +108,7 @@ class SeamCrafter(nn.Module):
         self.geometry_encoder = VecSetEncoder(cfg.encoder)
         self.topology_encoder = VecSetEncoder(cfg.encoder)
         # Learned branch embedding: tells the decoder which half of the condition is which.
-        self.branch_emb = nn.Parameter(torch.zeros(2, de))
+        self.branch_emb = nn.Parameter(torch.zeros(3 if cfg.point_memory else 2, de))
         self.cond_proj = nn.Linear(de, dd) if de != dd else nn.Identity()
         self.decoder = HourglassDecoder(cfg.decoder, cfg.vocab_size, cfg.bos, cfg.eos, cfg.pad)
         self._init_weights()
@@ -152,19 +161,31 @@ class SeamCrafter(nn.Module):
     # --- forward ---------------------------------------------------------------------------------
 
     def encode(self, geometry: torch.Tensor, topology: torch.Tensor) -> torch.Tensor:
-        """geometry (B, Ng, 6), topology (B, Nt, 6) -> cond (B, 2l, d_decoder) = [E_t || E_g]."""
+        """geometry (B, Ng, 6), topology (B, Nt, 6) -> cond (B, 2l, d_decoder) = [E_t || E_g]
+        (with point_memory, (B, 2l + Nt, d_decoder): the topology points' embeddings after)."""
         if self.cfg.freeze_geometry_encoder:
             with torch.no_grad():
                 g = self.geometry_encoder(geometry)
         else:
             g = self.geometry_encoder(geometry)
         t = self.topology_encoder(topology)
-        cond = torch.cat([t + self.branch_emb[0], g + self.branch_emb[1]], dim=1)
-        return self.cond_proj(cond)
+        parts = [t + self.branch_emb[0], g + self.branch_emb[1]]
+        if self.cfg.point_memory:  # (B, Nt, d): the topology samples, embedded, one token each
+            enc = self.topology_encoder
+            parts.append(enc.embed_points(topology[..., : enc.cfg.in_features]) + self.branch_emb[2])
+        return self.cond_proj(torch.cat(parts, dim=1))
 
     def forward(self, tokens: torch.Tensor, geometry: torch.Tensor, topology: torch.Tensor) -> torch.Tensor:
         """tokens (B, T) long -> logits (B, T, vocab_size); logits[:, t] predicts tokens[:, t+1]."""
-        return self.decoder(tokens, self.encode(geometry, topology))
+        return self.decoder(tokens, self.encode(geometry, topology), self.lookup_points(topology))
+
+    def lookup_points(self, topology: torch.Tensor):
+        """(embedded (B, Nt, d_decoder), xyz (B, Nt, 3)) of the topology samples for the decoder's
+        vertex lookup, or None without one."""
+        if not self.cfg.decoder.lookup:
+            return None
+        enc = self.topology_encoder
+        return self.cond_proj(enc.embed_points(topology[..., : enc.cfg.in_features])), topology[..., :3]
 
     # --- generation ------------------------------------------------------------------------------
 
@@ -180,12 +201,15 @@ class SeamCrafter(nn.Module):
         num_samples: int = 1,
         min_segments: int = 0,
         return_logits: bool = False,
+        vertex_sets=None,
     ):
         """Sample seam token sequences, num_samples per input mesh.
 
         geometry (B, Ng, 6), topology (B, Nt, 6). Returns a list of B * num_samples int32 arrays
         (mesh-major: mesh 0's samples first), each [BOS, 6 coordinates per segment..., EOS] and
-        valid under SeamGrammar. temperature 0 is greedy; top_p < 1 samples from the smallest
+        valid under SeamGrammar. vertex_sets: one :class:`seamcrafter.vertex_constraint.VertexSet`
+        per mesh, or None: every sampled endpoint is then one of its mesh's vertices (vertex-
+        constrained decoding). temperature 0 is greedy; top_p < 1 samples from the smallest
         set of tokens whose probability reaches top_p. Randomness comes only from generator (a
         CPU generator is fine on any device). With return_logits, also returns the raw model
         logits (B * num_samples, steps, vocab) of every step, before the grammar mask.
@@ -199,8 +223,12 @@ class SeamCrafter(nn.Module):
         # Encode each mesh once, then repeat the condition for its samples.
         cond = self.encode(geometry, topology).repeat_interleave(num_samples, dim=0)
         n = cond.size(0)
-        state = dec.init_state(cond, max_tokens)
-        grammar = SeamGrammar(n, self.cfg.bins, max_tokens, min_segments, cond.device)
+        points = self.lookup_points(topology)
+        if points is not None:
+            points = tuple(p.repeat_interleave(num_samples, dim=0) for p in points)
+        state = dec.init_state(cond, max_tokens, points)
+        rows = None if vertex_sets is None else [v for v in vertex_sets for _ in range(num_samples)]
+        grammar = SeamGrammar(n, self.cfg.bins, max_tokens, min_segments, cond.device, vertex_sets=rows)
         tok = torch.full((n,), self.cfg.bos, dtype=torch.long, device=cond.device)
         out, raw = [tok], []
         for t in range(max_tokens - 1):
@@ -255,9 +283,16 @@ class SeamGrammar:
     Finished rows get PAD. All rows advance in lockstep, so the position is shared.
     """
 
-    def __init__(self, n: int, bins: int, max_tokens: int, min_segments: int, device):
+    def __init__(self, n: int, bins: int, max_tokens: int, min_segments: int, device, vertex_sets=None):
         self.B = bins
         self.MAX = bins**3 - 1
+        # vertex-constrained (seamcrafter.vertex_constraint): row r's endpoints are keys of
+        # vertex_sets[r] -- each coordinate is masked to the values some vertex with the prefix
+        # chosen so far has inside the grammar's interval, so the two constraints never dead-end
+        # (a first endpoint stays below the mesh's largest key, which leaves a second one)
+        self.vertex_sets = vertex_sets
+        if vertex_sets is not None and len(vertex_sets) != n:
+            raise ValueError(f"{len(vertex_sets)} vertex sets for {n} rows")
         self.bos, self.eos, self.pad, self.V = bins, bins + 1, bins + 2, bins + 3
         self.max_segments = (max_tokens - 2) // SEGMENT
         self.min_segments = min_segments
@@ -277,11 +312,17 @@ class SeamGrammar:
         slot = (p - 1) % SEGMENT
         coord_ok = torch.ones_like(self.done)
         eos_ok = torch.zeros_like(self.done)
+        vs = self.vertex_sets
+        top = self.MAX if vs is None else torch.tensor([v.max_key for v in vs], device=self.done.device)
         if slot == 0:  # segment boundary: EOS or the y of a new first endpoint
             first = self.prev_a < 0
-            self.lo = torch.where(first, 0, torch.where(self.prev_b < self.MAX, self.prev_a, self.prev_a + 1))
-            self.hi = torch.full_like(self.lo, self.MAX - 1)
+            self.lo = torch.where(first, 0, torch.where(self.prev_b < top, self.prev_a, self.prev_a + 1))
+            self.hi = torch.full_like(self.lo, self.MAX - 1) if vs is None else top - 1
             coord_ok = (self.lo <= self.hi) & (self.n_seg < self.max_segments)
+            if vs is not None:
+                lo, hi = self.lo.tolist(), self.hi.tolist()
+                some = [v.count(a, b) > 0 for v, a, b in zip(vs, lo, hi)]
+                coord_ok &= torch.tensor(some, dtype=torch.bool, device=self.done.device)
             eos_ok = (self.n_seg >= self.min_segments) | ~coord_ok
         elif slot == 3:  # second endpoint starts
             self.lo = torch.where(self.a == self.prev_a, self.prev_b + 1, self.a + 1)
@@ -289,6 +330,14 @@ class SeamGrammar:
         vmin, vmax = self._coord_range(slot % 3)
         ar = self.ar[None]
         mask = (ar >= vmin[:, None]) & (ar <= vmax[:, None]) & (ar < self.B) & coord_ok[:, None]
+        if vs is not None:
+            i = slot % 3
+            prefix = self.cur.tolist() if i else [0] * len(vs)
+            lo, hi = self.lo.tolist(), self.hi.tolist()
+            on = np.zeros((len(vs), self.V), dtype=bool)
+            for r, v in enumerate(vs):
+                on[r, : self.B] = v.allowed(i, int(prefix[r]), int(lo[r]), int(hi[r]))
+            mask &= torch.from_numpy(on).to(mask.device)
         mask |= (ar == self.eos) & eos_ok[:, None]
         return torch.where(self.done[:, None], ar == self.pad, mask)
 

@@ -44,6 +44,8 @@ class PredictOptions:
     seed: int = 0
     temperature: float = 1.0
     top_p: float = 0.95
+    # every sampled endpoint a mesh vertex (seamcrafter.vertex_constraint); False: the raw softmax
+    vertex_constrained: bool = True
     # each model sample is also refined by the geometric search (relief cuts where it stretches,
     # islands glued back across its seams where that stays flat, collapsed islands split): both
     # the raw sample and the refined one are candidates
@@ -180,7 +182,7 @@ def _best_of_k(mesh, opt: PredictOptions, uv_geo, info):
         from .sample import sample_seams
 
         sampled = sample_seams(mesh, opt.checkpoint, k=opt.k, seed=opt.seed, temperature=opt.temperature,
-                               top_p=opt.top_p)
+                               top_p=opt.top_p, vertex_constrained=opt.vertex_constrained)
         info["seconds"]["sample"] = time.perf_counter() - t
         t = time.perf_counter()
         for i, edges in enumerate(sampled):

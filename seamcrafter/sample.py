@@ -45,6 +45,9 @@ class SampleOptions:
     top_p: float = 0.95  # nucleus sampling (1: off)
     max_tokens: int | None = None  # None: the model's max_len
     device: str = "auto"
+    # every sampled endpoint one of the mesh's vertices (seamcrafter.vertex_constraint): the
+    # grammar masks each coordinate to the values a vertex with the endpoint's earlier ones has
+    vertex_constrained: bool = True
 
 
 class Sampler:
@@ -78,11 +81,30 @@ class Sampler:
         from .train import torch_threads
 
         t0 = time.perf_counter()
+        vertex_sets = [self.vertex_set(Vn, F)] if opts.vertex_constrained else None
         with torch_threads(self.threads):
             seqs = self.model.generate(geo[None].to(self.device), topo[None].to(self.device),
                                        max_tokens=opts.max_tokens, temperature=opts.temperature, top_p=opts.top_p,
-                                       generator=gen, num_samples=opts.k)
+                                       generator=gen, num_samples=opts.k, vertex_sets=vertex_sets)
         return [np.asarray(s, dtype=np.int64) for s in seqs], time.perf_counter() - t0
+
+    def vertex_set(self, Vn: np.ndarray, F: np.ndarray):
+        """The endpoint keys a tokenised seam of the normalised mesh can hold (its vertices' bins)."""
+        from .tokenizer import vertex_home_bins
+        from .vertex_constraint import VertexSet
+
+        return VertexSet(vertex_home_bins(Vn, F, self.vocab.bins), self.vocab.bins)
+
+    def on_vertex(self, tokens: np.ndarray, vertex_set) -> float:
+        """The share of a sequence's endpoints that are vertex keys of ``vertex_set`` (1 for none)."""
+        q = np.asarray(tokens[1:], dtype=np.int64)
+        q = q[q < self.vocab.bins]
+        q = q[: len(q) // 3 * 3].reshape(-1, 3)
+        if len(q) == 0:
+            return 1.0
+        B = self.vocab.bins
+        keys = (q[:, 0] * B + q[:, 1]) * B + q[:, 2]
+        return float(np.isin(keys, vertex_set.keys).mean())
 
     def segments(self, tokens: np.ndarray) -> np.ndarray:
         """Token sequence -> segments (s, 2, 3) in normalised coordinates (bin centres)."""
@@ -124,11 +146,13 @@ def candidates_for_mesh(sampler: Sampler, mesh: Mesh, opts: SampleOptions, Vn=No
         F_model = mesh.F
     seqs, seconds = sampler.generate(Vn, F_model, opts)
     topo = edge_topology(mesh.F)
+    vertices = sampler.vertex_set(Vn, F_model)
     out = []
     for tokens in seqs:
         seg = sampler.segments(tokens) * scale + np.asarray(centre, dtype=np.float64)
         edges = project_segments(mesh.V, mesh.F, seg, topo=topo)
-        out.append({"tokens": tokens, "segments": seg, "edges": edges, "seconds": seconds / max(len(seqs), 1)})
+        out.append({"tokens": tokens, "segments": seg, "edges": edges, "seconds": seconds / max(len(seqs), 1),
+                    "on_vertex": sampler.on_vertex(tokens, vertices)})
     return out
 
 
@@ -285,7 +309,8 @@ def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=
                      limit: int = 0, reporter=None, score: bool = False) -> dict:
     """``seamcraft sample``: CANDIDATES/<name>.c<j>.seams.json for each mesh and candidate j, and
     CANDIDATES/index.jsonl with one record per candidate (mesh, candidate, seed, n_segments,
-    n_edges, path, tokens, and recall/precision against the artist seams where the mesh has UVs).
+    n_edges, path, tokens, vertex_constrained, on_vertex: the share of its endpoints on a mesh
+    vertex, and recall/precision against the artist seams where the mesh has UVs).
     With ``score``, each record also holds the candidate's scores (:func:`score_candidate`).
     ``reporter(record)`` sees each record. Returns a summary with sampling throughput."""
     out = Path(out_dir)
@@ -312,7 +337,8 @@ def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=
                                                seed=opts.seed))
             rec = {"mesh": item.mesh_path, "id": item.id, "candidate": j, "seed": opts.seed,
                    "n_segments": int(len(c["segments"])), "n_edges": int(len(c["edges"])), "path": str(path),
-                   "tokens": int(len(c["tokens"]))}
+                   "tokens": int(len(c["tokens"])), "vertex_constrained": opts.vertex_constrained,
+                   "on_vertex": c["on_vertex"]}
             if want is not None:
                 r, p = edge_recall_precision(c["edges"], want)
                 rec.update({"artist_edges": int(len(want)), "recall": r, "precision": p})

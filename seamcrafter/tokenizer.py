@@ -345,18 +345,23 @@ class _Projector:
     def __init__(self, V: np.ndarray, F: np.ndarray, bins: int, topo=None):
         self.V = np.asarray(V, dtype=np.float64)
         self.bins = bins
-        topo = topo or edge_topology(F)
         self.used = np.unique(np.asarray(F))
         self.tree = cKDTree(self.V[self.used])
-        E = topo.E
-        w = np.linalg.norm(self.V[E[:, 0]] - self.V[E[:, 1]], axis=1)
-        w = np.maximum(w, 1e-12 * max(float(w.max()) if len(w) else 0.0, 1e-300))
-        self.G = weighted_graph(len(self.V), E[:, 0], E[:, 1], w)
+        self._F, self._topo, self._G = F, topo, None  # the edge graph, built when a path is first asked for
         self.cache: dict = {}
         self._home: dict = {}
         grid = np.stack(np.meshgrid(*[np.arange(-2, 3)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
         ring = np.abs(grid).max(axis=1)
         self._offsets = {1: grid[ring == 1], 2: grid[ring == 2]}
+
+    @property
+    def G(self):
+        if self._G is None:
+            E = (self._topo or edge_topology(self._F)).E
+            w = np.linalg.norm(self.V[E[:, 0]] - self.V[E[:, 1]], axis=1)
+            w = np.maximum(w, 1e-12 * max(float(w.max()) if len(w) else 0.0, 1e-300))
+            self._G = weighted_graph(len(self.V), E[:, 0], E[:, 1], w)
+        return self._G
 
     def snap(self, vertices: np.ndarray) -> np.ndarray:
         """Vertex ids -> the vertex their plainly quantised position snaps to."""
@@ -419,6 +424,16 @@ class _Projector:
             out = frozenset(edges)
         self.cache[key] = out
         return out
+
+
+def vertex_home_bins(V: np.ndarray, F: np.ndarray, bins: int = 1024) -> np.ndarray:
+    """(k, 3) int64 yzx bins, sorted, unique: every bin a tokenised seam endpoint of the mesh V
+    (n, 3) in [-1, 1], F (m, 3) can be written at -- each used vertex's home bin (where the
+    tokenizer writes it, :meth:`_Projector.homes`) and its plainly quantised bin."""
+    proj = _Projector(V, F, bins)
+    q, _, _ = proj.homes(proj.used)
+    both = np.concatenate([_yzx(q), _yzx(quantise(proj.V[proj.used], bins))])
+    return np.unique(both, axis=0)
 
 
 def _point_segment_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -301,7 +301,8 @@ def evaluate_diagnostics(model, dataset, cfg: RunConfig, dist: Dist, pad: int, s
     {"val_loss": token-weighted mean loss, "val_slot_loss": {slot: mean loss}
     (seamcrafter.diagnostics.SLOTS), and with ``shuffled`` "val_loss_shuffled": the same
     sequences scored against another mesh's point clouds (each item's clouds taken from the
-    next item evaluated on this rank; None with fewer than two)}."""
+    next item evaluated on this rank; None with fewer than two), and when the dataset gives
+    vertex masks "val_loss_vertex": the vertex-constrained softmax's loss on the same targets}."""
     from .data import collate, shard_batches
     from .diagnostics import SLOTS, target_slots
 
@@ -317,6 +318,7 @@ def evaluate_diagnostics(model, dataset, cfg: RunConfig, dist: Dist, pad: int, s
         passes.append(("shuffled", [{**it, "geometry": o["geometry"], "topology": o["topology"]}
                                     for it, o in zip(items, others)]))
     sums = {name: [0.0, 0.0] for name, _ in passes}
+    vertex = [0.0, 0.0]  # the vertex-constrained softmax's loss, from the val pass's logits
     slot_sum, slot_n = np.zeros(len(SLOTS)), np.zeros(len(SLOTS))
     B = cfg.train.batch_size
     for name, its in passes:
@@ -330,6 +332,12 @@ def evaluate_diagnostics(model, dataset, cfg: RunConfig, dist: Dist, pad: int, s
             counted = tgt != pad
             sums[name][0] += float(ce[counted].sum())
             sums[name][1] += float(counted.sum())
+            if name == "val" and "allowed" in b:
+                masked = logits[:, :-1].float().masked_fill(~b["allowed"][:, :-1], float("-inf"))
+                ce_v = torch.nn.functional.cross_entropy(masked.reshape(-1, logits.size(-1)), tgt.reshape(-1),
+                                                         ignore_index=pad, reduction="none").view(tgt.shape)
+                vertex[0] += float(ce_v[counted].sum())
+                vertex[1] += float(counted.sum())
             if name == "val":
                 ce_np = ce.cpu().numpy()
                 for r in range(len(ce_np)):
@@ -338,15 +346,18 @@ def evaluate_diagnostics(model, dataset, cfg: RunConfig, dist: Dist, pad: int, s
                     np.add.at(slot_sum, sl[ok], ce_np[r][ok])
                     np.add.at(slot_n, sl[ok], 1.0)
     model.train(was)
-    flat = [v for name, _ in passes for v in sums[name]] + slot_sum.tolist() + slot_n.tolist()
+    flat = [v for name, _ in passes for v in sums[name]] + slot_sum.tolist() + slot_n.tolist() + vertex
     flat = _reduce_sum(dist, flat)
+    at = {name: 2 * j for j, (name, _) in enumerate(passes)}
     out = {"val_loss": flat[0] / max(flat[1], 1.0)}
     k = 2 * len(passes)
-    if len(passes) > 1:
-        out["val_loss_shuffled"] = flat[2] / max(flat[3], 1.0)
+    if "shuffled" in at:
+        out["val_loss_shuffled"] = flat[at["shuffled"]] / max(flat[at["shuffled"] + 1], 1.0)
     elif shuffled:
         out["val_loss_shuffled"] = None
-    ss, sn = np.asarray(flat[k:k + len(SLOTS)]), np.asarray(flat[k + len(SLOTS):])
+    if flat[-1] > 0:
+        out["val_loss_vertex"] = flat[-2] / flat[-1]
+    ss, sn = np.asarray(flat[k:k + len(SLOTS)]), np.asarray(flat[k + len(SLOTS):k + 2 * len(SLOTS)])
     out["val_slot_loss"] = {SLOTS[i]: float(ss[i] / sn[i]) for i in range(len(SLOTS)) if sn[i] > 0}
     return out
 
@@ -362,6 +373,7 @@ def baseline_losses(train_rows, val_ds, cfg: RunConfig, dist: Dist, bins: int) -
     keys = [k for batch in shard_batches(len(val_ds), cfg.train.batch_size, dist.rank, dist.world,
                                          cfg.train.eval_batches) for k in batch]
     nll_sum, n, slot_sum, slot_n = 0.0, 0.0, np.zeros(len(SLOTS)), np.zeros(len(SLOTS))
+    vertex_sum = 0.0
     for k in keys:
         it = val_ds[k]
         nll, slot = base.target_nll(it["tokens"].numpy(), it["targets"].numpy())
@@ -369,10 +381,15 @@ def baseline_losses(train_rows, val_ds, cfg: RunConfig, dist: Dist, bins: int) -
         n += len(nll)
         np.add.at(slot_sum, slot, nll)
         np.add.at(slot_n, slot, 1.0)
-    flat = _reduce_sum(dist, [nll_sum, n] + slot_sum.tolist() + slot_n.tolist())
-    ss, sn = np.asarray(flat[2:2 + len(SLOTS)]), np.asarray(flat[2 + len(SLOTS):])
-    return {"baseline_loss": flat[0] / max(flat[1], 1.0),
-            "baseline_slot_loss": {SLOTS[i]: float(ss[i] / sn[i]) for i in range(len(SLOTS)) if sn[i] > 0}}
+        if "allowed" in it:
+            vertex_sum += float(base.target_nll(it["tokens"].numpy(), it["targets"].numpy(), it["allowed"].numpy())[0].sum())
+    flat = _reduce_sum(dist, [nll_sum, n, vertex_sum] + slot_sum.tolist() + slot_n.tolist())
+    ss, sn = np.asarray(flat[3:3 + len(SLOTS)]), np.asarray(flat[3 + len(SLOTS):])
+    out = {"baseline_loss": flat[0] / max(flat[1], 1.0),
+           "baseline_slot_loss": {SLOTS[i]: float(ss[i] / sn[i]) for i in range(len(SLOTS)) if sn[i] > 0}}
+    if getattr(val_ds, "vertex_masks", False):
+        out["baseline_loss_vertex"] = flat[2] / max(flat[1], 1.0)
+    return out
 
 
 def prepare_run_dir(run_dir, resume: bool) -> Path | None:
@@ -449,8 +466,10 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
     vocab = Vocab(bins=_vocab_bins(cfg))
     max_len = model_max_len(cfg.model)
     train_rows = load_split(tokens_dir, "train")
-    train_ds = SeamDataset(train_rows, vocab, cfg.data, max_len, seed=t.seed, train=True)
-    val_ds = SeamDataset(load_split(tokens_dir, "val", required=False), vocab, cfg.data, max_len, seed=t.seed, train=False)
+    train_ds = SeamDataset(train_rows, vocab, cfg.data, max_len, seed=t.seed, train=True, vertex_masks=t.vertex_softmax)
+    # (validation scores the vertex-constrained softmax too, whichever one trains)
+    val_ds = SeamDataset(load_split(tokens_dir, "val", required=False), vocab, cfg.data, max_len, seed=t.seed,
+                         train=False, vertex_masks=True)
 
     torch.manual_seed(t.seed)  # identical initial weights on every rank
     model = SeamCrafter(cfg.model).to(dist.device)
@@ -512,7 +531,7 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
             with ctx:
                 with autocast_for(dist.device, t.dtype):
                     logits = model(b["tokens"], b["geometry"], b["topology"])
-                loss = loss_fn(logits.float(), b["targets"], vocab.pad)
+                loss = loss_fn(logits.float(), b["targets"], vocab.pad, b.get("allowed") if t.vertex_softmax else None)
                 (loss / t.grad_accum).backward()
             step_loss += float(loss.detach()) / t.grad_accum
             step_tokens += b["n_tokens"]

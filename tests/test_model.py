@@ -155,31 +155,49 @@ def test_every_position_s_logits_depend_on_each_point_cloud():
 # ----------------------------------------------------------------------------------------------
 
 
-def leaky_positions(model, tokens, cond) -> list[int]:
+def leaky_positions(model, tokens, cond, points=None) -> list[int]:
     """Positions t where changing token t+1 (and every later token) changes some logits <= t."""
-    base = model.decoder(tokens, cond)
+    base = model.decoder(tokens, cond, points)
     g = torch.Generator().manual_seed(1)
     out = []
     for t in range(tokens.size(1) - 1):
         other = tokens.clone()
         other[:, t + 1 :] = torch.randint(0, 1024, (tokens.size(1) - t - 1,), generator=g)
-        if not torch.allclose(model.decoder(other, cond)[:, : t + 1], base[:, : t + 1], atol=1e-10, rtol=0):
+        if not torch.allclose(model.decoder(other, cond, points)[:, : t + 1], base[:, : t + 1], atol=1e-10, rtol=0):
             out.append(t)
     return out
 
 
+# the paper's decoder (none of the additions) and each addition alone (tiny has them all)
+PLAIN = dict(rope=False, coord_freqs=0, tie_head=False, lookup=False)
+VARIANTS = {"paper": PLAIN, "rope": {**PLAIN, "rope": True}, "coord+tie": {**PLAIN, "coord_freqs": 10, "tie_head": True},
+            "lookup": {**PLAIN, "lookup": True, "lookup_gain_init": 0.5}, "tiny": {}}
+
+
+def near_vertex_clouds(tokens, n=64, seed=0):
+    """Point clouds whose first points sit on the tokens' endpoints (bin centres): the lookup
+    then matches something at every z and x."""
+    g, t = clouds(1, n, seed)
+    q = tokens[0, 1:-1][: (tokens.size(1) - 2) // 3 * 3].reshape(-1, 3)
+    xyz = ((q[:, [2, 0, 1]].double() + 0.5) / 1024 * 2 - 1).float()
+    t[0, : len(xyz), :3] = xyz[:n]
+    return g, t
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
 @pytest.mark.parametrize("upsample", ["linear", "repeat"])
-def test_no_future_leak_at_any_group_offset(upsample):
+def test_no_future_leak_at_any_group_offset(upsample, variant):
     torch.manual_seed(0)
-    m = SeamCrafter(tiny(upsample=upsample)).double().eval()
+    m = SeamCrafter(tiny(upsample=upsample, **VARIANTS[variant])).double().eval()
     tokens = canonical_tokens(4)  # 26 tokens: t covers every offset mod 6 (and mod 3, 2) 4 times
-    g, t = clouds(1)
+    g, t = near_vertex_clouds(tokens)
     cond = m.encode(g.double(), t.double())
-    assert leaky_positions(m, tokens, cond) == []
+    pts = m.lookup_points(t.double())
+    assert leaky_positions(m, tokens, cond, pts) == []
     # ...and the future does matter: changing token t+1 changes logits at t+1
     other = tokens.clone()
     other[0, 10] = (other[0, 10] + 7) % 1024
-    assert not torch.allclose(m.decoder(other, cond)[:, 10], m.decoder(tokens, cond)[:, 10])
+    assert not torch.allclose(m.decoder(other, cond, pts)[:, 10], m.decoder(tokens, cond, pts)[:, 10])
 
 
 def test_leak_probe_catches_a_shortening_without_the_shift(monkeypatch):
@@ -197,7 +215,7 @@ def test_leak_probe_catches_a_shortening_without_the_shift(monkeypatch):
     g, t = clouds(1)
     cond = m.encode(g.double(), t.double())
     monkeypatch.setattr(Shorten, "forward", unshifted)
-    assert len(leaky_positions(m, tokens, cond)) > 0
+    assert len(leaky_positions(m, tokens, cond, m.lookup_points(t.double()))) > 0
 
 
 def test_shortening_groups_one_vertex_and_one_segment():
@@ -217,16 +235,19 @@ def test_shortening_groups_one_vertex_and_one_segment():
             assert changed == ([j] if j < base.size(1) else [])
 
 
+@pytest.mark.parametrize("variant", list(VARIANTS))
 @pytest.mark.parametrize("upsample", ["linear", "repeat"])
-def test_step_by_step_equals_full_forward(upsample):
+def test_step_by_step_equals_full_forward(upsample, variant):
     torch.manual_seed(0)
-    m = SeamCrafter(tiny(upsample=upsample)).double().eval()
-    g, t = clouds(2)
-    cond = m.encode(g.double(), t.double())
+    m = SeamCrafter(tiny(upsample=upsample, **VARIANTS[variant])).double().eval()
     tokens = torch.randint(0, 1024, (2, 23))  # 23: ends mid-group at every level
     tokens[:, 0] = m.cfg.bos
-    full = m.decoder(tokens, cond)
-    state = m.decoder.init_state(cond, 30)
+    g, t = near_vertex_clouds(tokens[:1])
+    g, t = g.repeat(2, 1, 1), t.repeat(2, 1, 1)
+    cond = m.encode(g.double(), t.double())
+    pts = m.lookup_points(t.double())
+    full = m.decoder(tokens, cond, pts)
+    state = m.decoder.init_state(cond, 30, pts)
     steps = torch.stack([m.decoder.step(tokens[:, i], state) for i in range(tokens.size(1))], dim=1)
     torch.testing.assert_close(steps, full, atol=1e-9, rtol=0)
 
@@ -236,9 +257,10 @@ def reference_greedy(model, g, t, max_tokens):
     cfg = model.cfg
     grammar = SeamGrammar(1, cfg.bins, max_tokens, 0, "cpu")
     cond = model.encode(g, t)
+    pts = model.lookup_points(t)
     seq, logits = [cfg.bos], []
     for p in range(1, max_tokens):
-        out = model.decoder(torch.tensor([seq]), cond)[:, -1].float()
+        out = model.decoder(torch.tensor([seq]), cond, pts)[:, -1].float()
         logits.append(out)
         nxt = out.masked_fill(~grammar.allowed(p), float("-inf")).argmax(-1)
         grammar.advance(nxt, p)
@@ -316,9 +338,11 @@ def test_bf16_autocast_forward_backward_generate():
         assert logits.dtype == torch.bfloat16
         loss(logits, tokens, m.cfg.pad).backward()
         seqs, raw = m.generate(g[:1], t[:1], max_tokens=32, temperature=0.0, return_logits=True)
-        full = m.decoder(torch.tensor(seqs[0][None], dtype=torch.long), m.encode(g[:1], t[:1]))
+        full = m.decoder(torch.tensor(seqs[0][None], dtype=torch.long), m.encode(g[:1], t[:1]), m.lookup_points(t[:1]))
     assert all(p.grad is not None for p in m.decoder.parameters())
-    assert (full[:, : raw.size(1)].float() - raw).abs().max().item() < 0.02  # logits std ~0.16
+    # cache and recomputation agree to bf16's rounding (a few parts in a thousand of the logits)
+    scale = full.float().abs().max().item()
+    assert (full[:, : raw.size(1)].float() - raw).abs().max().item() < 0.02 * scale
 
 
 def test_generation_is_seeded():
@@ -498,10 +522,13 @@ def hand_param_count(cfg: ModelConfig) -> int:
     shorten = sum(k * d * d + d for k in dec.shorten)
     upsample = sum(d * k * d + k * d for k in dec.shorten) if dec.upsample == "linear" else 0
     V = cfg.vocab_size
+    head = 0 if dec.tie_head else V * d  # tied: the head is the token table
+    coord = 2 * dec.coord_freqs * d  # value features -> d, no bias
+    lookup = (ln(d) + 2 * d * d + d * d + d + 3) if dec.lookup else 0  # norm, 2 value maps, proj, 3 gains
     decoder = (V + 9 + dec.max_len) * d + dec.n_layers * self_block + n_cross * cross_extra \
-        + shorten + upsample + ln(d) + V * d
+        + shorten + upsample + ln(d) + head + coord + lookup
     cond_proj = 0 if de == d else de * d + d
-    return 2 * encoder + 2 * de + cond_proj + decoder
+    return 2 * encoder + (3 if cfg.point_memory else 2) * de + cond_proj + decoder
 
 
 def test_paper_config_on_meta_device():
@@ -521,3 +548,7 @@ def test_paper_config_on_meta_device():
 def test_hand_count_matches_tiny():
     assert SeamCrafter(tiny()).num_params() == hand_param_count(tiny())
     assert SeamCrafter(tiny(upsample="repeat")).num_params() == hand_param_count(tiny(upsample="repeat"))
+    plain = tiny(**PLAIN)
+    assert SeamCrafter(plain).num_params() == hand_param_count(plain)
+    plain.point_memory = True
+    assert SeamCrafter(plain).num_params() == hand_param_count(plain)

@@ -222,8 +222,11 @@ def test_items_are_fresh_per_epoch_and_augmented_consistently(tokens_dir):
     ex = train_rows[0]
     for epoch in range(6):
         rng = np.random.default_rng([0, epoch, 0])
-        V2, tok2 = ds.augmented(ex, rng)
+        V2, tok2, homes = ds.augmented(ex, rng)
         assert np.abs(V2).max() <= 1.0 + 1e-9  # refitted into the cube
+        # every moved endpoint is written at a vertex's home bin: a token the vertex mask allows
+        keys = {tuple(r) for r in homes.tolist()}
+        assert all(tuple(r) in keys for r in tok2[1:-1].reshape(-1, 3).tolist())
         seg = decode_tokens(ex.tokens, vocab)
         seg2 = decode_tokens(tok2, vocab)
         # the same transform moved mesh and seams: each moved endpoint lies within about a bin of
@@ -418,7 +421,11 @@ def test_two_micro_batches_of_one_step_as_one_batch_of_two(tmp_path):
     w0 = SeamCrafter(tiny(*common).model).state_dict()
     moved = max(float((wa[k] - w0[k]).abs().max()) for k in wa)
     assert moved > 1e-4  # the step did something
-    assert all(torch.allclose(wa[k], wb[k], atol=1e-6) for k in wa)
+    # (Adam's first step is lr * g / (|g| + eps): where g nearly cancels, its last bits move the
+    # weight by up to lr * error / eps, so the weights agree to a hundredth of a step, not 1e-6;
+    # a micro-batch left out would move most of them by a whole step)
+    tol = 1e-6 + 0.01 * tiny(*common).train.lr
+    assert all(torch.allclose(wa[k], wb[k], atol=tol) for k in wa), [k for k in wa if not torch.allclose(wa[k], wb[k], atol=tol)]
     ra, rb = read_metrics(tmp_path / "one")[-1], read_metrics(tmp_path / "two")[-1]
     assert rb["loss"] == pytest.approx(ra["loss"], rel=1e-5)
 
@@ -447,7 +454,78 @@ def test_each_validation_logs_the_shuffled_loss_the_baseline_and_the_slots(token
     model, got, _ = load_model(run)
     vocab = Vocab(bins=_vocab_bins(got))
     ds = SeamDataset(load_split(big_val, "val"), vocab, got.data, model_max_len(got.model), seed=got.train.seed, train=False)
-    real = SeamCrafter.encode
+    real, real_points = SeamCrafter.encode, SeamCrafter.lookup_points
     monkeypatch.setattr(SeamCrafter, "encode", lambda self, g, t: real(self, g * 0, t * 0))
+    monkeypatch.setattr(SeamCrafter, "lookup_points", lambda self, t: real_points(self, t * 0))
     d = evaluate_diagnostics(model, ds, got, Dist(), vocab.pad)
     assert d["val_loss_shuffled"] == pytest.approx(d["val_loss"], rel=1e-6)
+
+
+def test_vertex_masks_allow_every_real_target_and_the_losses_are_logged(tokens_dir, tmp_path):
+    # augmented or not, a real sequence's every target is allowed by its own mesh's vertex mask,
+    # and the mask is tight: far fewer tokens than the vocabulary at coordinate positions
+    from seamcrafter.tokenizer import Vocab
+
+    vocab = Vocab()
+    for split, train_mode in (("train", True), ("val", False)):
+        ds = SeamDataset(load_split(tokens_dir, split), vocab, tiny().data, max_len=1024, seed=0, train=train_mode,
+                         vertex_masks=True)
+        for epoch in range(3):
+            it = ds[(epoch, 0)]
+            allowed, tok, tgt = it["allowed"].numpy(), it["tokens"].numpy(), it["targets"].numpy()
+            rows = np.flatnonzero(tgt[1:] != vocab.pad)
+            assert allowed[rows, tok[rows + 1]].all()
+            coord_rows = rows[tok[rows + 1] < vocab.bins]
+            assert allowed[coord_rows].sum(axis=1).mean() < 0.25 * vocab.size
+    run = tmp_path / "run"
+    train(tiny("train.max_steps=2", "train.eval_interval=2", "train.vertex_softmax=true"), tokens_dir, run)
+    rec = read_metrics(run)[-1]
+    # renormalising over a set holding the target can only raise its probability
+    assert 0 < rec["val_loss_vertex"] < rec["val_loss"]
+    assert 0 < rec["baseline_loss_vertex"] < rec["baseline_loss"]
+
+
+def _first_segment_losses(model, items, swap: bool) -> float:
+    """Mean loss of the first segment's six coordinates over items, each scored against its own
+    point clouds or (swap) the next item's."""
+    from seamcrafter.data import collate
+
+    pad = model.cfg.pad
+    if swap:
+        others = items[1:] + items[:1]
+        items = [{**it, "geometry": o["geometry"], "topology": o["topology"]} for it, o in zip(items, others)]
+    b = collate(items, pad)
+    with torch.no_grad():
+        logits = model(b["tokens"], b["geometry"], b["topology"])
+    ce = torch.nn.functional.cross_entropy(logits[:, :6].reshape(-1, logits.size(-1)), b["tokens"][:, 1:7].reshape(-1),
+                                           reduction="none")
+    return float(ce.mean())
+
+
+@pytest.mark.parametrize("ignore_condition", [False, True])
+def test_the_model_reads_its_condition_to_tell_two_meshes_apart(tmp_path, monkeypatch, ignore_condition):
+    # two meshes, two different seam sequences, a few dozen steps: the first segment follows BOS
+    # with nothing but the point clouds to say which mesh it is, so a model that reads them
+    # scores it far better with its own clouds than with the other mesh's. The same training with
+    # the condition zeroed before the decoder (the control) must show no such gap: the test
+    # fails when the model ignores its input.
+    from seamcrafter.model import SeamCrafter
+    from seamcrafter.tokenizer import Vocab
+
+    if ignore_condition:  # the condition and the vertex lookup both see nothing of the mesh
+        real, real_points = SeamCrafter.encode, SeamCrafter.lookup_points
+        monkeypatch.setattr(SeamCrafter, "encode", lambda self, g, t: real(self, g, t) * 0)
+        monkeypatch.setattr(SeamCrafter, "lookup_points", lambda self, t: real_points(self, t * 0))
+    tok = make_tokens(tmp_path, MESHES[:2], 0.0)
+    cfg = tiny("train.max_steps=60", "data.augment=false", "train.eval_interval=0", "train.ckpt_interval=1000",
+               "train.weight_decay=0.0", "train.log_interval=60")
+    train(cfg, tok, tmp_path / "run")
+    model, got, _ = load_model(tmp_path / "run")
+    ds = SeamDataset(load_split(tok, "train"), Vocab(), got.data, max_len=1024, seed=0, train=False)
+    items = [ds[(e, i)] for e in range(3) for i in range(len(ds))]  # fresh clouds each epoch
+    assert not torch.equal(items[0]["tokens"][1:7], items[1]["tokens"][1:7])
+    own, swapped = _first_segment_losses(model, items, False), _first_segment_losses(model, items, True)
+    if ignore_condition:
+        assert swapped == pytest.approx(own, abs=1e-4), (own, swapped)
+    else:
+        assert swapped > own + 0.5, (own, swapped)  # 1.1 nats here at 60 steps
