@@ -15,8 +15,10 @@ DEMO    = demo-out
 # the paper's pipeline on the corpus: curate -> tokenize -> pretrain -> sample -> score
 CORPUS ?= ../shared/corpus
 CONFIG ?= small
-# e.g. CURATE_FLAGS="--max-overlap 1" keeps mirrored/stacked artist layouts (127 corpus meshes, not 59)
-CURATE_FLAGS ?=
+# --max-overlap 1 keeps mirrored/stacked artist layouts: their seams are as good to learn from
+# (127 corpus meshes, 111 train / 10 val, not 59 with 3 val; docs/training.md); CURATE_FLAGS=
+# for curate's own default. (A data/ folder made with other flags: remove it first.)
+CURATE_FLAGS ?= --max-overlap 1
 RUN     = runs/$(CONFIG)
 
 .PHONY: install lock test test-slow demo bench table1 partuv table1-partuv corpus-check data pretrain samples pipeline clean

@@ -114,11 +114,17 @@ def _reporter(quiet: bool):
 
 
 def _val_text(rec: dict) -> str:
-    """The validation loss, and beside it the loss with another mesh's condition and the
-    geometry-free baseline's (seamcrafter.diagnostics), where logged."""
+    """The validation loss, and beside it the loss with another mesh's condition, the
+    geometry-free baseline's and the vertex-constrained losses of both (seamcrafter.diagnostics),
+    where logged."""
     parts = [f"{rec['val_loss']:.4f}"]
     if rec.get("val_loss_shuffled") is not None:
         parts.append(f"shuffled {rec['val_loss_shuffled']:.4f}")
     if rec.get("baseline_loss") is not None:
         parts.append(f"baseline {rec['baseline_loss']:.4f}")
+    if rec.get("val_loss_vertex") is not None:  # the vertex-constrained softmax's, and the baseline's
+        vertex = f"vertex-constrained {rec['val_loss_vertex']:.4f}"
+        if rec.get("baseline_loss_vertex") is not None:
+            vertex += f" vs {rec['baseline_loss_vertex']:.4f}"
+        parts.append(vertex)
     return parts[0] + (f" ({', '.join(parts[1:])})" if len(parts) > 1 else "")

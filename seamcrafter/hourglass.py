@@ -28,6 +28,15 @@ output of the group.
 Cross-attention to the condition tokens sits in the first block of every stack and then every
 cross_every-th block (the paper: 24 layers, "3 self-attention + 1 cross-attention" repeating,
 condition injected at the first layer of each level).
+
+Beyond the paper, each off by default (configs/tiny.toml and small.toml turn them on; measured
+one at a time in docs/training.md): ``rope`` (rotary positions in every self-attention, each
+level counting its own), ``coord_freqs`` (a coordinate token also embedded by its value's
+Fourier features), ``tie_head`` (the head reads that embedding table), and ``lookup``
+(:class:`VertexLookup`: at the coordinate level, the position that predicts an endpoint's z or
+x reads the topology points whose y, or y and z, match the endpoint's coordinates so far, and
+the logits lean on where those points' z or x lie -- the mesh's own vertices, which the
+compressed condition can't place to a bin).
 """
 
 from __future__ import annotations

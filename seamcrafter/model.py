@@ -40,6 +40,10 @@ class ModelConfig:
     # to the condition, so the decoder can look up the vertices near the coordinates it has
     # emitted -- l FPS latents can't place a vertex to a bin (docs/training.md, 2026-12-25)
     point_memory: bool = False
+    # a checkpoint (run or ckpt folder) of ours whose geometry encoder initialises E_g before
+    # training starts (its [model.encoder] must match); with freeze_geometry_encoder this is the
+    # paper's pretrained, frozen E_g. None: E_g starts random (and, frozen, stays random)
+    geometry_encoder_from: str | None = None
 
     # the special tokens are the tokenizer's (one vocabulary: seamcrafter.tokenizer.Vocab)
     @property
@@ -75,6 +79,7 @@ class ModelConfig:
             "bins": self.bins,
             "freeze_geometry_encoder": self.freeze_geometry_encoder,
             "point_memory": self.point_memory,
+            "geometry_encoder_from": self.geometry_encoder_from,
             "encoder": self.encoder.to_dict(),
             "decoder": self.decoder.to_dict(),
         }

@@ -214,6 +214,30 @@ def load_model(path, device="cpu"):
     return model, cfg, ckpt
 
 
+def load_geometry_encoder(model, path) -> Path:
+    """Copy the geometry encoder (E_g) of the checkpoint at ``path`` (a run or checkpoint folder)
+    into ``model``; its [model.encoder] must be the model's. Returns the checkpoint folder.
+    Raises CheckpointError / ConfigError naming the checkpoint."""
+    from safetensors.torch import load_file
+
+    ckpt = resolve_checkpoint(path)
+    src = read_checkpoint_config(ckpt)
+    if src.model.encoder.to_dict() != model.cfg.encoder.to_dict():
+        key = next(k for k, v in model.cfg.encoder.to_dict().items() if src.model.encoder.to_dict().get(k) != v)
+        raise ConfigError(ckpt, f"its geometry encoder has another model.encoder.{key} "
+                                f"({src.model.encoder.to_dict().get(key)!r}, the config says {model.cfg.encoder.to_dict()[key]!r})")
+    try:
+        weights = load_file(str(ckpt / "model.safetensors"))
+    except Exception as exc:
+        raise CheckpointError(ckpt / "model.safetensors", f"can't load the weights ({type(exc).__name__}: {exc})") from None
+    prefix = "geometry_encoder."
+    mine = {k[len(prefix):]: v for k, v in weights.items() if k.startswith(prefix)}
+    missing, unexpected = model.geometry_encoder.load_state_dict(mine, strict=False)
+    if missing or unexpected:
+        raise CheckpointError(ckpt / "model.safetensors", f"holds no geometry encoder of this shape ({sorted(missing or unexpected)[:2]})")
+    return ckpt
+
+
 def _b64(t: torch.Tensor) -> str:
     return base64.b64encode(t.cpu().numpy().tobytes()).decode("ascii")
 
@@ -489,6 +513,10 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
         if int(state.get("world", 1)) != dist.world:
             report({"event": f"resuming a {state.get('world')}-process run on {dist.world}: the data order differs from an uninterrupted run"})
     else:
+        if cfg.model.geometry_encoder_from:
+            load_geometry_encoder(model, cfg.model.geometry_encoder_from)
+        elif cfg.model.freeze_geometry_encoder:
+            report({"event": "model.freeze_geometry_encoder without model.geometry_encoder_from: E_g stays random"})
         torch.manual_seed(t.seed + dist.rank)  # dropout etc. differ per rank
     raw_model = model
     if dist.active:
@@ -646,11 +674,18 @@ def plot_metrics(run_dir, out_png=None) -> Path:
         ax.plot([r["step"] for r in val], [r["val_loss"] for r in val], "o-", ms=3, label="val loss")
     shuf = [r for r in val if r.get("val_loss_shuffled") is not None]
     if shuf:
-        ax.plot([r["step"] for r in shuf], [r["val_loss_shuffled"] for r in shuf], "s--", ms=3,
+        ax.plot([r["step"] for r in shuf], [r["val_loss_shuffled"] for r in shuf], "s--", ms=3, color="tab:purple",
                 label="val loss, another mesh's condition")
     base = next((r["baseline_loss"] for r in val if r.get("baseline_loss") is not None), None)
     if base is not None:
         ax.axhline(base, color="tab:red", lw=1, ls="--", label="geometry-free baseline")
+    vert = [r for r in val if r.get("val_loss_vertex") is not None]
+    if vert:  # the same two, each softmax renormalised over the mesh's vertex coordinates
+        ax.plot([r["step"] for r in vert], [r["val_loss_vertex"] for r in vert], "^-", ms=3, color="tab:green",
+                label="val loss, vertex-constrained")
+        vbase = next((r["baseline_loss_vertex"] for r in vert if r.get("baseline_loss_vertex") is not None), None)
+        if vbase is not None:
+            ax.axhline(vbase, color="tab:green", lw=1, ls="--", label="baseline, vertex-constrained")
     try:  # the chance level: a uniform guess over the run's vocabulary
         vocab = json.loads((Path(run_dir) / "config.json").read_text())["model"]["bins"] + 3
         ax.axhline(math.log(vocab), color="grey", lw=0.8, ls=":", label=f"uniform over {vocab} tokens")

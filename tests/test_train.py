@@ -529,3 +529,23 @@ def test_the_model_reads_its_condition_to_tell_two_meshes_apart(tmp_path, monkey
         assert swapped == pytest.approx(own, abs=1e-4), (own, swapped)
     else:
         assert swapped > own + 0.5, (own, swapped)  # 1.1 nats here at 60 steps
+
+
+def test_a_frozen_geometry_encoder_comes_from_a_checkpoint_and_stays_as_it_was(tokens_dir, tmp_path):
+    # the paper's E_g: pretrained, then frozen. Loaded from a run of ours, it is that run's E_g
+    # exactly after training; the rest of the model trains; another encoder shape is refused
+    from seamcrafter.config import ConfigError
+
+    train(tiny("train.max_steps=2", "train.eval_interval=0"), tokens_dir, tmp_path / "a")
+    a = load_model(tmp_path / "a")[0]
+    cfg = tiny("train.max_steps=2", "train.eval_interval=0", f'model.geometry_encoder_from="{tmp_path / "a"}"',
+               "model.freeze_geometry_encoder=true", "train.seed=1")
+    train(cfg, tokens_dir, tmp_path / "b")
+    b = load_model(tmp_path / "b")[0]
+    ga, gb = a.geometry_encoder.state_dict(), b.geometry_encoder.state_dict()
+    assert all(torch.equal(ga[k], gb[k]) for k in ga)
+    ta, tb = a.topology_encoder.state_dict(), b.topology_encoder.state_dict()
+    assert not all(torch.equal(ta[k], tb[k]) for k in ta)
+    with pytest.raises(ConfigError, match="model.encoder.d_model"):
+        train(tiny("train.max_steps=1", f'model.geometry_encoder_from="{tmp_path / "a"}"', "model.encoder.d_model=32"),
+              tokens_dir, tmp_path / "c")
