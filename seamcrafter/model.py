@@ -240,7 +240,11 @@ class SeamCrafter(nn.Module):
             logits = dec.step(tok, state).float()  # (n, V): distribution of position t+1
             if return_logits:
                 raw.append(logits)
-            logits = logits.masked_fill(~grammar.allowed(t + 1), float("-inf"))
+            allowed = grammar.allowed(t + 1)
+            if rows is None:
+                logits = logits.masked_fill(~allowed, float("-inf"))
+            else:
+                logits = keep_stop_mass(logits, allowed, self.cfg.bins, self.cfg.eos)
             tok = sample_next(logits, temperature, top_p, generator)
             grammar.advance(tok, t + 1)
             out.append(tok)
@@ -252,6 +256,24 @@ class SeamCrafter(nn.Module):
         if return_logits:
             return result, torch.stack(raw, dim=1)
         return result
+
+
+def keep_stop_mass(logits: torch.Tensor, allowed: torch.Tensor, bins: int, eos: int) -> torch.Tensor:
+    """Log-probabilities (n, V) for vertex-constrained sampling: where both EOS and some
+    coordinate are allowed (a segment boundary), EOS keeps the probability the model gives it
+    and the allowed coordinates share the rest in the model's proportions; elsewhere the allowed
+    tokens are renormalised. Renormalising the boundary too would hand EOS the mass of every
+    coordinate no vertex has -- samples stopped 5x too early (docs/training.md)."""
+    logp = F.log_softmax(logits.float(), dim=-1)
+    masked = logp.masked_fill(~allowed, float("-inf"))
+    coords = torch.log_softmax(masked[:, :bins], dim=-1)  # NaN-free: a row with none is all -inf
+    both = allowed[:, eos] & allowed[:, :bins].any(-1)
+    p_stop = logp[:, eos].exp().clamp(1e-12, 1 - 1e-6)
+    out = torch.log_softmax(masked, dim=-1)
+    boundary = torch.cat([coords + torch.log1p(-p_stop)[:, None], out[:, bins:]], dim=-1)
+    boundary[:, eos] = p_stop.log()
+    boundary = boundary.masked_fill(~allowed, float("-inf"))
+    return torch.where(both[:, None], boundary, out)
 
 
 def sample_next(logits: torch.Tensor, temperature: float, top_p: float, generator=None) -> torch.Tensor:

@@ -100,3 +100,22 @@ def test_constrained_baseline_renormalises_over_the_allowed_set():
     assert (masked <= full + 1e-12).all() and (masked < full - 1e-3).any()
     # an x with only one vertex at its (y, z) is certain under the mask
     assert masked[10] == pytest.approx(0.0, abs=1e-9)  # target 11: x = 7 at (6, 0)
+
+
+def test_constrained_sampling_keeps_the_models_stop_probability():
+    # at a boundary EOS keeps its own probability and the allowed coordinates share the rest in
+    # the model's proportions; mid-segment the allowed tokens are simply renormalised
+    from seamcrafter.model import keep_stop_mass
+
+    b, eos = 4, 5
+    logits = torch.tensor([[0.0, 1.0, 2.0, 3.0, 0.0, 0.5, 0.0], [0.0, 1.0, 2.0, 3.0, 0.0, 0.5, 0.0]])
+    allowed = torch.tensor([[True, False, True, False, False, True, False],
+                            [True, True, False, False, False, False, False]])
+    p = keep_stop_mass(logits, allowed, b, eos).exp()
+    raw = torch.softmax(logits, -1)
+    assert p[0, eos] == pytest.approx(float(raw[0, eos]), rel=1e-6)
+    rest = 1 - float(raw[0, eos])
+    share = float(raw[0, 0] / (raw[0, 0] + raw[0, 2]))
+    assert p[0, 0] == pytest.approx(rest * share, rel=1e-6) and p[0, 2] == pytest.approx(rest * (1 - share), rel=1e-6)
+    assert p[1, 0] == pytest.approx(float(raw[1, 0] / (raw[1, 0] + raw[1, 1])), rel=1e-6)
+    assert torch.allclose(p.sum(-1), torch.ones(2)) and (p[~allowed] == 0).all()
