@@ -91,14 +91,15 @@ def main():
     ap.add_argument("--top-p", type=float, default=0.95)
     ap.add_argument("--limit", type=int, default=0)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--modes", default="constrained,free", help="which samplings: constrained, free or both")
     a = ap.parse_args()
 
     sampler = get_sampler(a.checkpoint)
     items = list(iter_inputs(a.tokens, Path(a.out or "bench-out").parent / "sample-quality-meshes", a.split, limit=a.limit))
-    records = {"constrained": [], "free": []}
+    records = {m: [] for m in a.modes.split(",")}
     t0 = time.perf_counter()
     with Progress() as prog:
-        task = prog.add_task("samples", total=2 * len(items))
+        task = prog.add_task("samples", total=len(records) * len(items))
         for item in items:
             want = artist_seams(item.mesh)
             for mode in records:

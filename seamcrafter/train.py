@@ -9,8 +9,9 @@ A run folder holds::
 
     RUN/config.json            the fully resolved config (also in every checkpoint)
     RUN/metrics.jsonl          one line per log step: step, loss, lr, tokens_per_s, and at each
-                               validation val_loss, val_loss_shuffled, val_slot_loss, baseline_loss,
-                               baseline_slot_loss (seamcrafter.diagnostics)
+                               validation val_loss, val_loss_shuffled, val_slot_loss, val_loss_vertex,
+                               baseline_loss, baseline_slot_loss, baseline_loss_vertex
+                               (seamcrafter.diagnostics)
     RUN/ckpt-<step>/           model.safetensors, config.json, state.json, optimizer.pt
     RUN/latest                 the name of the newest checkpoint folder
 
