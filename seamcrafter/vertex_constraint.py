@@ -95,8 +95,9 @@ def target_masks(tokens: np.ndarray, vertices: VertexSet, vocab) -> np.ndarray:
 
     A coordinate's row holds the values of the vertices that share the endpoint's coordinates
     before it (read from ``tokens``, as the model sees them); at a segment boundary EOS is allowed
-    too. Rows whose next position is EOS, PAD or past the end allow everything (the loss of a
-    PAD target is ignored; an EOS target sits at a boundary, where it is always allowed)."""
+    too, so an EOS target's row (always at a boundary) allows EOS and the vertices' y values.
+    Rows whose next token is PAD, or past the end, allow everything (a PAD target's loss is
+    ignored)."""
     tokens = np.asarray(tokens, dtype=np.int64)
     T, B = len(tokens), vocab.bins
     out = np.ones((T, vocab.size), dtype=bool)
