@@ -10,7 +10,7 @@ is, no refinement: the share of its endpoints on a mesh vertex, its edges' recal
 against the artist seams, and the islands and distortion of the layout ``seamcraft unwrap``
 makes from it. Each sample gets a control: random seams of the same number of edges (random
 vertex pairs joined by their cheapest edge paths one at a time, up to the sample's size or one
-path past it), measured the same way. "at equal islands": per sample, does it have lower distortion than its control
+path past it: seamcrafter.geometric.random_seams), measured the same way. "at equal islands": per sample, does it have lower distortion than its control
 with no more islands (a win on both, not one bought with the other).
 
 Prints a Markdown table; --out gets every sample's record and the run's settings as JSON.
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from rich.progress import Progress
 
+from seamcrafter.geometric import random_seams
 from seamcrafter.sample import (
     SampleOptions,
     artist_seams,
@@ -36,25 +37,6 @@ from seamcrafter.sample import (
     iter_inputs,
     score_candidate,
 )
-
-
-def random_chains(V, F, n_edges: int, seed: int) -> np.ndarray:
-    """Random seams of n_edges edges, or one path more: random vertex pairs joined by their
-    cheapest edge paths (the generator's cut costs, as seamcrafter.geometric.random_seams), one
-    pair at a time, so the control overshoots the sample's size by at most one path."""
-    from seamcrafter.geometric import GeometricOptions, edge_costs
-    from seamcrafter.topology import edge_topology, shortest_edge_paths
-
-    rng = np.random.default_rng(seed)
-    topo = edge_topology(F)
-    cost = edge_costs(V, F, topo, GeometricOptions())
-    edges = np.zeros((0, 2), dtype=np.int64)
-    for _ in range(4 * max(n_edges, 1)):
-        if len(edges) >= n_edges:
-            break
-        new = np.sort(shortest_edge_paths(V, topo.E, cost, rng.integers(0, len(V), size=(1, 2))), axis=1)
-        edges = np.unique(np.concatenate([edges, new.reshape(-1, 2)]), axis=0)
-    return edges
 
 
 def measure(mesh, edges, want) -> dict:
@@ -111,7 +93,7 @@ def main():
                            "segments": int(len(c["segments"])), "tokens": int(len(c["tokens"]))}
                     rec[mode] = measure(item.mesh, c["edges"], want)
                     size = max(int(len(c["edges"])), 1)
-                    control = random_chains(item.mesh.V, item.mesh.F, size, seed=a.seed * 1000 + j)
+                    control = random_seams(item.mesh.V, item.mesh.F, size, seed=a.seed * 1000 + j, pairs_per_round=1)
                     rec["control"] = measure(item.mesh, control, want)
                     records[mode].append(rec)
                 prog.advance(task)

@@ -156,7 +156,7 @@ class SeamDataset(torch.utils.data.Dataset):
         vertex's home bin (:func:`seamcrafter.tokenizer.vertex_home_bins`), as the tokenizer
         writes an unaugmented mesh's: re-quantising the moved bin centre instead could land a
         bin beside the vertex, a token no vertex-constrained softmax allows."""
-        from .tokenizer import _Projector, _yzx, decode_tokens, dequantise, encode_segments, quantise
+        from .tokenizer import _endpoint_bins, _Projector, decode_tokens, dequantise, encode_segments
 
         c = self.cfg
         T = fit_unit_cube(random_similarity(rng, c.rotation_step_deg, (c.scale_min, c.scale_max), c.translate), ex.V)
@@ -169,8 +169,7 @@ class SeamDataset(torch.utils.data.Dataset):
             moved = dequantise(home[nearest], self.vocab.bins).reshape(-1, 2, 3)
         else:
             moved = segments
-        homes = np.unique(np.concatenate([_yzx(home), _yzx(quantise(V[proj.used], self.vocab.bins))]), axis=0)
-        return V, np.asarray(encode_segments(moved, self.vocab), dtype=np.int64), homes
+        return V, np.asarray(encode_segments(moved, self.vocab), dtype=np.int64), _endpoint_bins(proj, home)
 
 
 def collate(items: list[dict], pad: int) -> dict:

@@ -80,8 +80,9 @@ class DecoderConfig:
     tie_head: bool = False
     # vertex lookup at the coordinate level: the position that predicts an endpoint's z (x)
     # attends to the topology points whose y (y and z) match the endpoint's coordinates emitted
-    # so far, within lookup_bins bins (a fixed Gaussian kernel, no learned query), and reads
-    # their features: where a mesh has a vertex at (y, z), its x is what comes next
+    # so far, within lookup_bins bins (a fixed Gaussian kernel, no learned query), reads their
+    # features and leans its logits (a learned gain per coordinate) on where their z (x) lie:
+    # where a mesh has a vertex at (y, z), its x is what comes next
     lookup: bool = False
     lookup_bins: float = 1.0
     lookup_gain_init: float = 0.0  # the density's weight in the logits at the start (learned)
@@ -213,12 +214,13 @@ class CrossAttention(nn.Module):
 
 
 class VertexLookup(nn.Module):
-    """(B, T, d) coordinate-level stream + the topology points (B, N, d) embedded and their xyz
-    (B, N, 3) -> (B, T, d) to add: at a position whose next token is coordinate i >= 1 of an
-    endpoint (z or x; the y's of the same endpoint, and for x the z, are the last tokens), the
-    mean of the points' values (a linear map per i) weighted by exp(-d^2 / 2 sigma^2), d the
-    distance in the prefix's coordinates, beside a null point at 3 sigma (so no match reads
-    nothing). Zero at the other positions. Causal: it reads only tokens up to its own position."""
+    """The coordinate-level tokens (B, T) + the topology points (B, N, d) embedded and their xyz
+    (B, N, 3) -> ((B, T, d) to add to the stream, (B, T, bins) log density for the logits): at a
+    position whose next token is coordinate i >= 1 of an endpoint (z or x; the y's of the same
+    endpoint, and for x the z, are the last tokens), the mean of the points' values (a linear map
+    per i) weighted by exp(-d^2 / 2 sigma^2), d the distance in the prefix's coordinates, beside
+    a null point at 3 sigma (so no match reads nothing); zero at the other positions. Causal: it
+    reads only tokens up to its own position."""
 
     def __init__(self, d: int, bins: int, sigma_bins: float):
         super().__init__()
@@ -411,8 +413,8 @@ class HourglassDecoder(nn.Module):
         return table + F.pad(value, (0, 0, 0, table.size(0) - self.n_coords))
 
     def logits(self, x: torch.Tensor, density=None, pos0: int = 0) -> torch.Tensor:
-        """Final norm and head: (B, T, d) -> (B, T, vocab); with the lookup's log ``density`` (B,
-        T, bins), each coordinate's logits plus gain_i * log(density + 1e-6)."""
+        """Final norm and head: (B, T, d) -> (B, T, vocab); with the lookup's ``density`` (B, T,
+        bins, already log(density + 1e-6)), each coordinate's logits plus gain_i * it."""
         x = self.ln_f(x)
         out = x @ self.token_table().t() if self.head is None else self.head(x)
         if density is not None:

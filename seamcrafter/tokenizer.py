@@ -431,8 +431,12 @@ def vertex_home_bins(V: np.ndarray, F: np.ndarray, bins: int = 1024) -> np.ndarr
     (n, 3) in [-1, 1], F (m, 3) can be written at -- each used vertex's home bin (where the
     tokenizer writes it, :meth:`_Projector.homes`) and its plainly quantised bin."""
     proj = _Projector(V, F, bins)
-    q, _, _ = proj.homes(proj.used)
-    both = np.concatenate([_yzx(q), _yzx(quantise(proj.V[proj.used], bins))])
+    return _endpoint_bins(proj, proj.homes(proj.used)[0])
+
+
+def _endpoint_bins(proj: _Projector, home: np.ndarray) -> np.ndarray:
+    """:func:`vertex_home_bins` from a projector and its used vertices' home bins (u, 3) xyz."""
+    both = np.concatenate([_yzx(home), _yzx(quantise(proj.V[proj.used], proj.bins))])
     return np.unique(both, axis=0)
 
 
