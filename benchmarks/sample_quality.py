@@ -43,7 +43,8 @@ def measure(mesh, edges, want) -> dict:
     r, p = edge_recall_precision(edges, want) if want is not None else (float("nan"), float("nan"))
     sc = score_candidate(mesh, edges)
     return {"edges": int(len(edges)), "recall": r, "precision": p, "islands": sc["islands"],
-            "distortion": sc["distortion"]}
+            "distortion": sc["distortion"], "texel_off_2x": sc["texel_off_2x"],
+            "symmetric_dirichlet": sc["symmetric_dirichlet"], "unwrap_seconds": sc["score_seconds"]}
 
 
 def summary(recs: list[dict], key: str) -> dict:
@@ -59,6 +60,9 @@ def summary(recs: list[dict], key: str) -> dict:
             "random_recall": statistics.mean(x["recall"] for x in c) if c else float("nan"),
             "random_precision": statistics.mean(x["precision"] for x in c) if c else float("nan"),
             "random_islands": med(c, "islands"), "random_distortion": med(c, "distortion"),
+            "texel_off_2x": med(m, "texel_off_2x"), "random_texel_off_2x": med(c, "texel_off_2x"),
+            "symmetric_dirichlet": med(m, "symmetric_dirichlet"), "random_symmetric_dirichlet": med(c, "symmetric_dirichlet"),
+            "sample_seconds": statistics.median(r["seconds"] for r in recs) if recs else float("nan"),
             "wins_at_equal_islands": sum(wins) / max(len(wins), 1)}
 
 
@@ -90,6 +94,7 @@ def main():
                 cands = candidates_for_mesh(sampler, item.mesh, opts, item.Vn, item.F, item.centre, item.scale)
                 for j, c in enumerate(cands):
                     rec = {"mesh": Path(item.mesh_path).name, "candidate": j, "on_vertex": c["on_vertex"],
+                           "seconds": c["seconds"],
                            "segments": int(len(c["segments"])), "tokens": int(len(c["tokens"]))}
                     rec[mode] = measure(item.mesh, c["edges"], want)
                     size = max(int(len(c["edges"])), 1)
@@ -102,13 +107,19 @@ def main():
            "seconds": time.perf_counter() - t0,
            "summary": {mode: summary(recs, mode) for mode, recs in records.items()}, "samples": records}
     print(f"{len(items)} meshes, k = {a.k}, T = {a.temperature}, top-p {a.top_p}, {sampler.checkpoint}\n")
-    print("| sampling | endpoints on a vertex | edges (median) | recall | precision | islands | distortion "
-          "| random: recall | precision | islands | distortion | lower distortion, no more islands than random |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| seams | endpoints on a vertex | edges (median) | recall | precision | islands | distortion "
+          "| surface >2x off its texel density | sym. Dirichlet | model s per sample |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for mode, s in out["summary"].items():
-        print(f"| {mode} | {s['on_vertex']:.3f} | {s['edges']:.0f} | {s['recall']:.3f} | {s['precision']:.3f} "
-              f"| {s['islands']:.0f} | {s['distortion']:.4f} | {s['random_recall']:.3f} | {s['random_precision']:.3f} "
-              f"| {s['random_islands']:.0f} | {s['random_distortion']:.4f} | {100 * s['wins_at_equal_islands']:.0f}% |")
+        print(f"| {mode} samples | {s['on_vertex']:.3f} | {s['edges']:.0f} | {s['recall']:.3f} | {s['precision']:.3f} "
+              f"| {s['islands']:.0f} | {s['distortion']:.4f} | {s['texel_off_2x']:.3f} | {s['symmetric_dirichlet']:.3f} "
+              f"| {s['sample_seconds']:.2f} |")
+        print(f"| random, their sizes | | | {s['random_recall']:.3f} | {s['random_precision']:.3f} "
+              f"| {s['random_islands']:.0f} | {s['random_distortion']:.4f} | {s['random_texel_off_2x']:.3f} "
+              f"| {s['random_symmetric_dirichlet']:.3f} | |")
+    for mode, s in out["summary"].items():
+        print(f"\n{mode}: lower distortion with no more islands than its random control in "
+              f"{100 * s['wins_at_equal_islands']:.0f}% of samples")
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(out, indent=1, default=float) + "\n", encoding="utf-8")

@@ -299,7 +299,8 @@ def score_candidate(mesh: Mesh, edges: np.ndarray) -> dict:
     t0 = time.perf_counter()
     uv, rep, _ = unwrap(mesh.V, mesh.F, edges)
     sc = evaluate(mesh.V, mesh.F, uv).scores
-    out = {k: getattr(sc, k) for k in ("islands", "distortion", "flipped_fraction", "overlap_fraction", "seam_edges")}
+    out = {k: getattr(sc, k) for k in ("islands", "distortion", "texel_off_2x", "area_distortion_worst",
+                                       "symmetric_dirichlet", "flipped_fraction", "overlap_fraction", "seam_edges")}
     out = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in out.items()}
     out["score_seconds"] = time.perf_counter() - t0
     return out
