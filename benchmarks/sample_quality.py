@@ -98,7 +98,8 @@ def main():
                            "segments": int(len(c["segments"])), "tokens": int(len(c["tokens"]))}
                     rec[mode] = measure(item.mesh, c["edges"], want)
                     size = max(int(len(c["edges"])), 1)
-                    control = random_seams(item.mesh.V, item.mesh.F, size, seed=a.seed * 1000 + j, pairs_per_round=1)
+                    control = random_seams(item.mesh.V, item.mesh.F, size, seed=a.seed * 1000 + j, pairs_per_round=1,
+                                           max_pairs=max(256, 4 * size))
                     rec["control"] = measure(item.mesh, control, want)
                     records[mode].append(rec)
                 prog.advance(task)

@@ -355,10 +355,10 @@ def _crease_vertices(V, F, topo, opt: GeometricOptions, allowed=None):
 
 
 def random_seams(V: np.ndarray, F: np.ndarray, n_edges: int, seed: int = 0,
-                 options: GeometricOptions | None = None, pairs_per_round: int = 4) -> np.ndarray:
+                 options: GeometricOptions | None = None, pairs_per_round: int = 4, max_pairs: int = 256) -> np.ndarray:
     """Seam edges (k, 2), k >= min(n_edges, what paths can reach): random vertex pairs joined by
     their cheapest edge paths (the generator's cut costs), ``pairs_per_round`` pairs at a time
-    (one: the size overshoots n_edges by at most one path), 256 pairs at most. A random start
+    (one: the size overshoots n_edges by at most one path), ``max_pairs`` pairs at most. A random start
     for the search (``geometric_seams(..., initial_seams=)``), and the control that tells what a
     model's seams add over chance."""
     opt = options or GeometricOptions()
@@ -366,7 +366,7 @@ def random_seams(V: np.ndarray, F: np.ndarray, n_edges: int, seed: int = 0,
     topo = edge_topology(F)
     cost = edge_costs(V, F, topo, opt)
     edges = np.zeros((0, 2), dtype=np.int64)
-    for _ in range(256 // pairs_per_round):
+    for _ in range(max_pairs // pairs_per_round):
         pairs = rng.integers(0, len(V), size=(pairs_per_round, 2))
         new = np.sort(shortest_edge_paths(V, topo.E, cost, pairs), axis=1)
         edges = np.unique(np.concatenate([edges, new]), axis=0)
