@@ -2,7 +2,7 @@
 
 For every mesh of a TOKENS folder's split (default: val, the meshes training never saw), run
 ``predict`` with the checkpoint (the geometric candidate + K model samples, all unwrapped and
-scored alike, chosen by seamcrafter.predict.choose_candidate) and count the winners.
+scored alike, chosen by seamcrafter.prediction.choose_candidate) and count the winners.
 
     python benchmarks/best_of_k.py --checkpoint runs/small --tokens data/tokens -k 5 --out bench-out/best_of_k.json
 
@@ -25,7 +25,7 @@ from pathlib import Path
 from rich.progress import Progress
 
 from seamcrafter.mesh import load_mesh
-from seamcrafter.predict import PredictOptions, predict_uv
+from seamcrafter.prediction import PredictOptions, predict_uv
 from seamcrafter.tokenizer import iter_tokens
 
 
@@ -112,7 +112,7 @@ def _control(mesh, info, opt):
     refined and scored like a model candidate."""
     from seamcrafter.geometric import random_seams
     from seamcrafter.metrics import evaluate
-    from seamcrafter.predict import candidate_layout
+    from seamcrafter.prediction import candidate_layout
 
     base = info["candidates"][0]
     out = []

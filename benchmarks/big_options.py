@@ -43,7 +43,7 @@ def _one(path: str, overrides: list[str]) -> dict:
 
     from seamcrafter.mesh import load_mesh
     from seamcrafter.metrics import evaluate
-    from seamcrafter.predict import PredictOptions, predict_uv
+    from seamcrafter.prediction import PredictOptions, predict_uv
 
     kw = dict(a.split("=", 1) for a in overrides)
     pick = {k[0]: {n[2:]: _value(v) for n, v in kw.items() if n.startswith(k[0] + ".")} for k in ("p", "g", "u")}

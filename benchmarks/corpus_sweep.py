@@ -37,7 +37,7 @@ from pathlib import Path
 
 import seamcrafter.geometric  # noqa: F401  (loaded before the children fork)
 import seamcrafter.metrics  # noqa: F401
-import seamcrafter.predict  # noqa: F401
+import seamcrafter.prediction  # noqa: F401
 from seamcrafter.isolate import run_isolated
 from seamcrafter.jobs import find_meshes
 
@@ -47,7 +47,7 @@ COLUMNS = ["mesh", "faces", "runtime_s", "cpu_s", "distortion", "islands", "flip
 def _one(path, overrides, workers=None):
     from seamcrafter.mesh import load_mesh
     from seamcrafter.metrics import evaluate
-    from seamcrafter.predict import PredictOptions, predict_uv
+    from seamcrafter.prediction import PredictOptions, predict_uv
 
     mesh = load_mesh(path)
     opt = PredictOptions(workers=workers)  # a mesh's parts: the CPUs the meshes at once leave it

@@ -58,7 +58,7 @@ def meshes():
 
 
 def run_predict(V, F):
-    from seamcrafter.predict import predict_uv
+    from seamcrafter.prediction import predict_uv
 
     t = time.perf_counter()
     uv, info = predict_uv(Mesh(V, F))

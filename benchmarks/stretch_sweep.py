@@ -32,7 +32,7 @@ def _run(args):
     path, weight, flatten = args
     from seamcrafter.mesh import load_mesh
     from seamcrafter.metrics import evaluate
-    from seamcrafter.predict import PredictOptions, predict_uv
+    from seamcrafter.prediction import PredictOptions, predict_uv
 
     mesh = load_mesh(path)
     opt = PredictOptions(texture_max_faces=None)

@@ -32,7 +32,7 @@ def timeline(path: str, workers: int) -> dict:
     import seamcrafter.isolate as isolate
     from seamcrafter.jobs import warm_up
     from seamcrafter.mesh import load_mesh
-    from seamcrafter.predict import PredictOptions, predict_uv
+    from seamcrafter.prediction import PredictOptions, predict_uv
 
     warm_up(predict=True)  # as bench's children are: imports done before the clock
     mesh = load_mesh(path)

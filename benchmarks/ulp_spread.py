@@ -26,7 +26,7 @@ import numpy as np
 from seamcrafter.isolate import run_isolated
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
-from seamcrafter.predict import predict_uv
+from seamcrafter.prediction import predict_uv
 
 DEFAULT_CORPUS = Path(__file__).resolve().parents[2] / "shared" / "corpus"
 

@@ -44,7 +44,7 @@ def bench_cmd(inputs, methods_spec, report_dir, limit_s, reference, workers, max
 
     \b
     Methods:
-      geometric   seamcraft's geometric seams (seamcrafter.predict)
+      geometric   seamcraft's geometric seams (seamcrafter.prediction)
       xatlas      the xatlas baseline (default options)
       artist      the mesh's own UVs (meshes without UVs fail with 'no UVs')
       model:CKPT  the learned model: a run folder or RUN/ckpt-<step> (one sample, unwrapped)

@@ -9,7 +9,7 @@ import click
 
 from seamcrafter.geometric import GeometricOptions
 from seamcrafter.jobs import find_meshes, predict_many
-from seamcrafter.predict import PredictOptions
+from seamcrafter.prediction import PredictOptions
 from seamcrafter.unwrap import UnwrapOptions
 
 from .common import EXIT_INPUT, ProgressBar, fail, handle_errors, weld_option
@@ -19,7 +19,8 @@ _G = GeometricOptions()  # the CLI's defaults are the library's
 
 @click.command("predict")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=str))
-@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False), help="Folder for the results.")
+@click.option("-o", "--output", "out_dir", default=None, type=click.Path(file_okay=False),
+              help="Folder for the results (default: beside each input mesh, as NAME.seams.json, NAME.uv.obj, NAME.uv.png).")
 @click.option("--format", "fmt", type=click.Choice(["obj", "glb"]), default="obj", show_default=True, help="Unwrapped mesh format.")
 @click.option("--target-distortion", default=_G.target_distortion, show_default=True, type=click.FloatRange(0.0, None, min_open=True),
               help="Cut each island until its distortion is below this (lower: more seams, same islands).")
@@ -82,7 +83,8 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                 search_arap_below, proxy_faces, copies, stack_copies, merge, max_islands, flatten, area_weight, packing, checkpoint, k, seed, temperature, top_p, vertex_constrained, refine,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
-    (or .glb) and OUT/<name>.png.
+    (or .glb) and OUT/<name>.png; without -o, beside each mesh: <name>.seams.json,
+    <name>.uv.obj (or .uv.glb) and <name>.uv.png (the input itself is never written).
 
     INPUTS are mesh files or folders (searched recursively). The seams come from the geometric
     generator: hard creases, then cuts where the flattening stretches, then islands glued back
@@ -106,6 +108,7 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
 
     \b
     Examples:
+      seamcraft predict chair.obj
       seamcraft predict chair.obj -o out/
       seamcraft predict meshes/ -o out/ --format glb --json > predictions.jsonl
       seamcraft predict chair.obj -o out/ --checkpoint runs/small -k 8
@@ -113,10 +116,15 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
     """
     if stack_copies and not copies:
         fail("--stack-copies lays copies on their originals: it needs --copies (the default)", 2)
+    if out_dir is None:
+        folder = next((i for i in inputs if Path(i).is_dir()), None)
+        if folder is not None:
+            fail(f"{folder} is a folder: give -o DIR for its results (without -o they go beside each mesh file)", 2)
     paths = find_meshes(inputs)
-    stems = [p.stem for p in paths]
-    if len(set(stems)) != len(stems):
-        dup = sorted({s for s in stems if stems.count(s) > 1})[0]
+    # (folder, stem): outputs of one folder share it (every input's, without -o)
+    places = [(None if out_dir is not None else p.resolve().parent, p.stem) for p in paths]
+    if len(set(places)) != len(places):
+        dup = sorted({s for (f, s) in places if places.count((f, s)) > 1})[0]
         fail(f"two inputs are named '{dup}': their outputs would overwrite each other", 2)
     opts = PredictOptions(geometric=GeometricOptions(target_distortion=target_distortion, crease_angle=crease_angle,
                                                       max_cuts=max_cuts, final_merge=merge, max_islands=max_islands,

@@ -16,7 +16,8 @@ from .common import fail, handle_errors, weld_option
 @click.argument("mesh", type=click.Path(dir_okay=False, path_type=str))
 @click.option("--seams", "seams_path", type=click.Path(dir_okay=False), help="Seams file (.seams.json) to cut along.")
 @click.option("--seams-from-uv", is_flag=True, help="Cut along the mesh's own UV seams (re-flatten its artist layout).")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Unwrapped mesh to write (.obj or .glb).")
+@click.option("-o", "--output", default=None, type=click.Path(dir_okay=False),
+              help="Unwrapped mesh to write (.obj or .glb; default: NAME.uv.obj beside MESH).")
 @click.option("--preview", type=click.Path(dir_okay=False), help="Also write a PNG of the UV layout coloured by distortion.")
 @click.option("--seams-out", type=click.Path(dir_okay=False), help="Also write the seams actually cut (given + extra cuts).")
 @click.option("--method", type=click.Choice(["arap", "lscm"]), default="arap", show_default=True,
@@ -34,15 +35,21 @@ def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, meth
 
     Islands that are still closed or have handles get the fewest extra cuts that make them disks;
     islands that would flip or overlap themselves are split. The result is written with UVs
-    whose splits are exactly the seams.
+    whose splits are exactly the seams: to -o, or beside MESH as NAME.uv.obj (MESH itself is
+    never written).
 
     \b
     Examples:
+      seamcraft unwrap chair.obj --seams chair.seams.json
       seamcraft unwrap chair.obj --seams chair.seams.json -o chair_uv.obj --preview chair.png
       seamcraft unwrap chair.obj --seams-from-uv -o chair_reflattened.glb
     """
     if bool(seams_path) == bool(seams_from_uv):
         fail("give exactly one of --seams FILE or --seams-from-uv", 2)
+    if output is None:
+        from pathlib import Path
+
+        output = str(Path(mesh).with_name(Path(mesh).stem + ".uv.obj"))
     opts = UnwrapOptions(method=method, arap_iterations=arap_iterations, gap=gap, packing=packing)
     s = unwrap_file(mesh, output, seams_path=seams_path, from_uv=seams_from_uv, preview_path=preview,
                     seams_out=seams_out, options=opts, weld=weld)

@@ -10,7 +10,7 @@ Methods (``docs/bench.md`` says exactly what each one runs):
 
 - ``artist``     the mesh's own UVs (no runtime: nothing is computed);
 - ``xatlas``     xatlas' chart generation + packing on the welded mesh;
-- ``geometric``  :func:`seamcrafter.predict.predict_uv`; ``geometric:restarts=N`` adds N random
+- ``geometric``  :func:`seamcrafter.prediction.predict_uv`; ``geometric:restarts=N`` adds N random
   restarts (``predict --restarts N``), ``geometric:flatten=arap`` flattens the final map with
   ARAP (``predict --flatten arap``);
 - ``model:CKPT`` one sample of the learned model (:func:`seamcrafter.sample.sample_uv`), unwrapped;
@@ -173,7 +173,7 @@ def map_back_corners(F: np.ndarray, vmapping: np.ndarray, indices: np.ndarray, u
 def _geometric(mesh: Mesh, ctx: MethodContext, restarts: int = 0, flatten: str | None = None):
     from dataclasses import replace
 
-    from .predict import PredictOptions, predict_uv  # lazy: may pull in heavy modules
+    from .prediction import PredictOptions, predict_uv  # lazy: may pull in heavy modules
 
     _seed(ctx.seed)
     opt = ctx.options.get("geometric")
@@ -474,10 +474,10 @@ def _importer(*names, optional=()):
 _METHODS: dict[str, Method] = {
     "artist": Method("artist", _artist, timed=False),
     "xatlas": Method("xatlas", _xatlas, available=_xatlas_available, prepare=_importer("xatlas")),
-    "geometric": Method("geometric", _geometric, available=_module_available("seamcrafter.predict", "the geometric method"),
+    "geometric": Method("geometric", _geometric, available=_module_available("seamcrafter.prediction", "the geometric method"),
                         # ... and the native libraries it loads on first use (MeshLab's plugins
                         # take 0.08 s to load: xatlas's import is not timed either)
-                        prepare=_importer("seamcrafter.predict", "pymeshlab", "igl",
+                        prepare=_importer("seamcrafter.prediction", "pymeshlab", "igl",
                                           optional=("meshoptimizer._loader",))),
     "blender": Method("blender", _blender),
     "partuv": Method("partuv", _partuv),
@@ -811,7 +811,7 @@ def run_bench(inputs, report_dir, config: BenchConfig, reporter: Reporter | None
                         partuv_python=config.partuv_python)
     if config.workers > 1:  # meshes benched at once share the CPUs a mesh's parts would spread over
         from .isolate import cpu_count
-        from .predict import PredictOptions
+        from .prediction import PredictOptions
 
         ctx.options["geometric"] = PredictOptions(workers=max(1, cpu_count() // config.workers))
     skipped: list[str] = []  # over --max-faces

@@ -60,6 +60,7 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
     """
     outs = [p for p in (out_path, preview_path, seams_out) if p is not None]
     for p in outs:
+        refuse_overwriting_input(p, mesh_path)
         ensure_writable(p)
     remove_stale_temps(outs)  # a killed earlier run's (another live run's stay)
     if Path(out_path).suffix.lower() not in (".obj", ".glb"):
@@ -161,24 +162,56 @@ def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution
 OUTPUTS_APART_ABOVE = 20_000
 
 
+def predict_outputs(mesh_path, out_dir=None, fmt: str = "obj", preview: bool = True) -> dict:
+    """Where :func:`predict_file` writes, {"seams", "mesh"[, "preview"]: Path}: into ``out_dir``
+    as ``<stem>.seams.json``, ``<stem>.<fmt>``, ``<stem>.png``; with ``out_dir`` None beside the
+    mesh, as ``<stem>.seams.json``, ``<stem>.uv.<fmt>``, ``<stem>.uv.png`` (so ``chair.obj``
+    gets ``chair.uv.obj``, never its own name). Raises OutputError if one of them is the input."""
+    src = Path(mesh_path)
+    stem = src.stem
+    if out_dir is None:
+        folder, tag = src.parent, ".uv"
+    else:
+        folder, tag = Path(out_dir), ""
+    paths = {"seams": folder / f"{stem}.seams.json", "mesh": folder / f"{stem}{tag}.{fmt}"}
+    if preview:
+        paths["preview"] = folder / f"{stem}{tag}.png"
+    for p in paths.values():
+        refuse_overwriting_input(p, src)
+    return paths
+
+
+def refuse_overwriting_input(out_path, in_path) -> None:
+    """Raise OutputError if ``out_path`` is the file ``in_path`` (same path, or a link to it)."""
+    from .errors import OutputError
+
+    a, b = Path(out_path), Path(in_path)
+    same = a.resolve() == b.resolve()
+    if not same and a.exists() and b.exists():
+        try:
+            same = os.path.samefile(a, b)
+        except OSError:
+            same = False
+    if same:
+        raise OutputError(out_path, f"is the input mesh {b.name}: writing it would overwrite the input "
+                                    "(give another -o)")
+
+
 def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, options=None, weld: float = 0.0) -> dict:
-    """Seams + unwrapped mesh (+ preview) for one mesh, written into ``out_dir`` as
-    ``<stem>.seams.json``, ``<stem>.<fmt>`` and ``<stem>.png``, all or nothing. ``weld``:
+    """Seams + unwrapped mesh (+ preview) for one mesh, written where :func:`predict_outputs`
+    says (into ``out_dir``, or beside the mesh when it is None), all or nothing. ``weld``:
     load_mesh's weld_distance (the outputs are of the welded mesh).
 
     Returns a summary dict (paths, islands, distortion, seconds)."""
-    from .predict import predict_uv
+    from .api import predict
 
-    out_dir = Path(out_dir)
-    stem = Path(mesh_path).stem
-    paths = {"seams": out_dir / f"{stem}.seams.json", "mesh": out_dir / f"{stem}.{fmt}"}
-    if preview:
-        paths["preview"] = out_dir / f"{stem}.png"
+    paths = predict_outputs(mesh_path, out_dir, fmt, preview)
     for p in paths.values():
         ensure_writable(p)
     t0 = time.perf_counter()
     mesh = load_mesh(mesh_path, weld_distance=weld)
-    uv, info = predict_uv(mesh, options)
+    result = predict(mesh, options=options)  # the API's call; what follows writes it out
+    uv, info = result.uv, result.info
     out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(paths["mesh"]))
 
     def outputs(k):
@@ -247,20 +280,24 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
 PREDICT_MANIFEST = ".seamcraft-predict.jsonl"
 
 
-def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None, weld: float = 0.0) -> str:
+def predict_fingerprint(fmt: str = "obj", preview: bool = True, options=None, weld: float = 0.0,
+                        beside: bool = False) -> str:
     """What a prediction depends on besides the mesh file: seamcraft's version, the output
-    format, the preview, the weld distance, every option, and the checkpoint file (size, mtime) if any."""
+    format, the preview, the weld distance, every option, the checkpoint file (size, mtime) if
+    any, and whether the outputs were named for a folder of their own or beside the mesh."""
     import hashlib
     from dataclasses import asdict
 
     from . import __version__
-    from .predict import PredictOptions
+    from .prediction import PredictOptions
 
     opt = options or PredictOptions()
     options = {k: v for k, v in asdict(opt).items() if k != "workers"}  # how many processes never changes a result
     d = {"version": __version__, "code": _code_digest(), "format": fmt, "preview": bool(preview), "options": options}
     if weld:
         d["weld"] = float(weld)
+    if beside:
+        d["beside"] = True
     if opt.checkpoint:
         from .train import resolve_checkpoint
 
@@ -341,6 +378,9 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
                  limit_s: float = 0.0, resume: bool = True, on_record=None, weld: float = 0.0) -> list[dict]:
     """:func:`predict_file` for many meshes: records (in the order of ``paths``).
 
+    ``out_dir`` None writes each mesh's outputs beside it (:func:`predict_outputs`), the
+    manifest and claims in its folder, one folder after another.
+
     Each mesh runs in a process of its own (where the OS can fork), ``workers`` at once: a
     crash of a native library (SIGSEGV) or, with ``limit_s`` > 0, a run past that many seconds
     is that mesh's failure, and the others go on. A failed mesh's record has ``ok`` False and
@@ -356,6 +396,25 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     On Ctrl-C (KeyboardInterrupt) the meshes in progress are killed, unrecorded
     (workers.run_workers).
     """
+    paths = [Path(p) for p in paths]
+    run = dict(fmt=fmt, preview=preview, options=options, workers=workers, limit_s=limit_s, resume=resume,
+               on_record=on_record, weld=weld)
+    if out_dir is not None:
+        return _predict_into(paths, Path(out_dir), False, **run)
+    records: list = [None] * len(paths)
+    folders: dict = {}
+    for i, p in enumerate(paths):
+        folders.setdefault(p.parent, []).append(i)
+    for folder, idx in folders.items():
+        for i, rec in zip(idx, _predict_into([paths[i] for i in idx], folder, True, **run)):
+            records[i] = rec
+    return records
+
+
+def _predict_into(paths, out_dir: Path, beside: bool, fmt, preview, options, workers, limit_s, resume, on_record,
+                  weld) -> list[dict]:
+    """predict_many for meshes whose manifest and claims live in ``out_dir``: their outputs in it,
+    or (``beside``) each beside its mesh, all of which are in ``out_dir``."""
     import threading
     from collections import deque
     from functools import partial
@@ -364,13 +423,12 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
     from .isolate import can_fork, failure_reason, run_isolated
     from .workers import run_workers
 
-    paths = [Path(p) for p in paths]
-    out_dir = Path(out_dir)
     manifest = out_dir / PREDICT_MANIFEST
     if paths:
         ensure_writable(manifest)
-        remove_stale_temps(out_dir / f"{p.stem}.{ext}" for p in paths for ext in ("seams.json", "obj", "glb", "png"))
-    fingerprint = predict_fingerprint(fmt, preview, options, weld)
+        where = None if beside else out_dir
+        remove_stale_temps(q for p in paths for f in ("obj", "glb") for q in predict_outputs(p, where, f).values())
+    fingerprint = predict_fingerprint(fmt, preview, options, weld, beside)
     tail = _ManifestTail(manifest)
     records: list = [None] * len(paths)
     keys: list = [None] * len(paths)
@@ -416,7 +474,7 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         return records
     if not can_fork():  # no cheap child processes here: in this one
         for i in todo:
-            finish(i, _run_here(paths[i], out_dir, fmt, preview, options, weld))
+            finish(i, _run_here(paths[i], None if beside else out_dir, fmt, preview, options, weld))
         return records
 
     warm_up(predict=True)
@@ -424,10 +482,11 @@ def predict_many(paths, out_dir, fmt: str = "obj", preview: bool = True, options
         from dataclasses import replace
 
         from .isolate import cpu_count
-        from .predict import PredictOptions
+        from .prediction import PredictOptions
 
         options = replace(options or PredictOptions(), workers=max(1, cpu_count() // min(workers, len(todo))))
-    job = partial(_predict_record, out_dir=out_dir, fmt=fmt, preview=preview, options=options, weld=weld)
+    job = partial(_predict_record, out_dir=None if beside else out_dir, fmt=fmt, preview=preview, options=options,
+                  weld=weld)
     timeout = float(limit_s) if limit_s and limit_s > 0 else float("inf")
     pending = deque(todo)
     lock = threading.Lock()  # pending, the manifest's tail, records and on_record: one thread at a time
@@ -488,7 +547,7 @@ def warm_up(predict: bool = False) -> None:
     names = ["trimesh", "trimesh.exchange.load", "PIL.Image", "PIL.ImageDraw", "PIL.ImageFont", "scipy.ndimage",
              "scipy.optimize", "scipy.spatial", "seamcrafter.preview", "seamcrafter.raster"]
     if predict:
-        names += ["igl", "pymeshlab", "meshoptimizer._loader", "seamcrafter.predict", "seamcrafter.geometric",
+        names += ["igl", "pymeshlab", "meshoptimizer._loader", "seamcrafter.prediction", "seamcrafter.geometric",
                   "seamcrafter.pack"]
     for name in names:
         try:

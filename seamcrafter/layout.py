@@ -3,7 +3,7 @@
 :func:`unwrap_merged` takes a mesh's seam edges to a flip-free, overlap-free layout
 (:func:`seamcrafter.unwrap.unwrap`), then glues neighbouring islands back where the union lies
 flat (:func:`seamcrafter.merge.merge_islands`, :func:`merge_final`) and packs again. Both the
-whole-mesh path (:func:`seamcrafter.predict.predict_uv`) and each chunk of a mesh predicted in
+whole-mesh path (:func:`seamcrafter.prediction.predict_uv`) and each chunk of a mesh predicted in
 parts (:mod:`seamcrafter.parts`) end here.
 """
 
@@ -20,7 +20,7 @@ from .topology import edge_topology
 from .unwrap import unwrap
 
 if TYPE_CHECKING:
-    from .predict import PredictOptions
+    from .prediction import PredictOptions
 
 
 def reusable_flat(flat, opt: PredictOptions):

@@ -45,7 +45,7 @@ from .pack import NEST_MAX_ISLANDS, island_masks, nest_texel, pack_islands
 from .unwrap import UnwrapReport
 
 if TYPE_CHECKING:
-    from .predict import PredictOptions
+    from .prediction import PredictOptions
 
 
 def part_chunks(F: np.ndarray, opt: GeometricOptions, leave_out: np.ndarray | None = None,

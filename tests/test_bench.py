@@ -549,6 +549,6 @@ def test_the_geometric_methods_native_libraries_are_loaded_before_the_clock():
 
     code = ("import sys; from seamcrafter.bench import _METHODS; m = _METHODS['geometric']; "
             "before = {n for n in ('pymeshlab', 'igl') if n in sys.modules}; m.prepare(); "
-            "print(sorted(before), all(n in sys.modules for n in ('pymeshlab', 'igl', 'seamcrafter.predict')))")
+            "print(sorted(before), all(n in sys.modules for n in ('pymeshlab', 'igl', 'seamcrafter.prediction')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["[]", "True"]

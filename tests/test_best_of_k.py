@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from seamcrafter.metrics import Scores
-from seamcrafter.predict import choose_candidate
+from seamcrafter.prediction import choose_candidate
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = Path(os.environ.get("SEAMCRAFT_CORPUS", ROOT.parent / "shared" / "corpus"))

@@ -9,7 +9,7 @@ from seamcrafter.copies import copy_pieces, find_copies, mesh_parts
 from seamcrafter.geometric import GeometricOptions
 from seamcrafter.mesh import Mesh
 from seamcrafter.metrics import evaluate
-from seamcrafter.predict import PredictOptions, predict_uv
+from seamcrafter.prediction import PredictOptions, predict_uv
 
 
 def _blob(shapes, level=2):

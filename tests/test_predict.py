@@ -23,7 +23,7 @@ from seamcrafter.geometric import (
 from seamcrafter.jobs import PREDICT_MANIFEST, predict_file, predict_many
 from seamcrafter.mesh import Mesh, load_mesh
 from seamcrafter.metrics import evaluate
-from seamcrafter.predict import PredictOptions, predict_uv
+from seamcrafter.prediction import PredictOptions, predict_uv
 from seamcrafter.topology import edge_topology, face_components, face_links, uv_seam_edges
 
 _REAL_PREDICT_FILE = predict_file
@@ -450,6 +450,44 @@ def test_predict_bad_input_is_one_line_and_goes_on(cli, cube_obj, tmp_path):
     assert not (out / "broken.obj").exists() and not list(out.glob("*.part"))
 
 
+def test_predict_without_o_writes_beside_the_input_and_leaves_it_byte_for_byte(cli, cube_obj, shapes, tmp_path):
+    V, F = shapes.icosphere(1)
+    sub = tmp_path / "elsewhere"
+    sub.mkdir()
+    ball = shapes.write_obj(sub / "ball.obj", V, F)
+    before = {p: p.read_bytes() for p in (cube_obj, ball)}
+    result = cli("predict", cube_obj, ball, "--json")
+    assert result.exit_code == 0, result.output
+    recs = [json.loads(x) for x in result.stdout.strip().splitlines()]
+    for mesh in (cube_obj, ball):
+        names = sorted(p.name for p in mesh.parent.iterdir() if not p.name.startswith("."))
+        assert {f"{mesh.stem}.seams.json", f"{mesh.stem}.uv.obj", f"{mesh.stem}.uv.png", mesh.name} <= set(names)
+        assert mesh.read_bytes() == before[mesh]
+        assert load_mesh(mesh.parent / f"{mesh.stem}.uv.obj").has_uv()
+    assert {Path(r["outputs"]["mesh"]).name for r in recs} == {"cube.uv.obj", "ball.uv.obj"}
+    # a rerun beside the inputs resumes, as one into a folder does
+    again = cli("predict", cube_obj, ball, "--json")
+    assert all(json.loads(x)["resumed"] for x in again.stdout.strip().splitlines())
+    # and unwrap without -o writes NAME.uv.obj beside its mesh too
+    (cube_obj.parent / "cube.uv.obj").unlink()
+    u = cli("unwrap", cube_obj, "--seams", cube_obj.parent / "cube.seams.json")
+    assert u.exit_code == 0, u.output
+    assert load_mesh(cube_obj.parent / "cube.uv.obj").has_uv() and cube_obj.read_bytes() == before[cube_obj]
+
+
+def test_no_command_writes_over_its_input_mesh(cli, cube_obj, tmp_path):
+    before = cube_obj.read_bytes()
+    pred = cli("predict", cube_obj, "-o", cube_obj.parent)  # would write cube.obj into its own folder
+    assert pred.exit_code == 1 and "overwrite the input" in pred.output, pred.output
+    unw = cli("unwrap", cube_obj, "--seams-from-uv", "-o", cube_obj)
+    assert_one_line = [x for x in unw.output.strip().splitlines()]
+    assert unw.exit_code == 1 and len(assert_one_line) == 1 and "overwrite the input" in unw.output
+    assert cube_obj.read_bytes() == before
+    # a folder's meshes need a folder for their results: beside them, a rerun would find its own outputs
+    folder = cli("predict", cube_obj.parent)
+    assert folder.exit_code == 2 and "-o" in folder.output
+
+
 def test_predict_refuses_inputs_whose_outputs_would_collide(cli, cube_obj, tmp_path):
     other = tmp_path / "sub"
     other.mkdir()
@@ -650,7 +688,7 @@ def test_random_restarts_are_candidates_chosen_by_the_rule(cli, tmp_path, shapes
     # kept one is what the rule picks among the scored candidates, and reruns agree
     from seamcrafter.geometric import random_seams
     from seamcrafter.metrics import Scores
-    from seamcrafter.predict import choose_candidate
+    from seamcrafter.prediction import choose_candidate
 
     V, F = shapes.icosphere(3)
     V = V * (1 + 0.15 * np.sin(4 * V[:, :1]) * np.cos(3 * V[:, 1:2]))
