@@ -79,7 +79,8 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
     if preview_path is not None:
         from .preview import render_uv_preview
 
-        files.append((preview_path, render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))))
+        files.append((preview_path, render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores),
+                                     V=mesh.V, F=mesh.F)))
     if seams_out is not None:
         all_edges = np.concatenate([edges, extra]) if len(extra) else edges
         files.append((seams_out, seams_text(SeamSet.for_mesh(mesh, edges=all_edges, source="unwrap")).encode("utf-8")))
@@ -148,7 +149,8 @@ def score_file(mesh_path, seams_path=None, preview_path=None, overlap_resolution
         from .preview import write_uv_preview
 
         t = time.perf_counter()
-        write_uv_preview(preview_path, uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))
+        write_uv_preview(preview_path, uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores),
+                         V=mesh.V, F=mesh.F)
         seconds["preview"] = time.perf_counter() - t
     rec = {"mesh": str(mesh_path), "ok": True}
     rec.update(_clean({k: v for k, v in ev.scores.as_dict().items() if k != "seconds"}))
@@ -231,7 +233,8 @@ def predict_file(mesh_path, out_dir, fmt: str = "obj", preview: bool = True, opt
             return ev, None
         from .preview import render_uv_preview
 
-        return ev, render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores))
+        return ev, render_uv_preview(uv, ev.face_distortion, caption=_caption(Path(mesh_path).name, ev.scores),
+                                     V=mesh.V, F=mesh.F)
 
     # on a big mesh the two take a CPU each (a 327k-face scan: 1.4 s for the OBJ beside 1.9 s
     # for the scores and the preview); a small one's are done before a fork would pay off

@@ -1,4 +1,5 @@
-"""PNG pictures of UV layouts, faces coloured by distortion (as in the paper's figures).
+"""PNG pictures of UV layouts, faces coloured by distortion (as in the paper's figures), with
+checker renders of the mesh beside them when the mesh is given (:mod:`seamcrafter.checker`).
 
 Dark purple = no distortion, bright yellow = |sigma1^2 - sigma2^2| >= ``vmax``; faces that are not
 measured (degenerate in 3D, collapsed islands) are grey; island outlines are drawn in white.
@@ -58,8 +59,10 @@ def _uv_boundary_segments(uv: np.ndarray) -> np.ndarray:
 
 
 def render_uv_preview(uv: np.ndarray, face_values: np.ndarray, resolution: int = 1024, vmax: float = 1.0,
-                      caption: str | None = None) -> bytes:
-    """PNG bytes of a UV layout.
+                      caption: str | None = None, V: np.ndarray | None = None, F: np.ndarray | None = None) -> bytes:
+    """PNG bytes of a UV layout; given the mesh (V (n, 3), F (m, 3)), beside it a column of
+    checker renders of the mesh through these UVs, the UV seams in red
+    (:mod:`seamcrafter.checker`).
 
     uv (m, 3, 2) per-corner UVs; face_values (m,) per-face distortion (NaN = not measured).
     """
@@ -104,9 +107,29 @@ def render_uv_preview(uv: np.ndarray, face_values: np.ndarray, resolution: int =
     for k, line in enumerate(lines):
         line, f = _fitted(draw, line, R - x - 8, size)
         draw.text((x, y0 + k * (legend_h * 2 // 5)), line, fill=(230, 230, 230), font=f)
+    if V is not None and F is not None:
+        img = _with_checker_views(img, V, F, uv)
     buf = io.BytesIO()
     img.save(buf, format="PNG", optimize=False)
     return buf.getvalue()
+
+
+def _with_checker_views(layout, V, F, uv):
+    """The layout picture with a column of checker views of the mesh on its right, each as
+    tall as half of it."""
+    from PIL import Image
+
+    from .checker import DEFAULT_VIEWS, render_views
+    from .topology import uv_seam_edges
+
+    side = layout.height // len(DEFAULT_VIEWS)
+    seams = uv_seam_edges(np.asarray(F), uv) if np.isfinite(uv).any() else None
+    views = render_views(V, F, uv, seams, size=side)
+    out = Image.new("RGB", (layout.width + side, layout.height), _BACKGROUND)
+    out.paste(layout, (0, 0))
+    for k, v in enumerate(views):
+        out.paste(Image.fromarray(v), (layout.width, k * side))
+    return out
 
 
 def _fitted(draw, text: str, width: float, size: int):
