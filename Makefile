@@ -21,7 +21,7 @@ CONFIG ?= small
 CURATE_FLAGS ?= --max-overlap 1
 RUN     = runs/$(CONFIG)
 
-.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv corpus-check data pretrain samples pipeline clean
+.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv blender-addon blender-venv test-blender corpus-check data pretrain samples pipeline clean
 
 install: $(STAMP)
 
@@ -79,6 +79,31 @@ $(PARTUV_VENV)/.installed:
 table1-partuv: install partuv
 	$(BIN)/seamcraft bench ../shared/corpus --methods geometric,xatlas,partuv --partuv-python $(PARTUV_VENV)/bin/python \
 		-o bench-out/table1-partuv --limit-s 120
+
+# The Blender add-on (integrations/blender): a zip for Edit > Preferences > Add-ons > Install from
+# Disk (Blender 4.2 LTS and 5.x), and Blender as a Python module in a venv of its own for its
+# headless test (bpy pins numpy 1.26; a 374 MB wheel)
+BLENDER_VENV ?= .blender-venv
+BPY          ?= bpy==5.0.1
+blender-addon: dist/seamcraft_blender.zip
+
+dist/seamcraft_blender.zip: $(wildcard integrations/blender/seamcraft_blender/*)
+	mkdir -p dist
+	python3 -c "import pathlib, zipfile; root = pathlib.Path('integrations/blender'); \
+	z = zipfile.ZipFile('$@.tmp', 'w', zipfile.ZIP_DEFLATED); \
+	[z.write(f, f.relative_to(root)) for f in sorted((root / 'seamcraft_blender').rglob('*')) if f.is_file() and '__pycache__' not in f.parts]; z.close()"
+	mv $@.tmp $@
+	@echo "add-on: $@ (Blender: Edit > Preferences > Add-ons > Install from Disk)"
+
+blender-venv: $(BLENDER_VENV)/.installed
+
+$(BLENDER_VENV)/.installed:
+	$(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/pip install -q "$(BPY)"
+	touch $@
+
+test-blender: install blender-venv blender-addon
+	SEAMCRAFT_BPY_PYTHON=$(BLENDER_VENV)/bin/python $(BIN)/pytest -q tests/test_blender.py
 
 corpus-check: install
 	$(BIN)/python benchmarks/corpus_unwrap.py ../shared/corpus --out bench-out/corpus

@@ -1,6 +1,6 @@
 """Run the add-on headless in Blender's Python (the ``bpy`` module) and say what it did, as JSON.
 
-    .blender-venv/bin/python integrations/blender/check_addon.py MESH SEAMCRAFT [--triangulate]
+    .blender-venv/bin/python integrations/blender/check_addon.py MESH SEAMCRAFT [--triangulate] [--zip ZIP]
 
 Imports MESH with Blender's own importer (or, for MESH ``primitive:uv_sphere``, adds that
 primitive), runs "Predict Seams" on it with SEAMCRAFT as the
@@ -8,7 +8,9 @@ command, then reads back from Blender's data what the add-on wrote and prints on
 the seams marked on Blender's edges (as welded vertex pairs) against the seams file seamcraft
 wrote, and the UV islands of the new UV map (counted from Blender's loops: two faces are one
 island where they share an edge whose UVs agree at both ends) against the islands seamcraft
-reported. tests/test_blender.py runs it.
+reported. With --zip, the add-on is installed from that zip (``make blender-addon``) and enabled
+as a user would, the command set in its preferences; without, imported from this folder, the
+command given as $SEAMCRAFT. tests/test_blender.py runs it.
 """
 
 import json
@@ -19,8 +21,6 @@ import tempfile
 import bpy
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import seamcraft_blender  # noqa: E402
 
 
 def blender_uv_islands(me, layer) -> int:
@@ -61,7 +61,19 @@ def blender_uv_islands(me, layer) -> int:
 def main():
     mesh_path, exe = sys.argv[1], sys.argv[2]
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    seamcraft_blender.register()
+    if "--zip" in sys.argv:  # installed and enabled as a user would, the command in its preferences
+        import addon_utils
+
+        os.environ["BLENDER_USER_SCRIPTS"] = tempfile.mkdtemp(prefix="seamcraft-scripts-")
+        bpy.ops.preferences.addon_install(filepath=sys.argv[sys.argv.index("--zip") + 1], overwrite=True)
+        seamcraft_blender = addon_utils.enable("seamcraft_blender", default_set=True)
+        bpy.context.preferences.addons["seamcraft_blender"].preferences.executable = exe
+    else:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        import seamcraft_blender
+
+        seamcraft_blender.register()
+        os.environ["SEAMCRAFT"] = exe
     if mesh_path.startswith("primitive:"):  # a mesh of Blender's own: quads (and tris at the poles)
         getattr(bpy.ops.mesh, f"primitive_{mesh_path.split(':', 1)[1]}_add")()
     else:
@@ -79,11 +91,11 @@ def main():
         bm.free()
     me = ob.data
     layers_before = [layer.name for layer in me.uv_layers]
-    os.environ["SEAMCRAFT"] = exe
     keep = tempfile.mkdtemp(prefix="seamcraft-check-")
     result = bpy.ops.object.seamcraft_predict_seams(output_dir=keep)
     said = json.loads(ob["seamcraft"])
-    with open(os.path.join(keep, "out", "mesh.seams.json"), encoding="utf-8") as fh:
+    final = os.path.join(keep, "out", "final.seams.json")  # seams moved onto polygon edges, re-unwrapped
+    with open(final if os.path.exists(final) else os.path.join(keep, "out", "mesh.seams.json"), encoding="utf-8") as fh:
         seams = json.load(fh)
     pos = np.empty(len(me.vertices) * 3)
     me.vertices.foreach_get("co", pos)

@@ -14,8 +14,10 @@ How the mesh maps across: the OBJ holds Blender's vertices in order and its loop
 (Blender's own triangulation of each polygon) in order; seamcraft welds vertices at one position
 into one, in order of first appearance, and drops triangles whose corners weld together -- this
 add-on does the same to map the seams and UVs back. A seam seamcraft cuts through a polygon (along
-one of its triangulation's diagonals) has no Blender edge to mark; such polygons are counted and
-reported (triangulate the mesh first to keep every seam). Works with Blender 4.2 LTS and 5.x.
+one of its triangulation's diagonals) has no Blender edge to mark: it is moved onto the polygon's
+edges (the shorter way round) and the mesh unwrapped again along the moved seams (``seamcraft
+unwrap``), so the UV map splits exactly where the marked seams are. A polygon the unwrap still
+splits inside (a cut of its own) is counted and reported. Works with Blender 4.2 LTS and 5.x.
 """
 
 from __future__ import annotations
@@ -126,9 +128,57 @@ def loop_uvs(n_loops, tri_loops, kept, corner_uv):
     return out, torn
 
 
+def seams_onto_polygon_edges(seam_pairs, welded, polygons, positions):
+    """Seams (k, 2) of welded vertex pairs with every pair that is not an edge of a polygon --
+    a diagonal of Blender's triangulation, inside a polygon -- replaced by the polygon's
+    boundary between its two ends, the shorter way round (3D length). polygons: lists of
+    Blender vertex indices, in order; positions (n, 3) of Blender's vertices. Returns (seams
+    (k', 2) sorted pairs, how many were moved)."""
+    import numpy as np
+
+    welded = np.asarray(welded)
+    pos = np.asarray(positions, dtype=np.float64)
+    edge_set, where = set(), {}
+    for p, ring in enumerate(polygons):
+        w = [int(welded[v]) for v in ring]
+        n = len(w)
+        for k in range(n):
+            edge_set.add((min(w[k], w[(k + 1) % n]), max(w[k], w[(k + 1) % n])))
+        for i in range(n):
+            for j in range(i + 2, n):
+                if not (i == 0 and j == n - 1):
+                    where.setdefault((min(w[i], w[j]), max(w[i], w[j])), (p, i, j))
+    out, moved = set(), 0
+    for a, b in np.sort(np.asarray(seam_pairs, dtype=np.int64).reshape(-1, 2), axis=1).tolist():
+        if (a, b) in edge_set or (a, b) not in where:
+            out.add((a, b))
+            continue
+        p, i, j = where[(a, b)]
+        ring = list(polygons[p])
+        ways = [ring[i:j + 1], ring[j:] + ring[:i + 1]]  # i -> j one way round, j -> i the other
+        path = min(ways, key=lambda r: float(np.linalg.norm(np.diff(pos[r], axis=0), axis=1).sum()))
+        out.update((min(int(welded[x]), int(welded[y])), max(int(welded[x]), int(welded[y])))
+                   for x, y in zip(path[:-1], path[1:]))
+        moved += 1
+    return np.array(sorted(out), dtype=np.int64).reshape(-1, 2), moved
+
+
 # ---------------------------------------------------------------------------------------------
 # running seamcraft
 # ---------------------------------------------------------------------------------------------
+
+
+def run_unwrap(exe: str, obj_path: str, seams_path: str, out_path: str, seams_out: str, timeout=None) -> dict:
+    """``seamcraft unwrap OBJ --seams SEAMS -o OUT --seams-out SEAMS_OUT --json``: its summary
+    (raises RuntimeError with seamcraft's one-line error when it fails)."""
+    cmd = [exe, "unwrap", obj_path, "--seams", seams_path, "-o", out_path, "--seams-out", seams_out, "--json"]
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except (FileNotFoundError, subprocess.TimeoutExpired) as exc:
+        raise RuntimeError(f"can't run {exe} unwrap ({exc})") from None
+    if done.returncode != 0:
+        raise RuntimeError(f"seamcraft unwrap failed: {(done.stderr.strip().splitlines() or ['no output'])[-1]}")
+    return json.loads(done.stdout)
 
 
 def seamcraft_command(preferred: str = "") -> str:
@@ -203,6 +253,26 @@ def predict_on_mesh(me, exe: str, target_distortion=None, max_islands=0, stack_c
         with open(rec["outputs"]["seams"], encoding="utf-8") as fh:
             seams = json.load(fh)
         corner_uv = read_obj_corner_uvs(rec["outputs"]["mesh"])
+        # seams through a polygon (along its triangulation's diagonals) have no Blender edge:
+        # moved onto the polygon's edges, and the mesh unwrapped again along them
+        polygons = [list(p.vertices) for p in me.polygons]
+        pairs = np.asarray(seams.get("edges", []), dtype=np.int64).reshape(-1, 2)
+        on_edges, moved = seams_onto_polygon_edges(pairs, welded, polygons, pos32)
+        if moved:
+            seams = {**{k: v for k, v in seams.items() if k != "segments"}, "edges": on_edges.tolist(),
+                     "source": f"{seams.get('source', 'seamcraft')}, onto polygon edges"}
+            moved_path, final_path = os.path.join(out, "moved.seams.json"), os.path.join(out, "final.seams.json")
+            with open(moved_path, "w", encoding="utf-8") as fh:
+                json.dump(seams, fh)
+            unwrapped = os.path.join(out, "mesh.polygons.obj")
+            u = run_unwrap(exe, src, moved_path, unwrapped, final_path)
+            with open(final_path, encoding="utf-8") as fh:
+                seams = json.load(fh)
+            corner_uv = read_obj_corner_uvs(unwrapped)
+            sc = u["scores"]
+            rec = {**rec, "islands": u["islands"], "seam_edges": len(seams.get("edges", [])),
+                   **{k: sc.get(k) for k in ("distortion", "texel_off_2x", "symmetric_dirichlet")}}
+        rec["seams_moved_onto_polygon_edges"] = moved
         if keep_dir:
             shutil.copytree(tmp, keep_dir, dirs_exist_ok=True)
     if len(corner_uv) != int(kept.sum()):
@@ -284,11 +354,14 @@ if bpy is not None:
             # what seamcraft said, kept on the object (Object Properties > Custom Properties)
             ob["seamcraft"] = json.dumps({k: r.get(k) for k in ("islands", "distortion", "texel_off_2x", "symmetric_dirichlet",
                                                                "seam_edges", "marked_seams", "unmarked_seams",
-                                                               "torn_polygons", "uv_map")})
+                                                               "torn_polygons", "uv_map",
+                                                               "seams_moved_onto_polygon_edges")})
             d = "n/a" if r.get("distortion") is None else f"{r['distortion']:.3f}"
             msg = f"seamcraft: {r['islands']} islands, distortion {d}, {r['marked_seams']} seam edges -> UV map '{r['uv_map']}'"
             if r.get("texel_off_2x") is not None:
                 msg += f", {r['texel_off_2x']:.0%} off 2x in texel density"
+            if r.get("seams_moved_onto_polygon_edges"):
+                msg += f"; {r['seams_moved_onto_polygon_edges']} seams through polygons moved onto their edges"
             if r["torn_polygons"]:
                 msg += f"; {r['torn_polygons']} polygons have a seam through them (triangulate to keep it)"
             self.report({"INFO"}, msg)
