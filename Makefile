@@ -59,7 +59,8 @@ demo: install
 	$(BIN)/seamcraft unwrap examples/spot.obj --seams $(DEMO)/spot_artist.seams.json -o $(DEMO)/spot_artist_reflattened.glb
 	$(BIN)/seamcraft score examples/spot.obj $(DEMO)/spot.obj $(DEMO)/spot_artist_reflattened.obj \
 		$(DEMO)/spot_artist_reflattened.glb --preview $(DEMO)/scores
-	@echo "demo outputs in $(DEMO)/ (open the .png previews)"
+	@echo "demo outputs in $(DEMO)/"
+	@echo "checker render + layout of the predicted UVs: $(DEMO)/spot.png (the artist UVs: $(DEMO)/scores/examples__spot.obj.png)"
 
 bench: install
 	$(BIN)/python benchmarks/bench_unwrap_score.py --out bench-out

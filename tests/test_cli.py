@@ -162,7 +162,9 @@ def test_unwrap_seams_from_uv_writes_mesh_and_preview_that_rescore_the_same(cli,
     from PIL import Image
 
     with Image.open(png) as im:
-        assert im.size[0] == 1024 and im.size[1] > 1024  # the layout square plus a legend strip
+        # the layout square plus a legend strip, and a column of checker views as tall as both
+        w, h = im.size
+        assert h > 1024 and w == 1024 + h // 2
     rescored = cli("score", out, "--json")
     assert rescored.exit_code == 0, rescored.output
     r = json.loads(rescored.stdout)[0]
