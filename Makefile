@@ -20,8 +20,9 @@ CONFIG ?= small
 # for curate's own default. (A data/ folder made with other flags: remove it first.)
 CURATE_FLAGS ?= --max-overlap 1
 RUN     = runs/$(CONFIG)
+comma  := ,
 
-.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv blender-addon blender-venv test-blender corpus-check data pretrain samples pipeline clean
+.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv blender-addon blender-venv test-blender corpus-check data pretrain samples pipeline dpo-ablation clean
 
 install: $(STAMP)
 
@@ -123,6 +124,24 @@ samples: pretrain
 	$(BIN)/python benchmarks/best_of_k.py --checkpoint $(RUN) --tokens data/tokens -k 5 --out $(RUN)/best_of_k.json
 
 pipeline: samples
+
+# The paper's Table 3 (DPO ablation): K=5 candidates per training mesh from the pretrained run,
+# preference pairs for each rule, one DPO run per rule (configs/$(CONFIG).toml's [dpo]), K=8
+# scored samples per held-out mesh from each model, the table in $(DPO_DIR)/table3.md
+DPO_FROM ?= $(RUN)
+DPO_DIR  ?= runs/dpo-ablation-$(CONFIG)
+DPO_RULES = joint distortion fragments joint+stretch
+TOKENS   ?= data/tokens
+dpo-ablation: install
+	test -f $(DPO_DIR)/cands/index.jsonl || $(BIN)/seamcraft sample --checkpoint $(DPO_FROM) --data $(TOKENS) --split train -k 5 -o $(DPO_DIR)/cands
+	$(BIN)/seamcraft prefpairs $(DPO_DIR)/cands -o $(DPO_DIR)/pairs --rule $(subst $(eval) ,$(comma),$(DPO_RULES)) --workers 2
+	for r in $(DPO_RULES); do \
+		$(BIN)/seamcraft dpo --config configs/$(CONFIG).toml --checkpoint $(DPO_FROM) --pairs $(DPO_DIR)/pairs/$$r.parquet \
+			-o $(DPO_DIR)/dpo-$$r $$(test -f $(DPO_DIR)/dpo-$$r/latest && echo --resume) || exit 1; done
+	test -f $(DPO_DIR)/eval-none/index.jsonl || $(BIN)/seamcraft sample --checkpoint $(DPO_FROM) --data $(TOKENS) --split val -k 8 --score -o $(DPO_DIR)/eval-none
+	for r in $(DPO_RULES); do test -f $(DPO_DIR)/eval-$$r/index.jsonl || \
+		$(BIN)/seamcraft sample --checkpoint $(DPO_DIR)/dpo-$$r --data $(TOKENS) --split val -k 8 --score -o $(DPO_DIR)/eval-$$r || exit 1; done
+	$(BIN)/python benchmarks/dpo_table.py $(DPO_DIR)
 
 clean:
 	rm -rf $(DEMO) bench-out .pytest_cache

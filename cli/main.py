@@ -22,6 +22,8 @@ COMMANDS = {
     "tokenize": ("seamcrafter.cli.tokenize", "tokenize_cmd"),
     "pretrain": ("seamcrafter.cli.pretrain", "pretrain_cmd"),
     "sample": ("seamcrafter.cli.sample", "sample_cmd"),
+    "prefpairs": ("seamcrafter.cli.prefpairs", "prefpairs_cmd"),
+    "dpo": ("seamcrafter.cli.dpo", "dpo_cmd"),
 }
 
 
@@ -67,6 +69,8 @@ def main():
     tokenize curated seams -> token shards for training (--decode: tokens -> seams files)
     pretrain train the seam model on tokenised seams (also under torchrun)
     sample   candidate seams for meshes from a trained checkpoint
+    prefpairs preference pairs from scored candidates (the evaluation system)
+    dpo      post-train a checkpoint on preference pairs (also under torchrun)
     """
     # numeric warnings from numpy/scipy on degenerate input are handled by the library; a user
     # should see results and one-line errors, not library chatter (SEAMCRAFT_DEBUG shows it)

@@ -5,6 +5,7 @@ A run is described by one TOML file (``configs/tiny.toml``, ``small.toml``, ``pa
     [model]           [model.encoder]   [model.decoder]      # seamcrafter.model.ModelConfig
     [data]                                                   # DataConfig below
     [train]                                                  # TrainConfig below
+    [dpo]                                                    # DPOConfig below (seamcraft dpo)
 
 Every key is optional (the dataclass defaults fill in), every key given must exist: a misspelt key
 is an error, not silently ignored. Command-line overrides use dotted paths and TOML values::
@@ -83,6 +84,24 @@ class TrainConfig:
     vertex_softmax: bool = False
 
 
+@dataclass
+class DPOConfig:
+    """Preference post-training (seamcrafter.dpo; ``seamcraft dpo``). The paper: 4,000 pairs,
+    2,500 steps at a fixed learning rate of 1e-6 (configs/paper.toml)."""
+
+    beta: float = 0.1  # scale of the log-ratio margin in the DPO loss
+    lr: float = 1e-6  # fixed after warmup
+    warmup_steps: int = 0
+    max_steps: int = 2500
+    batch_pairs: int = 4  # pairs per micro-batch per process (each pair: its chosen and rejected sequence)
+    grad_accum: int = 1
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    log_interval: int = 10
+    ckpt_interval: int = 500
+    keep_checkpoints: int = 3
+
+
 def _model_config_cls():
     from .model import ModelConfig  # the model worker's module; imported lazily
 
@@ -91,11 +110,12 @@ def _model_config_cls():
 
 @dataclass
 class RunConfig:
-    """Everything a training run needs: model + data + train."""
+    """Everything a training run needs: model + data + train, and dpo for post-training."""
 
     model: Any = None  # seamcrafter.model.ModelConfig
     data: DataConfig = field(default_factory=DataConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    dpo: DPOConfig = field(default_factory=DPOConfig)
 
     def __post_init__(self):
         if self.model is None:
@@ -103,15 +123,15 @@ class RunConfig:
 
     def to_dict(self) -> dict:
         return {"model": self.model.to_dict(), "data": dataclasses.asdict(self.data),
-                "train": dataclasses.asdict(self.train)}
+                "train": dataclasses.asdict(self.train), "dpo": dataclasses.asdict(self.dpo)}
 
     @classmethod
     def from_dict(cls, d: dict, source=None) -> RunConfig:
         """Build from nested dicts, checking every key and value type against the defaults."""
         d = dict(d or {})
-        unknown = set(d) - {"model", "data", "train"}
+        unknown = set(d) - {"model", "data", "train", "dpo"}
         if unknown:
-            raise ConfigError(source, f"unknown section [{sorted(unknown)[0]}] (known: model, data, train)")
+            raise ConfigError(source, f"unknown section [{sorted(unknown)[0]}] (known: model, data, train, dpo)")
         ModelConfig = _model_config_cls()
         model_defaults = ModelConfig().to_dict()
         model_d = _merge(model_defaults, d.get("model") or {}, "model", source)
@@ -121,7 +141,8 @@ class RunConfig:
             raise ConfigError(source, f"[model]: {exc}") from None
         data = DataConfig(**_merge(dataclasses.asdict(DataConfig()), d.get("data") or {}, "data", source))
         train = TrainConfig(**_merge(dataclasses.asdict(TrainConfig()), d.get("train") or {}, "train", source))
-        cfg = cls(model=model, data=data, train=train)
+        dpo = DPOConfig(**_merge(dataclasses.asdict(DPOConfig()), d.get("dpo") or {}, "dpo", source))
+        cfg = cls(model=model, data=data, train=train, dpo=dpo)
         cfg.validate(source)
         return cfg
 
@@ -138,6 +159,11 @@ class RunConfig:
             (t.threads >= 0, "train.threads must not be negative"),
             (t.log_interval >= 1 and t.ckpt_interval >= 1, "train.log_interval and train.ckpt_interval must be at least 1"),
             (dc.crop in ("random", "prefix"), "data.crop must be 'random' or 'prefix'"),
+            (self.dpo.beta > 0 and self.dpo.lr > 0, "dpo.beta and dpo.lr must be positive"),
+            (self.dpo.max_steps >= 1 and self.dpo.batch_pairs >= 1 and self.dpo.grad_accum >= 1,
+             "dpo.max_steps, dpo.batch_pairs and dpo.grad_accum must be at least 1"),
+            (self.dpo.log_interval >= 1 and self.dpo.ckpt_interval >= 1,
+             "dpo.log_interval and dpo.ckpt_interval must be at least 1"),
             (dc.geometry_points >= 1 and dc.topology_points >= 1, "data.*_points must be at least 1"),
             (0 < dc.scale_min <= dc.scale_max, "data.scale_min must be positive and at most data.scale_max"),
         ]

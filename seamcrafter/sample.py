@@ -67,11 +67,7 @@ class Sampler:
 
     def point_clouds(self, Vn: np.ndarray, F: np.ndarray, seed: int):
         """Geometry (N_g, 6) and topology (N_t, 6) float32 tensors for normalised V (n, 3), F (m, 3)."""
-        rng = np.random.default_rng([int(seed), 0x5EA])
-        d = self.cfg.data
-        geo = sample_surface(Vn, F, d.geometry_points, rng)
-        topo = sample_topology(Vn, F, d.topology_points, rng)
-        return torch.from_numpy(geo), torch.from_numpy(topo)
+        return condition_clouds(Vn, F, self.cfg.data, seed)
 
     def generate(self, Vn: np.ndarray, F: np.ndarray, opts: SampleOptions) -> tuple[list[np.ndarray], float]:
         """``opts.k`` token sequences (each [BOS, ..., EOS]) for one normalised mesh, and the seconds
@@ -306,12 +302,52 @@ def score_candidate(mesh: Mesh, edges: np.ndarray) -> dict:
     return out
 
 
+def write_sample_meshes(path, meshes: list[dict]) -> None:
+    """SAMPLES/meshes.parquet: per sampled mesh its key (the seams files' stem), tokens/curated
+    id, mesh file, and the normalised vertices (flattened n*3 float64) and faces (m*3 int64)
+    the model saw -- with a record's cloud_seed, the very point clouds it was conditioned on
+    (:func:`condition_clouds`)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from .io_util import atomic_write_bytes
+
+    schema = pa.schema([("mesh_key", pa.string()), ("id", pa.string()), ("mesh", pa.string()),
+                        ("vertices", pa.list_(pa.float64())), ("faces", pa.list_(pa.int64()))])
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_pylist(meshes, schema=schema), sink)
+    atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def read_sample_meshes(path) -> dict:
+    """{mesh_key: (Vn (n, 3), F (m, 3))} of a meshes.parquet (:func:`write_sample_meshes`)."""
+    import pyarrow.parquet as pq
+
+    out = {}
+    for r in pq.read_table(path).to_pylist():
+        out[r["mesh_key"]] = (np.asarray(r["vertices"], dtype=np.float64).reshape(-1, 3),
+                              np.asarray(r["faces"], dtype=np.int64).reshape(-1, 3))
+    return out
+
+
+def condition_clouds(Vn: np.ndarray, F: np.ndarray, data_cfg, seed: int):
+    """The geometry (N_g, 6) and topology (N_t, 6) float32 point clouds of normalised V (n, 3), F
+    (m, 3) for ``seed``: what :meth:`Sampler.point_clouds` conditions sampling on, and what
+    DPO scores a sampled candidate under."""
+    rng = np.random.default_rng([int(seed), 0x5EA])
+    geo = sample_surface(Vn, F, data_cfg.geometry_points, rng)
+    topo = sample_topology(Vn, F, data_cfg.topology_points, rng)
+    return torch.from_numpy(geo), torch.from_numpy(topo)
+
+
 def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=None, split: str | None = None,
                      limit: int = 0, reporter=None, score: bool = False) -> dict:
-    """``seamcraft sample``: CANDIDATES/<name>.c<j>.seams.json for each mesh and candidate j, and
-    CANDIDATES/index.jsonl with one record per candidate (mesh, candidate, seed, n_segments,
-    n_edges, path, tokens, vertex_constrained, on_vertex: the share of its endpoints on a mesh
-    vertex, and recall/precision against the artist seams where the mesh has UVs).
+    """``seamcraft sample``: CANDIDATES/<name>.c<j>.seams.json for each mesh and candidate j,
+    CANDIDATES/index.jsonl with one record per candidate (mesh, id, mesh_key, candidate, seed,
+    cloud_seed, n_segments, n_edges, path, tokens (how many), token_ids (the sequence),
+    temperature, top_p, vertex_constrained, on_vertex: the share of its endpoints on a mesh
+    vertex, and recall/precision against the artist seams where the mesh has UVs), and
+    CANDIDATES/meshes.parquet (:func:`write_sample_meshes`).
     With ``score``, each record also holds the candidate's scores (:func:`score_candidate`).
     ``reporter(record)`` sees each record. Returns a summary with sampling throughput."""
     out = Path(out_dir)
@@ -323,23 +359,31 @@ def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=
         if tokens_dir is None:
             raise SeamcraftError(None, "--split with a curated --data needs --tokens TOKENS (the folder that defines the split)")
         split_ids = _ids_of_split(tokens_dir, split)
-    records, names = [], {}
+    records, names, meshes = [], {}, []
     tokens_total, model_seconds = 0, 0.0
     t0 = time.perf_counter()
     for item in iter_inputs(data, out, split, split_ids, limit):
         name = item.name if item.name not in names else f"{item.name}-{item.id or len(names)}"
         names[name] = True
+        if item.Vn is None:  # a mesh file: normalised as curate does, what the model sees
+            item.Vn, item.centre, item.scale = normalised(item.mesh)
+            item.F = item.mesh.F
         cands = candidates_for_mesh(sampler, item.mesh, opts, item.Vn, item.F, item.centre, item.scale)
+        # what preference learning needs to score these candidates again under the same condition
+        meshes.append({"mesh_key": name, "id": item.id, "mesh": item.mesh_path,
+                       "vertices": np.asarray(item.Vn, dtype=np.float64).reshape(-1).tolist(),
+                       "faces": np.asarray(item.F, dtype=np.int64).reshape(-1).tolist()})
         want = artist_seams(item.mesh)
         for j, c in enumerate(cands):
             path = out / f"{name}.c{j}.seams.json"
             write_seams(path, SeamSet.for_mesh(item.mesh, edges=c["edges"], segments=c["segments"],
                                                source="model", checkpoint=str(sampler.checkpoint), candidate=j,
                                                seed=opts.seed))
-            rec = {"mesh": item.mesh_path, "id": item.id, "candidate": j, "seed": opts.seed,
-                   "n_segments": int(len(c["segments"])), "n_edges": int(len(c["edges"])), "path": str(path),
-                   "tokens": int(len(c["tokens"])), "vertex_constrained": opts.vertex_constrained,
-                   "on_vertex": c["on_vertex"]}
+            rec = {"mesh": item.mesh_path, "id": item.id, "mesh_key": name, "candidate": j, "seed": opts.seed,
+                   "cloud_seed": opts.seed, "n_segments": int(len(c["segments"])), "n_edges": int(len(c["edges"])),
+                   "path": str(path), "tokens": int(len(c["tokens"])), "token_ids": [int(t) for t in c["tokens"]],
+                   "temperature": opts.temperature, "top_p": opts.top_p,
+                   "vertex_constrained": opts.vertex_constrained, "on_vertex": c["on_vertex"]}
             if want is not None:
                 r, p = edge_recall_precision(c["edges"], want)
                 rec.update({"artist_edges": int(len(want)), "recall": r, "precision": p})
@@ -350,6 +394,7 @@ def sample_to_folder(checkpoint, data, out_dir, opts: SampleOptions, tokens_dir=
             model_seconds += c["seconds"]
             if reporter is not None:
                 reporter(rec)
+        write_sample_meshes(out / "meshes.parquet", meshes)
         atomic_write_text(out / "index.jsonl", "".join(json.dumps(r) + "\n" for r in records))
     if not records:
         raise SeamcraftError(data if not isinstance(data, (list, tuple)) else data[0], "no meshes to sample")

@@ -21,7 +21,8 @@ import seamcraft_blender as addon  # noqa: E402
 CORPUS = ROOT / ".." / "shared" / "corpus"
 
 
-def test_the_add_ons_weld_is_seamcrafts(rng=np.random.default_rng(5)):
+def test_the_add_ons_weld_is_seamcrafts():
+    rng = np.random.default_rng(5)
     pos = rng.integers(0, 4, size=(60, 3)).astype(np.float64)  # many repeats
     pos[::7] *= -0.0  # -0.0 welds with 0.0
     faces = np.arange(60).reshape(-1, 3)

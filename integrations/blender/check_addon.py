@@ -22,7 +22,6 @@ import bpy
 import numpy as np
 
 
-
 def blender_uv_islands(me, layer) -> int:
     """UV islands of ``layer`` on mesh ``me``: faces joined across edges whose two sides have
     the same UVs at both ends (union-find over the polygons)."""

@@ -1,0 +1,89 @@
+"""The paper's Table 3 from a DPO ablation folder (``make dpo-ablation``): one column per model
+(no DPO, then one DPO run per pair rule), one row per measure, over the held-out meshes' raw
+samples, each unwrapped and scored by the evaluation system (``seamcraft sample --score``).
+
+    python benchmarks/dpo_table.py runs/dpo-ablation [--rules joint,distortion,fragments,joint+stretch]
+
+Reads DIR/eval-none/index.jsonl and DIR/eval-<rule>/index.jsonl, DIR/pairs/summary.json and each
+DIR/dpo-<rule>/metrics.jsonl; prints Markdown and writes DIR/table3.md and DIR/table3.json.
+Medians are over the samples that unwrapped and scored; "valid" is the share of samples that
+did, without flipped faces or overlap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+RULES = ("distortion", "fragments", "joint", "joint+stretch")
+LABELS = {"none": "no DPO", "distortion": "distortion only", "fragments": "fragments only", "joint": "joint (paper)",
+          "joint+stretch": "joint + stretch"}
+
+
+def _records(folder: Path) -> list[dict]:
+    p = folder / "index.jsonl"
+    return [json.loads(x) for x in p.read_text(encoding="utf-8").splitlines() if x.strip()] if p.is_file() else []
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else None
+
+
+def column(recs: list[dict]) -> dict:
+    scored = [r for r in recs if r.get("islands") is not None and r.get("distortion") is not None]
+    valid = [r for r in scored if not r.get("flipped_fraction") and not r.get("overlap_fraction")]
+    return {
+        "samples": len(recs),
+        "median_distortion": _median([r["distortion"] for r in scored]),
+        "median_fragments": _median([r["islands"] for r in scored]),
+        "median_symmetric_dirichlet": _median([r.get("symmetric_dirichlet") for r in scored]),
+        "median_texel_off_2x": _median([r.get("texel_off_2x") for r in scored]),
+        "valid": len(valid) / len(recs) if recs else None,
+        "median_segments": _median([r.get("n_segments") for r in recs]),
+        "median_recall": _median([r.get("recall") for r in recs]),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folder")
+    ap.add_argument("--rules", default=",".join(RULES))
+    args = ap.parse_args()
+    d = Path(args.folder)
+    rules = [r for r in args.rules.split(",") if r]
+    pairs = json.loads((d / "pairs" / "summary.json").read_text()) if (d / "pairs" / "summary.json").is_file() else {}
+    cols = {"none": column(_records(d / "eval-none"))}
+    for r in rules:
+        cols[r] = column(_records(d / f"eval-{r}"))
+        cols[r]["pairs"] = (pairs.get("rules", {}).get(r) or {}).get("pairs")
+        m = d / f"dpo-{r}" / "metrics.jsonl"
+        last = [json.loads(x) for x in m.read_text().splitlines()][-1] if m.is_file() else {}
+        cols[r]["steps"] = last.get("step")
+        cols[r]["reward_accuracy"] = last.get("reward_accuracy")
+        cols[r]["kl_ref"] = last.get("kl_ref")
+    names = ["none", *rules]
+
+    def fmt(v, spec):
+        return "n/a" if v is None else format(v, spec)
+
+    rows = [("median distortion", "median_distortion", ".4f"), ("median fragments (islands)", "median_fragments", "g"),
+            ("median symmetric Dirichlet", "median_symmetric_dirichlet", ".3f"),
+            ("median share off 2x in texel density", "median_texel_off_2x", ".3f"),
+            ("valid samples (scored, no flip or overlap)", "valid", ".0%"),
+            ("median segments per sample", "median_segments", "g"), ("median edge recall vs artist", "median_recall", ".3f"),
+            ("preference pairs trained on", "pairs", "d"), ("DPO steps", "steps", "d"),
+            ("reward accuracy at the last step", "reward_accuracy", ".2f"), ("KL estimate to the reference", "kl_ref", ".3f")]
+    out = ["| | " + " | ".join(LABELS.get(n, n) for n in names) + " |", "|---|" + "---:|" * len(names)]
+    for label, key, spec in rows:
+        out.append(f"| {label} | " + " | ".join(fmt(cols[n].get(key), spec) for n in names) + " |")
+    text = "\n".join(out) + f"\n\n{cols['none']['samples']} samples per model.\n"
+    print(text)
+    (d / "table3.md").write_text(text, encoding="utf-8")
+    (d / "table3.json").write_text(json.dumps(cols, indent=1) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
