@@ -185,23 +185,18 @@ def test_prefpairs_and_dpo_fail_in_one_line(cli, run_dir, tmp_path):
 # ----------------------------------------------------------------------------------------------
 
 
-@needs_corpus
-def test_dpo_learns_opposite_preferences_on_two_meshes_so_it_reads_the_condition(run_dir, tokens_dir, tmp_path):
-    """On mesh X sequence A is chosen over B, on mesh Y B over A. A policy that ignored its
-    point clouds has log pi(A) - log pi(B) the same on both meshes, so it could raise one
-    preference's margin only by lowering the other's: both must rise."""
-    from seamcrafter.config import load_config
-    from seamcrafter.dpo import PairData, dpo_train, reference_logps
+@pytest.fixture(scope="module")
+def hand_pairs(tokens_dir, tmp_path_factory):
+    """Pairs made by hand on two training meshes X and Y: on X sequence A (X's artist tokens) is
+    chosen over B (Y's), on Y B over A. Returns the pairs file."""
     from seamcrafter.preferences import write_pairs
     from seamcrafter.sample import write_sample_meshes
     from seamcrafter.tokenizer import iter_tokens
-    from seamcrafter.train import load_model
 
     rows = {r.id: r for r in iter_tokens(tokens_dir, split="train")}
     (x, rx), (y, ry) = sorted(rows.items())[:2]
     A, B = [int(t) for t in rx.tokens], [int(t) for t in ry.tokens]
-    pairs_dir = tmp_path / "pairs"
-    pairs_dir.mkdir()
+    pairs_dir = tmp_path_factory.mktemp("hand-pairs")
     write_sample_meshes(pairs_dir / "meshes.parquet", [
         {"mesh_key": k, "id": k, "mesh": r.source, "vertices": np.asarray(r.V).reshape(-1).tolist(),
          "faces": np.asarray(r.F).reshape(-1).tolist()} for k, r in ((x, rx), (y, ry))])
@@ -213,16 +208,68 @@ def test_dpo_learns_opposite_preferences_on_two_meshes_so_it_reads_the_condition
                 "chosen_tokens": chosen, "rejected_tokens": rejected, "chosen_scores": blank, "rejected_scores": blank}
 
     write_pairs(pairs_dir / "hand.parquet", [row(x, A, B, ("A", "B")), row(y, B, A, ("B", "A"))])
+    return pairs_dir / "hand.parquet"
+
+
+@needs_corpus
+def test_dpo_learns_opposite_preferences_on_two_meshes_so_it_reads_the_condition(run_dir, hand_pairs, tmp_path):
+    """On mesh X sequence A is chosen over B, on mesh Y B over A. A policy that ignored its
+    point clouds has log pi(A) - log pi(B) the same on both meshes, so it could raise one
+    preference's margin only by lowering the other's: both must rise."""
+    from seamcrafter.config import load_config
+    from seamcrafter.dpo import PairData, dpo_train, reference_logps
+    from seamcrafter.train import load_model
+
     cfg = load_config(TINY, [*FAST, "dpo.max_steps=25", "dpo.lr=3e-3", "dpo.batch_pairs=2", "dpo.beta=0.1",
                              "dpo.log_interval=5"])
-    dpo_train(run_dir, pairs_dir / "hand.parquet", tmp_path / "dpo", cfg)
+    dpo_train(run_dir, hand_pairs, tmp_path / "dpo", cfg)
 
     def margins(ckpt):
         model, mcfg, _ = load_model(ckpt)
-        data = PairData(pairs_dir / "hand.parquet", mcfg.data, 10**9)
+        data = PairData(hand_pairs, mcfg.data, 10**9)
         lp = reference_logps(model, data, mcfg.model.pad, torch.device("cpu"), "fp32", 2)
         return np.asarray(lp["chosen"]) - np.asarray(lp["rejected"])  # per pair: its chosen over its rejected
 
     before, after = margins(run_dir), margins(tmp_path / "dpo")
     gained = after - before
     assert (gained > 1.0).all(), (before, after)
+
+
+@needs_corpus
+def test_dpo_stopped_and_resumed_logs_the_same_steps_as_one_run(run_dir, hand_pairs, tmp_path):
+    from seamcrafter.config import load_config
+    from seamcrafter.dpo import dpo_train
+    from seamcrafter.train import read_metrics
+
+    cfg = load_config(TINY, [*FAST, "dpo.max_steps=4", "dpo.lr=1e-3", "dpo.batch_pairs=1", "dpo.log_interval=1",
+                             "dpo.ckpt_interval=2"])
+    dpo_train(run_dir, hand_pairs, tmp_path / "full", cfg)
+    dpo_train(run_dir, hand_pairs, tmp_path / "split", cfg, until_step=2)
+    dpo_train(run_dir, hand_pairs, tmp_path / "split", cfg, resume=True)
+    full, split = read_metrics(tmp_path / "full"), read_metrics(tmp_path / "split")
+    assert [r["step"] for r in split] == [1, 2, 3, 4]
+    for a, b in zip(full, split):
+        assert b["loss"] == pytest.approx(a["loss"], abs=1e-6) and b["margin"] == pytest.approx(a["margin"], abs=1e-6)
+    # another pairs file or another reference is not this run's to resume
+    from seamcrafter.dpo import DPOError
+
+    with pytest.raises(DPOError):
+        dpo_train(tmp_path / "full", hand_pairs, tmp_path / "split", cfg, resume=True)
+
+
+@pytest.mark.slow
+@needs_corpus
+def test_torchrun_two_processes_post_train_and_report_once(run_dir, hand_pairs, tmp_path):
+    import subprocess
+    import sys
+
+    torchrun = Path(sys.executable).parent / "torchrun"
+    seamcraft = Path(sys.executable).parent / "seamcraft"
+    cmd = [str(torchrun), "--nproc_per_node", "2", str(seamcraft), "dpo", "--checkpoint", str(run_dir), "--pairs",
+           str(hand_pairs), "-o", str(tmp_path / "ddp"), "--quiet", "dpo.max_steps=2", "dpo.batch_pairs=1",
+           "dpo.log_interval=1", "dpo.lr=1e-3"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    state = json.loads((tmp_path / "ddp" / "ckpt-2" / "state.json").read_text())
+    assert state["world"] == 2 and len(state["rng"]) == 2
+    assert proc.stdout.count("ckpt-2") == 1  # only rank 0 reports
