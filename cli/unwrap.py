@@ -26,11 +26,14 @@ from .common import fail, handle_errors, weld_option
 @click.option("--gap", default=0.004, show_default=True, type=click.FloatRange(0, 0.1), help="Space between packed islands (fraction of the square).")
 @click.option("--packing", type=click.Choice(["nest", "shelf"]), default="nest", show_default=True,
               help="How islands are packed: nest (into each other's gaps) or shelf (bounding rectangles in rows: quicker).")
+@click.option("--merge", is_flag=True,
+              help="Then glue neighbouring islands back where the union lies flat (predict's final merge): seams "
+                   "are only taken away; --seams-out writes the ones left.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @weld_option
 @handle_errors
-def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, method, arap_iterations, gap, packing, as_json,
-               weld):
+def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, method, arap_iterations, gap, packing, merge,
+               as_json, weld):
     """Cut MESH along seams, flatten every island (LSCM, then ARAP) and pack them into [0,1]^2.
 
     Islands that are still closed or have handles get the fewest extra cuts that make them disks;
@@ -52,7 +55,7 @@ def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, meth
         output = str(Path(mesh).with_name(Path(mesh).stem + ".uv.obj"))
     opts = UnwrapOptions(method=method, arap_iterations=arap_iterations, gap=gap, packing=packing)
     s = unwrap_file(mesh, output, seams_path=seams_path, from_uv=seams_from_uv, preview_path=preview,
-                    seams_out=seams_out, options=opts, weld=weld)
+                    seams_out=seams_out, options=opts, weld=weld, merge=merge)
     if as_json:
         click.echo(json.dumps(s, indent=2))
         return
@@ -63,6 +66,8 @@ def unwrap_cmd(mesh, seams_path, seams_from_uv, output, preview, seams_out, meth
                  f"closed/handled islands into disks")
     if s["split_islands"]:
         extra += f"; split {s['split_islands']} islands that would flip or overlap"
+    if s["merges"]:
+        extra += f"; glued {s['merges']} islands back where flat"
     dist = "n/a" if sc["distortion"] is None else f"{sc['distortion']:.4f}"
     if sc.get("texel_off_2x") is not None and sc["texel_off_2x"] == sc["texel_off_2x"]:
         dist += f", {sc['texel_off_2x']:.0%} off 2x in texel density"

@@ -52,9 +52,11 @@ def seams_of(mesh: Mesh, seams_path=None, from_uv: bool = False) -> np.ndarray:
 
 
 def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_path=None, seams_out=None,
-                options: UnwrapOptions | None = None, weld: float = 0.0) -> dict:
+                options: UnwrapOptions | None = None, weld: float = 0.0, merge: bool = False) -> dict:
     """Cut ``mesh_path`` along its seams, flatten, pack, and write ``out_path`` (.obj or .glb).
-    ``weld``: load_mesh's weld_distance.
+    ``weld``: load_mesh's weld_distance. ``merge``: then glue neighbouring islands back where
+    the union lies flat, as predict's final merge does (:func:`seamcrafter.layout.unwrap_merged`):
+    seams are only taken away, and ``seams_out`` gets the ones left.
 
     Returns a summary dict (islands, cuts made, seconds, scores of the result).
     """
@@ -71,7 +73,16 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
     mesh = load_mesh(mesh_path, weld_distance=weld)
     t_load = time.perf_counter() - t0
     edges = seams_of(mesh, seams_path, from_uv)
-    uv, rep, extra = unwrap(mesh.V, mesh.F, edges, options)
+    given, merges = len(edges), 0
+    if merge:
+        from .layout import unwrap_merged
+        from .prediction import PredictOptions
+
+        popt = PredictOptions() if options is None else PredictOptions(unwrap=options)
+        uv, rep, cut, merges, _ = unwrap_merged(mesh, edges, None, popt)
+        edges, extra = cut, np.zeros((0, 2), dtype=np.int64)  # (the merged seams: given + extra cuts - glued)
+    else:
+        uv, rep, extra = unwrap(mesh.V, mesh.F, edges, options)
     out = Mesh(V=mesh.V, F=mesh.F, uv=uv, source=str(out_path))
     header = f"written by seamcraft unwrap from {Path(mesh_path).name}: {rep.islands} UV islands"
     ev = evaluate(mesh.V, mesh.F, uv)
@@ -90,7 +101,8 @@ def unwrap_file(mesh_path, out_path, seams_path=None, from_uv=False, preview_pat
         "output": str(out_path),
         "faces": mesh.n_faces,
         "vertices": mesh.n_vertices,
-        "seam_edges_in": int(len(edges)),
+        "seam_edges_in": int(given),
+        "merges": int(merges),
         **{k: v for k, v in rep.as_dict().items() if k not in ("seconds", "notes")},
         "notes": rep.notes + input_notes(mesh),
         "scores": _clean(ev.scores.as_dict()),

@@ -182,6 +182,21 @@ def test_unwrap_seams_from_uv_writes_mesh_and_preview_that_rescore_the_same(cli,
     assert list(tmp_path.rglob("*.part")) == []
 
 
+def test_unwrap_merge_glues_the_cubes_six_squares_back_and_only_takes_seams_away(cli, cube_obj, out_dir):
+    out, seams_out = out_dir / "cube_merged.obj", out_dir / "left.seams.json"
+    result = cli("unwrap", cube_obj, "--seams-from-uv", "--merge", "-o", out, "--seams-out", seams_out, "--json")
+    assert result.exit_code == 0, result.output
+    s = json.loads(result.output)
+    # six flat squares glue into a net of fewer islands, still undistorted
+    assert s["merges"] >= 1 and s["scores"]["islands"] < 6
+    assert s["scores"]["distortion"] == pytest.approx(0.0, abs=1e-9)
+    m = load_mesh(cube_obj)
+    given = {tuple(e) for e in np.sort(uv_seam_edges(m.F, m.uv), axis=1).tolist()}
+    left = {tuple(e) for e in np.sort(read_seams(seams_out).edges, axis=1).tolist()}
+    assert left < given  # fewer seams, none new
+    assert s["seam_edges_in"] == len(given) == 12
+
+
 def test_unwrap_json_summary(cli, cube_obj, out_dir):
     result = cli("unwrap", cube_obj, "--seams-from-uv", "-o", out_dir / "c.glb", "--json")
     assert result.exit_code == 0, result.output

@@ -16,7 +16,8 @@ into one, in order of first appearance, and drops triangles whose corners weld t
 add-on does the same to map the seams and UVs back. A seam seamcraft cuts through a polygon (along
 one of its triangulation's diagonals) has no Blender edge to mark: it is moved onto the polygon's
 edges (the shorter way round) and the mesh unwrapped again along the moved seams (``seamcraft
-unwrap``), so the UV map splits exactly where the marked seams are. A polygon the unwrap still
+unwrap --merge``: islands the moved seams cut off are glued back where flat), so the UV map
+splits exactly where the marked seams are. A polygon the unwrap still
 splits inside (a cut of its own) is counted and reported. Works with Blender 4.2 LTS and 5.x.
 """
 
@@ -169,9 +170,9 @@ def seams_onto_polygon_edges(seam_pairs, welded, polygons, positions):
 
 
 def run_unwrap(exe: str, obj_path: str, seams_path: str, out_path: str, seams_out: str, timeout=None) -> dict:
-    """``seamcraft unwrap OBJ --seams SEAMS -o OUT --seams-out SEAMS_OUT --json``: its summary
+    """``seamcraft unwrap OBJ --seams SEAMS -o OUT --seams-out SEAMS_OUT --merge --json``: its summary
     (raises RuntimeError with seamcraft's one-line error when it fails)."""
-    cmd = [exe, "unwrap", obj_path, "--seams", seams_path, "-o", out_path, "--seams-out", seams_out, "--json"]
+    cmd = [exe, "unwrap", obj_path, "--seams", seams_path, "-o", out_path, "--seams-out", seams_out, "--merge", "--json"]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except (FileNotFoundError, subprocess.TimeoutExpired) as exc:
