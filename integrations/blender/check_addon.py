@@ -119,7 +119,9 @@ def main():
         "islands_predict": said["islands"],
         "torn_polygons": said["torn_polygons"],
         "said": said,
-    }))
+    }), flush=True)
+    if "--zip" not in sys.argv:  # (bpy 4.2 as a module crashes at exit with a class still registered)
+        seamcraft_blender.unregister()
 
 
 if __name__ == "__main__":
