@@ -5,7 +5,8 @@ samples, each unwrapped and scored by the evaluation system (``seamcraft sample 
     python benchmarks/dpo_table.py runs/dpo-ablation [--rules joint,distortion,fragments,joint+stretch]
 
 Reads DIR/eval-none/index.jsonl and DIR/eval-<rule>/index.jsonl, DIR/pairs/summary.json and each
-DIR/dpo-<rule>/metrics.jsonl; prints Markdown and writes DIR/table3.md and DIR/table3.json.
+DIR/dpo-<rule>/metrics.jsonl; prints Markdown and writes DIR/table3.md, DIR/table3.json and
+DIR/table3.png (islands against distortion per sample, one colour per model).
 Medians are over the samples that unwrapped and scored; "valid" is the share of samples that
 did, without flipped faces or overlap.
 """
@@ -47,6 +48,34 @@ def column(recs: list[dict]) -> dict:
     }
 
 
+def _scatter(d: Path, names: list[str]) -> None:
+    """DIR/table3.png: islands against distortion per sample, one colour per model, log axes,
+    each model's medians as a star."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
+    for k, n in enumerate(names):
+        recs = [r for r in _records(d / f"eval-{n}") if r.get("islands") and r.get("distortion")]
+        if not recs:
+            continue
+        x, y = [r["islands"] for r in recs], [r["distortion"] for r in recs]
+        colour = f"C{k}"
+        ax.scatter(x, y, s=10, alpha=0.45, color=colour, label=f"{LABELS.get(n, n)} ({len(recs)})")
+        ax.scatter([statistics.median(x)], [statistics.median(y)], s=160, marker="*", color=colour, edgecolor="k")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("UV islands (fragments)")
+    ax.set_ylabel("distortion |s1^2 - s2^2|")
+    ax.set_title("held-out raw samples per model (stars: medians)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(d / "table3.png")
+    plt.close(fig)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder")
@@ -82,6 +111,7 @@ def main():
     text = "\n".join(out) + f"\n\n{cols['none']['samples']} samples per model.\n"
     print(text)
     (d / "table3.md").write_text(text, encoding="utf-8")
+    _scatter(d, names)
     (d / "table3.json").write_text(json.dumps(cols, indent=1) + "\n", encoding="utf-8")
 
 

@@ -273,3 +273,37 @@ def test_torchrun_two_processes_post_train_and_report_once(run_dir, hand_pairs, 
     state = json.loads((tmp_path / "ddp" / "ckpt-2" / "state.json").read_text())
     assert state["world"] == 2 and len(state["rng"]) == 2
     assert proc.stdout.count("ckpt-2") == 1  # only rank 0 reports
+
+
+@needs_corpus
+def test_every_policy_parameter_gets_a_gradient_and_the_reference_never_changes(run_dir, hand_pairs, tmp_path):
+    from seamcrafter.dpo import PairData, collate_pairs, pair_logps
+    from seamcrafter.train import load_model, resolve_checkpoint
+
+    model, cfg, _ = load_model(run_dir)
+    data = PairData(hand_pairs, cfg.data, 10**9)
+    batch = collate_pairs([data.item(0), data.item(1)], cfg.model.pad)
+    c, r = pair_logps(model, batch, cfg.model.pad, torch.device("cpu"), "fp32")
+    losses, _, _ = DPOLoss(0.1)(c, r, c.detach(), r.detach())
+    assert float(losses.mean()) == pytest.approx(math.log(2), abs=1e-6)  # policy = reference
+    losses.mean().backward()
+    trainable = [(n, p) for n, p in model.named_parameters() if p.requires_grad]
+    without = [n for n, p in trainable if p.grad is None]
+    assert trainable and not without, without
+    # the reference is the checkpoint on disk: DPO neither writes it nor moves its log-probs
+    from seamcrafter.config import load_config
+    from seamcrafter.dpo import dpo_train, reference_logps
+
+    ref_file = resolve_checkpoint(run_dir) / "model.safetensors"
+    before = ref_file.read_bytes()
+    cfg2 = load_config(TINY, [*FAST, "dpo.max_steps=6", "dpo.lr=3e-3", "dpo.batch_pairs=2", "dpo.log_interval=1"])
+    dpo_train(run_dir, hand_pairs, tmp_path / "dpo", cfg2)
+    assert ref_file.read_bytes() == before
+    stored = json.loads((tmp_path / "dpo" / "reference_logps.json").read_text())
+    again = reference_logps(load_model(run_dir)[0], data, cfg.model.pad, torch.device("cpu"), "fp32", 2)
+    np.testing.assert_allclose(stored["chosen"], again["chosen"], rtol=1e-6)
+    # and on this toy pair set the loss falls
+    from seamcrafter.train import read_metrics
+
+    losses = [m["loss"] for m in read_metrics(tmp_path / "dpo")]
+    assert losses[0] == pytest.approx(math.log(2), abs=1e-5) and losses[-1] < losses[0] - 0.05
