@@ -33,6 +33,16 @@ def _median(xs):
     return statistics.median(xs) if xs else None
 
 
+def _per_mesh(recs: list[dict]) -> dict:
+    """{mesh: (median distortion, median islands)} over its scored samples."""
+    by: dict = {}
+    for r in recs:
+        if r.get("islands") is not None and r.get("distortion") is not None:
+            by.setdefault(r["mesh"], []).append(r)
+    return {m: (statistics.median(x["distortion"] for x in v), statistics.median(x["islands"] for x in v))
+            for m, v in by.items()}
+
+
 def column(recs: list[dict]) -> dict:
     scored = [r for r in recs if r.get("islands") is not None and r.get("distortion") is not None]
     valid = [r for r in scored if not r.get("flipped_fraction") and not r.get("overlap_fraction")]
@@ -94,6 +104,13 @@ def main():
         cols[r]["reward_accuracy"] = last.get("reward_accuracy")
         cols[r]["kl_ref"] = last.get("kl_ref")
     names = ["none", *rules]
+    base = _per_mesh(_records(d / "eval-none"))
+    for r in rules:  # paired, mesh by mesh: the same held-out meshes and seeds in every column
+        mine = _per_mesh(_records(d / f"eval-{r}"))
+        both = sorted(set(base) & set(mine))
+        cols[r]["meshes_lower_distortion"] = sum(mine[m][0] < base[m][0] for m in both) if both else None
+        cols[r]["meshes_fewer_fragments"] = sum(mine[m][1] < base[m][1] for m in both) if both else None
+        cols[r]["meshes_compared"] = len(both)
 
     def fmt(v, spec):
         return "n/a" if v is None else format(v, spec)
@@ -103,12 +120,15 @@ def main():
             ("median share off 2x in texel density", "median_texel_off_2x", ".3f"),
             ("valid samples (scored, no flip or overlap)", "valid", ".0%"),
             ("median segments per sample", "median_segments", "g"), ("median edge recall vs artist", "median_recall", ".3f"),
+            ("meshes whose median distortion fell (of those compared)", "meshes_lower_distortion", "d"),
+            ("meshes whose median fragments fell", "meshes_fewer_fragments", "d"),
             ("preference pairs trained on", "pairs", "d"), ("DPO steps", "steps", "d"),
             ("reward accuracy at the last step", "reward_accuracy", ".2f"), ("KL estimate to the reference", "kl_ref", ".3f")]
     out = ["| | " + " | ".join(LABELS.get(n, n) for n in names) + " |", "|---|" + "---:|" * len(names)]
     for label, key, spec in rows:
         out.append(f"| {label} | " + " | ".join(fmt(cols[n].get(key), spec) for n in names) + " |")
-    text = "\n".join(out) + f"\n\n{cols['none']['samples']} samples per model.\n"
+    n = cols[rules[0]].get("meshes_compared") if rules else None
+    text = "\n".join(out) + f"\n\n{cols['none']['samples']} samples per model; {n} held-out meshes compared mesh by mesh.\n"
     print(text)
     (d / "table3.md").write_text(text, encoding="utf-8")
     _scatter(d, names)
