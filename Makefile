@@ -22,7 +22,7 @@ CURATE_FLAGS ?= --max-overlap 1
 RUN     = runs/$(CONFIG)
 comma  := ,
 
-.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv blender-addon blender-venv test-blender corpus-check data pretrain samples pipeline dpo-ablation clean
+.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv blender-addon blender-venv test-blender corpus-check data pretrain samples pipeline dpo-ablation dpo-rounds clean
 
 install: $(STAMP)
 
@@ -142,6 +142,14 @@ dpo-ablation: install
 	for r in $(DPO_RULES); do test -f $(DPO_DIR)/eval-$$r/index.jsonl || \
 		$(BIN)/seamcraft sample --checkpoint $(DPO_DIR)/dpo-$$r --data $(TOKENS) --split val -k 8 --score -o $(DPO_DIR)/eval-$$r || exit 1; done
 	$(BIN)/python benchmarks/dpo_table.py $(DPO_DIR)
+
+# Iterative DPO (beyond the paper): ROUNDS rounds of sample -> pairs -> DPO from the current
+# model (its own reference), a table row per round in $(DPO_DIR)-rounds/rounds.md
+ROUNDS ?= 2
+DPO_RULE ?= joint
+dpo-rounds: install
+	$(BIN)/python benchmarks/dpo_rounds.py --checkpoint $(DPO_FROM) --tokens $(TOKENS) --rounds $(ROUNDS) \
+		--rule $(DPO_RULE) --config configs/$(CONFIG).toml --out $(DPO_DIR)-rounds
 
 clean:
 	rm -rf $(DEMO) bench-out .pytest_cache
