@@ -158,9 +158,15 @@ def test_sample_prefpairs_dpo_chain_writes_pairs_that_obey_their_rule_and_an_ord
         assert all(math.isfinite(m[key]) for m in metrics)
     # at step 1 the policy is the reference: loss log 2, no rewards
     assert metrics[0]["loss"] == pytest.approx(math.log(2), abs=1e-4) and abs(metrics[0]["margin"]) < 1e-4
-    # an ordinary checkpoint: sample takes it
+    # an ordinary checkpoint: sample takes it, and bench's model method beside the geometric one
     r = cli("sample", "--checkpoint", run, "--data", tokens_dir, "--split", "val", "-k", "1", "-o", tmp_path / "after")
     assert r.exit_code == 0, r.output
+    meshes = [str(CORPUS / f"{n}.obj") for n in MESHES[1:]]
+    r = cli("bench", *meshes, "--methods", f"geometric,model:{run}", "-o", tmp_path / "bench", "--limit-s", "120")
+    assert r.exit_code == 0, r.output
+    rows = json.loads((tmp_path / "bench" / "results.json").read_text())["rows"]
+    assert {(x["method"], x["status"]) for x in rows} == {("geometric", "ok"), (f"model:{run}", "ok")}
+    assert len(rows) == 4
     # resuming past the end is refused as pretrain refuses it; a wrong pairs file too
     r = cli("dpo", "--checkpoint", run_dir, "--pairs", pairs / "distortion.parquet", "-o", run, "dpo.max_steps=5",
             "dpo.batch_pairs=2", "--resume", "--quiet")
