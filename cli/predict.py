@@ -84,7 +84,9 @@ def predict_cmd(inputs, out_dir, fmt, target_distortion, crease_angle, max_cuts,
                 restarts, no_preview, as_json, workers, limit_s, force, weld):
     """Predict seams for each mesh and unwrap it: writes OUT/<name>.seams.json, OUT/<name>.obj
     (or .glb) and OUT/<name>.png; without -o, beside each mesh: <name>.seams.json,
-    <name>.uv.obj (or .uv.glb) and <name>.uv.png (the input itself is never written).
+    <name>.uv.obj (or .uv.glb) and <name>.uv.png (the input itself is never written). The PNG
+    is the UV layout coloured by distortion beside two views of the mesh with a checker
+    texture through the new UVs, the seams in red.
 
     INPUTS are mesh files or folders (searched recursively). The seams come from the geometric
     generator: hard creases, then cuts where the flattening stretches, then islands glued back

@@ -29,7 +29,7 @@ COLUMNS = ["mesh", "ok", "faces", "uv_coverage", "islands", "distortion", "texel
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list of records instead of a table.")
 @click.option("--csv", "as_csv", is_flag=True, help="Print CSV instead of a table.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the JSON/CSV there instead of stdout (format from --json/--csv or the extension; - is stdout).")
-@click.option("--preview", type=click.Path(), help="PNG of the UV layout coloured by distortion; a folder when scoring several meshes.")
+@click.option("--preview", type=click.Path(), help="PNG of the UV layout coloured by distortion beside checker renders of the mesh through those UVs; a folder when scoring several meshes.")
 @click.option("--overlap-resolution", default=1024, show_default=True, type=click.IntRange(64, 8192), help="Grid used to measure UV overlap.")
 @click.option("--workers", default=1, show_default=True, type=click.IntRange(1, 256),
               help="Meshes scored at once, each in its own process.")

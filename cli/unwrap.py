@@ -18,7 +18,8 @@ from .common import fail, handle_errors, weld_option
 @click.option("--seams-from-uv", is_flag=True, help="Cut along the mesh's own UV seams (re-flatten its artist layout).")
 @click.option("-o", "--output", default=None, type=click.Path(dir_okay=False),
               help="Unwrapped mesh to write (.obj or .glb; default: NAME.uv.obj beside MESH).")
-@click.option("--preview", type=click.Path(dir_okay=False), help="Also write a PNG of the UV layout coloured by distortion.")
+@click.option("--preview", type=click.Path(dir_okay=False),
+              help="Also write a PNG of the UV layout coloured by distortion, beside checker renders of the mesh.")
 @click.option("--seams-out", type=click.Path(dir_okay=False), help="Also write the seams actually cut (given + extra cuts).")
 @click.option("--method", type=click.Choice(["arap", "lscm"]), default="arap", show_default=True,
               help="arap keeps angles and areas; lscm is conformal (angles only: lowest |s1^2-s2^2|, more area stretch).")
