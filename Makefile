@@ -22,7 +22,7 @@ CURATE_FLAGS ?= --max-overlap 1
 RUN     = runs/$(CONFIG)
 comma  := ,
 
-.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv blender-addon blender-venv test-blender corpus-check data pretrain samples pipeline dpo-ablation dpo-rounds clean
+.PHONY: install lock test test-slow demo bench table1 partuv table1-partuv blender-addon blender-venv test-blender corpus-check data teacher-data pretrain samples pipeline dpo-ablation dpo-rounds clean
 
 install: $(STAMP)
 
@@ -115,9 +115,18 @@ data: install
 	$(BIN)/seamcraft curate $(CORPUS) -o data/curated --workers 2 $(CURATE_FLAGS)
 	$(BIN)/seamcraft tokenize data/curated -o data/tokens --workers 2 --val-fraction 0.1
 
+# self-distillation rows (docs/training.md): the geometric generator's seams on the corpus meshes
+# curate rejected (no usable artist UVs), curated and tokenised; pretrain MORE_TRAIN=data/teacher/tokens
+teacher-data: data
+	$(BIN)/seamcraft predict $$($(BIN)/python -c "import csv; print(' '.join(r['file'] for r in csv.DictReader(open('data/curated/rejected.csv'))))") \
+		-o data/teacher/pred --workers 2 --no-preview --limit-s 240
+	$(BIN)/seamcraft curate data/teacher/pred -o data/teacher/curated --workers 2 --max-overlap 1
+	$(BIN)/seamcraft tokenize data/teacher/curated -o data/teacher/tokens --workers 2 --val-fraction 0
+
+MORE_TRAIN ?=
 pretrain: data
 	$(BIN)/seamcraft pretrain --config configs/$(CONFIG).toml --data data/tokens -o $(RUN) \
-		$$(test -f $(RUN)/latest && echo --resume)
+		$(addprefix --more-train ,$(MORE_TRAIN)) $$(test -f $(RUN)/latest && echo --resume)
 
 samples: pretrain
 	$(BIN)/seamcraft sample --checkpoint $(RUN) --data data/tokens --split val -k 5 -o $(RUN)/samples

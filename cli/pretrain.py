@@ -16,6 +16,9 @@ from .common import EXIT_USAGE, fail, handle_errors
               help="Run config (TOML): [model], [model.encoder], [model.decoder], [data], [train].")
 @click.option("--data", "tokens_dir", required=True, type=click.Path(),
               help="TOKENS folder from seamcraft tokenize (its train and val splits are used).")
+@click.option("--more-train", "more_train", multiple=True, type=click.Path(),
+              help="Another TOKENS folder whose every row only trains (repeatable): e.g. a teacher's seams on meshes "
+                   "without artist UVs. Validation stays on --data's val split; a val mesh is never trained on.")
 @click.option("-o", "--output", "run_dir", required=True, type=click.Path(file_okay=False),
               help="Run folder: checkpoints, metrics.jsonl, config.json.")
 @click.option("--resume", is_flag=True, help="Continue the run in the output folder from its latest checkpoint.")
@@ -24,7 +27,7 @@ from .common import EXIT_USAGE, fail, handle_errors
 @click.option("--quiet", is_flag=True, help="No progress display.")
 @click.argument("overrides", nargs=-1)
 @handle_errors
-def pretrain_cmd(config_path, tokens_dir, run_dir, resume, until_step, quiet, overrides):
+def pretrain_cmd(config_path, tokens_dir, more_train, run_dir, resume, until_step, quiet, overrides):
     """Pretrain SeamCrafter on TOKENS into RUN: next-token cross-entropy, AdamW, warmup + cosine.
 
     OVERRIDES are key=value settings on top of the config file, TOML values with dotted keys
@@ -54,7 +57,8 @@ def pretrain_cmd(config_path, tokens_dir, run_dir, resume, until_step, quiet, ov
         raise
     reporter, done = _reporter(quiet)
     try:
-        summary = train(cfg, tokens_dir, run_dir, resume=resume, until_step=until_step, reporter=reporter)
+        summary = train(cfg, tokens_dir, run_dir, resume=resume, until_step=until_step, reporter=reporter,
+                        more_train=more_train)
     finally:
         done()
     import os

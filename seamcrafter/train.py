@@ -446,8 +446,13 @@ def _check_resumable(given: RunConfig, saved: RunConfig, ckpt) -> RunConfig:
 
 
 def train(cfg: RunConfig, tokens_dir, run_dir, resume: bool = False, until_step: int | None = None,
-          reporter=None) -> dict:
+          reporter=None, more_train=()) -> dict:
     """Train (or, with ``resume``, continue training) into ``run_dir``; returns a summary.
+
+    ``more_train``: further TOKENS folders whose every row (both splits) only trains -- e.g. a
+    teacher's seams on meshes without artist UVs (self-distillation); validation, the baseline's
+    validation and the shuffled loss stay on ``tokens_dir``'s val split. Their rows come after
+    ``tokens_dir``'s, in the folders' order.
 
     ``until_step``: stop after that many optimiser steps (checkpointing there) even if
     ``train.max_steps`` is further; the schedule still runs to max_steps, so a later ``resume``
@@ -458,16 +463,17 @@ def train(cfg: RunConfig, tokens_dir, run_dir, resume: bool = False, until_step:
     dist = setup_distributed(cfg.train.device)
     try:
         with torch_threads(cfg.train.threads if dist.device.type == "cpu" else 0):
-            return _train(cfg, dist, tokens_dir, Path(run_dir), resume, until_step, reporter)
+            return _train(cfg, dist, tokens_dir, Path(run_dir), resume, until_step, reporter, tuple(more_train))
     finally:
         if dist.active and owns_group and torch.distributed.is_initialized():
             torch.distributed.destroy_process_group()
 
 
-def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, until_step, reporter) -> dict:
+def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, until_step, reporter,
+           more_train: tuple = ()) -> dict:
     from torch.nn.parallel import DistributedDataParallel as DDP
 
-    from .data import EpochBatches, SeamDataset, collate, load_split
+    from .data import DataError, EpochBatches, SeamDataset, collate, load_split
     from .model import SeamCrafter
     from .model import loss as loss_fn
     from .tokenizer import Vocab
@@ -491,6 +497,12 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
     vocab = Vocab(bins=_vocab_bins(cfg))
     max_len = model_max_len(cfg.model)
     train_rows = load_split(tokens_dir, "train")
+    val_ids = {r.id for r in load_split(tokens_dir, "val", required=False)}
+    for extra in more_train:
+        rows = load_split(extra, "train", required=False) + load_split(extra, "val", required=False)
+        if not rows:
+            raise DataError(extra, "holds no rows to train on (--more-train)")
+        train_rows += [r for r in rows if r.id not in val_ids]  # a val mesh never trains
     train_ds = SeamDataset(train_rows, vocab, cfg.data, max_len, seed=t.seed, train=True, vertex_masks=t.vertex_softmax)
     # (validation scores the vertex-constrained softmax too, whichever one trains)
     val_ds = SeamDataset(load_split(tokens_dir, "val", required=False), vocab, cfg.data, max_len, seed=t.seed,
@@ -598,7 +610,7 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
                 torch.distributed.all_gather_object(rngs, rng_state(dist.device))
             if dist.main:
                 st = {"step": step, "batches": batches, "world": dist.world, "rng": rngs, "val_loss": val_loss,
-                      "tokens_dir": str(tokens_dir), "time": time.time()}
+                      "tokens_dir": str(tokens_dir), "more_train": [str(x) for x in more_train], "time": time.time()}
                 last_ckpt = save_checkpoint(run, step, raw_model, optimizer, cfg, st, keep=t.keep_checkpoints)
                 report({"event": "checkpoint", "step": step, "path": str(last_ckpt)})
             if dist.active:

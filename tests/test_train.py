@@ -255,6 +255,27 @@ def test_validation_items_are_not_augmented(tokens_dir):
 # ----------------------------------------------------------------------------------------------
 
 
+def test_more_train_folders_add_their_rows_to_training_but_never_a_val_mesh(tokens_dir, tmp_path):
+    from seamcrafter.data import DataError
+
+    # a second TOKENS folder of the same three meshes, all of them in its train split: the
+    # two that train here are added again; crystal2 -- the val mesh of tokens_dir -- is not
+    extra = make_tokens(tmp_path / "extra", MESHES, 0.0)
+    seen = []
+    train(tiny("train.max_steps=1"), tokens_dir, tmp_path / "run", reporter=seen.append, more_train=[extra])
+    start = next(r for r in seen if r.get("event") == "start")
+    base = len(load_split(tokens_dir, "train"))
+    assert base == 2 and start["train_meshes"] == base + 2 and start["val_meshes"] == 1
+    state = json.loads((resolve_checkpoint(tmp_path / "run") / "state.json").read_text())
+    assert state["more_train"] == [str(extra)]
+    empty = make_tokens(tmp_path / "only-val", MESHES[:1], 0.0)  # crystal2 alone: nothing new to train on
+    with pytest.raises(DataError):
+        train(tiny("train.max_steps=1"), tokens_dir, tmp_path / "run2", more_train=[tmp_path / "no-such"])
+    seen2 = []
+    train(tiny("train.max_steps=1"), tokens_dir, tmp_path / "run3", reporter=seen2.append, more_train=[empty])
+    assert next(r for r in seen2 if r.get("event") == "start")["train_meshes"] == base
+
+
 def test_resume_continues_exactly(tokens_dir, tmp_path):
     # dropout on, so the restored RNG state matters as much as the weights, optimiser and data
     over = ["train.max_steps=4", "train.ckpt_interval=2", "train.eval_interval=2", "model.decoder.dropout=0.1"]
