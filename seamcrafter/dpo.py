@@ -160,7 +160,6 @@ def _dpo(checkpoint, pairs_path, run: Path, cfg, saved: RunConfig, dist, resume,
     from safetensors.torch import load_model as st_load
     from torch.nn.parallel import DistributedDataParallel as DDP
 
-    from .config import CheckpointError
     from .data import EpochBatches
     from .dpo_loss import DPOLoss
     from .model import SeamCrafter
@@ -168,10 +167,10 @@ def _dpo(checkpoint, pairs_path, run: Path, cfg, saved: RunConfig, dist, resume,
     from .train import (
         _reduce_sum,
         _vocab_bins,
+        all_rng_states,
         model_max_len,
-        prepare_run_dir,
         resolve_checkpoint,
-        rng_state,
+        resume_point,
         save_checkpoint,
         set_rng_state,
     )
@@ -182,13 +181,7 @@ def _dpo(checkpoint, pairs_path, run: Path, cfg, saved: RunConfig, dist, resume,
     # and [dpo] from the config given
     cfg = RunConfig(model=saved.model, data=saved.data, train=(cfg or saved).train, dpo=(cfg or saved).dpo)
     d, t = cfg.dpo, cfg.train
-    resume_from = prepare_run_dir(run, resume) if dist.main else None
-    if dist.active:
-        box = [str(resume_from) if resume_from else None]
-        torch.distributed.broadcast_object_list(box, src=0)
-        resume_from = Path(box[0]) if box[0] else None
-    if resume and resume_from is None:
-        raise CheckpointError(run, "has no checkpoint to resume from")
+    resume_from = resume_point(run, resume, dist)
     state = None
     if resume_from is not None:
         state = json.loads((resume_from / "state.json").read_text(encoding="utf-8"))
@@ -285,10 +278,7 @@ def _dpo(checkpoint, pairs_path, run: Path, cfg, saved: RunConfig, dist, resume,
             report(rec)
             window, window_t0 = [], time.perf_counter()
         if step % d.ckpt_interval == 0 or step == stop:
-            rngs = [rng_state(dist.device)]
-            if dist.active:
-                rngs = [None] * dist.world
-                torch.distributed.all_gather_object(rngs, rng_state(dist.device))
+            rngs = all_rng_states(dist)
             if dist.main:
                 st = {"step": step, "batches": batches, "world": dist.world, "rng": rngs, "time": time.time(),
                       "dpo": {"reference": str(ckpt.resolve()), "pairs": str(Path(pairs_path).resolve()),

@@ -302,6 +302,29 @@ def save_checkpoint(run_dir, step: int, model, optimizer, cfg: RunConfig, state:
 # ----------------------------------------------------------------------------------------------
 
 
+def resume_point(run: Path, resume: bool, dist: Dist) -> Path | None:
+    """The checkpoint a run resumes from (None: a fresh run), decided on rank 0
+    (:func:`prepare_run_dir`) and the same on every rank. Raises CheckpointError when
+    ``resume`` finds none."""
+    resume_from = prepare_run_dir(run, resume) if dist.main else None
+    if dist.active:  # every rank needs the same answer
+        box = [str(resume_from) if resume_from else None]
+        torch.distributed.broadcast_object_list(box, src=0)
+        resume_from = Path(box[0]) if box[0] else None
+    if resume and resume_from is None:
+        raise CheckpointError(run, "has no checkpoint to resume from")
+    return resume_from
+
+
+def all_rng_states(dist: Dist) -> list:
+    """Every rank's RNG state (rank order), for a checkpoint's state.json."""
+    rngs = [rng_state(dist.device)]
+    if dist.active:
+        rngs = [None] * dist.world
+        torch.distributed.all_gather_object(rngs, rng_state(dist.device))
+    return rngs
+
+
 def _reduce_sum(dist: Dist, values: list[float]) -> list[float]:
     if not dist.active:
         return values
@@ -478,15 +501,8 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
     from .model import loss as loss_fn
     from .tokenizer import Vocab
 
-    run_dir = run
     report = reporter if (reporter is not None and dist.main) else (lambda rec: None)
-    resume_from = prepare_run_dir(run, resume) if dist.main else None
-    if dist.active:  # every rank needs the same answer
-        box = [str(resume_from) if resume_from else None]
-        torch.distributed.broadcast_object_list(box, src=0)
-        resume_from = Path(box[0]) if box[0] else None
-        if resume and resume_from is None:
-            raise CheckpointError(run_dir, "has no checkpoint to resume from")
+    resume_from = resume_point(run, resume, dist)
     state = None
     if resume_from is not None:
         cfg = _check_resumable(cfg, read_checkpoint_config(resume_from), resume_from)
@@ -604,10 +620,7 @@ def _train(cfg: RunConfig, dist: Dist, tokens_dir, run: Path, resume: bool, unti
             report(rec)
             window_tokens, window_t0, window_losses = 0, time.perf_counter(), []
         if step % t.ckpt_interval == 0 or step == stop:
-            rngs = [rng_state(dist.device)]
-            if dist.active:
-                rngs = [None] * dist.world
-                torch.distributed.all_gather_object(rngs, rng_state(dist.device))
+            rngs = all_rng_states(dist)
             if dist.main:
                 st = {"step": step, "batches": batches, "world": dist.world, "rng": rngs, "val_loss": val_loss,
                       "tokens_dir": str(tokens_dir), "more_train": [str(x) for x in more_train], "time": time.time()}
